@@ -1,0 +1,171 @@
+"""The `hftpc-bench` command: a thin layer that parses, calls one library function and maps
+errors to exit codes (0 ok, 1 regression, 2 invalid input, 3 the run failed)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from .errors import HftpcError, InputError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="Benchmark fault-tolerant predictive controllers (HFTPC vs QP-MPC).")
+
+
+def _fail(exc: HftpcError) -> None:
+    typer.echo(f"error: {exc}", err=True)
+    raise typer.Exit(exc.exit_code)
+
+
+class _Progress:
+    """A rich progress bar on a terminal; nothing otherwise."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+
+    def __call__(self, name: str, total: int):
+        if not self.enabled:
+            return None
+        from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                                   TimeElapsedColumn, TimeRemainingColumn)
+
+        prog = Progress(TextColumn(f"[bold]{name}[/bold]"), BarColumn(), MofNCompleteColumn(),
+                        TimeElapsedColumn(), TimeRemainingColumn(), transient=False)
+        prog.start()
+        task = prog.add_task(name, total=total)
+
+        class Bar:
+            def advance(self, n: int = 1) -> None:
+                prog.advance(task, n)
+
+            def close(self) -> None:
+                prog.stop()
+
+        return Bar()
+
+
+@app.command()
+def run(
+    scenario: Path = typer.Argument(..., help="Scenario YAML file"),
+    controller: Optional[list[str]] = typer.Option(None, "--controller", "-c",
+                                                   help="hftpc, hftpc-offline, qp-mpc "
+                                                        "(repeatable; default: the scenario's)"),
+    qp_solver: Optional[str] = typer.Option(None, help="QP backend for qp-mpc (default daqp)"),
+    sdp_solver: Optional[str] = typer.Option(None, help="SDP solver for hftpc (default clarabel)"),
+    horizon: Optional[int] = typer.Option(None, help="qp-mpc horizon N"),
+    steps: Optional[int] = typer.Option(None, help="number of steps (default: the scenario's)"),
+    seed: Optional[int] = typer.Option(None, help="random seed (default: the scenario's)"),
+    out: Optional[Path] = typer.Option(None, help="run directory (default results/<name>-<time>)"),
+    force: bool = typer.Option(False, help="overwrite an existing run directory"),
+    no_plots: bool = typer.Option(False, "--no-plots", help="skip the figures"),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar, no table"),
+    max_wall: Optional[float] = typer.Option(None, help="wall-clock limit per controller (s)"),
+) -> None:
+    """Run the controllers side by side on one scenario and write a run directory."""
+    from .runner import run_scenario
+    from .scenario import load_scenario, override_settings
+
+    try:
+        sc = load_scenario(scenario)
+        sc = override_settings(sc, qp_solver=qp_solver, sdp_solver=sdp_solver, horizon=horizon,
+                               controllers=controller, steps=steps)
+        show = not quiet and sys.stderr.isatty()
+        outcome = run_scenario(sc, list(controller) if controller else None, out=out,
+                               steps=steps, seed=seed, plots=not no_plots, force=force,
+                               progress_factory=_Progress(show), max_wall_s=max_wall,
+                               argv=sys.argv)
+    except HftpcError as exc:
+        _fail(exc)
+        return
+    if not quiet:
+        typer.echo((outcome.run_dir / "table.md").read_text(encoding="utf-8"))
+    typer.echo(f"run directory: {outcome.run_dir}")
+    if outcome.status == "interrupted":
+        typer.echo("interrupted: the run directory holds every completed step", err=True)
+        raise typer.Exit(3)
+
+
+@app.command()
+def validate(
+    files: list[Path] = typer.Argument(..., help="Scenario YAML files"),
+    design: bool = typer.Option(True, help="also check design-time LMI feasibility"),
+) -> None:
+    """Check scenario files: schema, dimensions, weights, controllability, detectability."""
+    from .diagnostics import diagnose
+    from .scenario import load_scenario
+
+    worst = 0
+    for f in files:
+        try:
+            sc = load_scenario(f)
+        except InputError as exc:
+            typer.echo(f"INVALID {exc}")
+            worst = 2
+            continue
+        d = diagnose(sc)
+        notes = list(d.warnings)
+        if design:
+            from .design import design_notes
+
+            notes.extend(design_notes(sc))
+        m = sc.model
+        head = (f"OK {f}: '{sc.name}', n={m.n} m={m.m} p={m.p}, {len(m.modes)} mode(s), "
+                f"{sc.steps} steps of {sc.Ts:g} s, {d.radius_text()}")
+        typer.echo(head + ("; " + "; ".join(notes) if notes else ""))
+    if worst:
+        raise typer.Exit(worst)
+
+
+@app.command(name="list")
+def list_cmd() -> None:
+    """Shipped scenarios, controllers and the solvers installed here."""
+    from .controllers import controller_names
+    from .scenario import shipped_scenarios
+    from .solvers import installed_qp_solvers, installed_sdp_solvers
+
+    typer.echo("scenarios:")
+    for path in shipped_scenarios():
+        typer.echo(f"  {path}")
+    typer.echo("controllers: " + ", ".join(controller_names()))
+    typer.echo("QP solvers (qp-mpc --qp-solver): " + ", ".join(installed_qp_solvers()))
+    typer.echo("SDP solvers (hftpc --sdp-solver): " + ", ".join(installed_sdp_solvers()))
+
+
+@app.command()
+def report(run_dir: Path = typer.Argument(..., help="A run directory"),
+           no_plots: bool = typer.Option(False, "--no-plots")) -> None:
+    """Rebuild table.md, figures/ and report.html from a run directory's stored data."""
+    from .report import rebuild
+
+    try:
+        out = rebuild(run_dir, plots=not no_plots)
+    except HftpcError as exc:
+        _fail(exc)
+        return
+    typer.echo(f"wrote {out['table']}, {len(out['figures'])} figure(s), {out['report']}")
+
+
+@app.command()
+def compare(run_a: Path, run_b: Path) -> None:
+    """Two runs side by side with ratios B/A."""
+    from .compare import compare_runs
+
+    try:
+        typer.echo(compare_runs(run_a, run_b))
+    except HftpcError as exc:
+        _fail(exc)
+
+
+def main() -> None:
+    try:
+        app()
+    except KeyboardInterrupt:  # outside a run loop
+        typer.echo("interrupted", err=True)
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,5 @@
+"""Controllers behind a small registry: `make_controller(name, scenario)`."""
+
+from .base import ControlContext, ControlResult, controller_names, make_controller
+
+__all__ = ["ControlContext", "ControlResult", "controller_names", "make_controller"]

@@ -1,0 +1,97 @@
+"""What every controller receives and returns each step, and the registry of controllers.
+
+A controller sees only the observer's estimates, its own model and the reference; never the
+plant's truth. Its `step(ctx) -> ControlResult` is timed by the closed loop as a whole; the
+controller reports the solver's own time inside the result.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+import numpy as np
+
+from ..errors import UnknownNameError
+from ..models import Scenario
+
+
+@dataclass(frozen=True, slots=True)
+class ControlContext:
+    """The information available to a controller at step k."""
+
+    k: int
+    t: float
+    x_hat: np.ndarray  # (n,) state estimate x(k|k)
+    x_hist: np.ndarray  # (d_max+1, n) estimates [x(k), x(k-1), ..., x(k-d_max)]
+    fa_hat: np.ndarray  # (m,) estimated additive actuator fault (equivalent input units)
+    fs_hat: np.ndarray  # (p,) estimated additive sensor fault
+    mode_weights: np.ndarray  # (n_modes,) one-hot for switched systems, memberships for T-S
+    reference: np.ndarray  # (len(tracked),) reference of the tracked outputs at k
+    reference_preview: np.ndarray  # (N_preview, len(tracked)) references at k..k+N-1
+    fault_detected: bool
+    u_prev: np.ndarray  # (m,) input applied at k-1
+
+    @property
+    def mode(self) -> int:
+        return int(np.argmax(self.mode_weights))
+
+
+# status words shared by all controllers (grouped like cvxpy's statuses)
+OK_STATUSES = frozenset({"optimal", "solved", "certified", "interpolated", "analytic"})
+
+
+@dataclass(slots=True)
+class ControlResult:
+    """One step's decision and what it cost."""
+
+    u: np.ndarray
+    status: str  # "optimal" | "inaccurate" | "infeasible" | "failed" | "fallback" | ...
+    solve_time_s: float = float("nan")  # the solver's own figure (or perf_counter around it)
+    iterations: int = -1
+    certified: bool | None = None  # None: no certificate applies (QP)
+    gamma: float = float("nan")
+    failed: bool = False  # the step could not use a fresh solution
+    vertex_set: str = ""
+    info: dict = field(default_factory=dict)
+
+
+class Controller(Protocol):
+    name: str
+
+    def step(self, ctx: ControlContext) -> ControlResult: ...
+
+    def describe(self) -> dict:
+        """Settings and design-time facts for the manifest."""
+        ...
+
+
+ControllerFactory = Callable[[Scenario], Controller]
+_REGISTRY: dict[str, ControllerFactory] = {}
+
+
+def register(name: str):
+    def deco(factory: ControllerFactory) -> ControllerFactory:
+        _REGISTRY[name] = factory
+        return factory
+
+    return deco
+
+
+def controller_names() -> list[str]:
+    from . import _load_all  # noqa: F401  (fills the registry)
+
+    return sorted(_REGISTRY)
+
+
+def make_controller(name: str, scenario: Scenario) -> Controller:
+    names = controller_names()
+    if name not in _REGISTRY:
+        raise UnknownNameError(f"unknown controller '{name}'; known: {', '.join(names)}",
+                               key="controller")
+    return _REGISTRY[name](scenario)
+
+
+def saturate(u: np.ndarray, scenario_or_bounds) -> np.ndarray:
+    b = getattr(scenario_or_bounds, "bounds", scenario_or_bounds)
+    return np.clip(u, b.u_min, b.u_max)

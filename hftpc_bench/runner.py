@@ -1,0 +1,180 @@
+"""`run`: every selected controller on the same scenario, then the run directory.
+
+Signals (Ctrl-C, SIGTERM) stop the loops after the current step; the run directory is
+still written, marked `interrupted`, with every completed step.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+from contextlib import contextmanager
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Callable, Iterator
+
+import numpy as np
+
+from .errors import RunFailedError
+from .faults import FaultInjector
+from .metrics import json_safe, summarize_controller
+from .models import Scenario
+from .results import environment, new_run_dir, utc_now, write_json, write_parquet
+from .simulate import ControllerRun, StopFlag, simulate_controller
+
+
+@dataclass
+class RunOutcome:
+    run_dir: Path
+    summary: dict
+    runs: list[ControllerRun]
+    status: str  # complete | interrupted
+
+
+def scenario_meta(sc: Scenario, controllers: list[str]) -> dict:
+    """What the report needs besides the step rows (stored in summary.json)."""
+    b = sc.model.bounds
+    ti = sc.metrics.tracked_output
+    return json_safe({
+        "scenario": sc.name,
+        "Ts": sc.Ts,
+        "steps": sc.steps,
+        "u_min": b.u_min.tolist(), "u_max": b.u_max.tolist(),
+        "y_min": b.y_min.tolist(), "y_max": b.y_max.tolist(),
+        "tracked_output": int(sc.model.tracked[ti]),
+        "reference_index": int(ti),
+        "fault_onsets": FaultInjector(sc.faults, sc.model.m, sc.model.p).onsets,
+        "band_abs": sc.metrics.band_abs, "band_rel": sc.metrics.band_rel,
+        "controllers": controllers,
+        "dissertation_table": sc.annotations.get("dissertation_table"),
+        "output_unit": "rad" if sc.plant.kind in ("cart_pendulum", "hybrid_actuator_arm")
+        else "output units",
+    })
+
+
+def summarize_run(sc: Scenario, run: ControllerRun, meta: dict, steps_total: int) -> dict:
+    df = run.frame()
+    if run.steps_run == 0:
+        out = {"status": "failed", "metrics": {}, "timing": {}, "failed_steps": 0,
+               "uncertified_steps": 0, "steps_run": 0, "steps_total": steps_total}
+    else:
+        b = sc.model.bounds
+        out = summarize_controller(
+            df, Ts=sc.Ts, tracked_output=meta["tracked_output"],
+            reference_index=meta["reference_index"], band_abs=sc.metrics.band_abs,
+            band_rel=sc.metrics.band_rel, fault_onsets=meta["fault_onsets"],
+            steps_total=steps_total, u_min=b.u_min, u_max=b.u_max, y_min=b.y_min, y_max=b.y_max)
+    if run.status in ("diverged", "failed", "design_failed"):
+        out["status"] = "diverged" if run.status == "diverged" else "failed"
+    out["run_status"] = run.status
+    out["message"] = run.message
+    out["events"] = run.events
+    out["design"] = run.describe
+    total = max(run.wall_s, 1e-12)
+    out["wall"] = {"total_s": run.wall_s, "controller_s": run.controller_s,
+                   "plant_s": run.plant_s,
+                   "harness_share": max(0.0, total - run.controller_s - run.plant_s) / total}
+    return json_safe(out)
+
+
+def add_ratios(summary: dict) -> None:
+    ctrls = summary["controllers"]
+    if "hftpc" in ctrls and "qp-mpc" in ctrls:
+        a = (ctrls["hftpc"].get("timing") or {}).get("step_ms", {}).get("median")
+        b = (ctrls["qp-mpc"].get("timing") or {}).get("step_ms", {}).get("median")
+        summary["ratios"] = {"step_time_hftpc_over_qp_mpc":
+                             (a / b) if a is not None and b else None}
+
+
+@contextmanager
+def stop_on_signals(stop: StopFlag) -> Iterator[None]:
+    """SIGINT/SIGTERM set the stop flag instead of killing the process mid-write."""
+    previous = {}
+
+    def handler(signum, _frame):
+        stop.set(f"stopped by signal {signal.Signals(signum).name}")
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            previous[sig] = signal.signal(sig, handler)
+        except ValueError:  # not in the main thread
+            pass
+    try:
+        yield
+    finally:
+        for sig, h in previous.items():
+            signal.signal(sig, h)
+
+
+def run_scenario(sc: Scenario, controllers: list[str] | None = None, *,
+                 out: str | Path | None = None, results_base: str | Path = "results",
+                 steps: int | None = None, seed: int | None = None, plots: bool = True,
+                 force: bool = False, progress_factory: Callable | None = None,
+                 max_wall_s: float | None = None, argv: list[str] | None = None) -> RunOutcome:
+    """Run the controllers in turn on the same scenario and write the run directory."""
+    names = list(controllers or sc.controllers)
+    if steps is not None:
+        sc = replace(sc, steps=int(steps))
+    if seed is not None:
+        sc = replace(sc, seed=int(seed))
+    run_dir = new_run_dir(results_base, sc.name, out=out, force=force)
+    manifest = {
+        "scenario": sc.name, "scenario_file": sc.source_file,
+        "scenario_hash": sc.content_hash, "seed": sc.seed, "steps": sc.steps,
+        "controllers": names, "command_line": argv if argv is not None else sys.argv,
+        "started": utc_now(), "finished": None, "status": "running",
+        "settings": json_safe({"qp-mpc": vars_of(sc.qp_mpc), "hftpc": vars_of(sc.hftpc),
+                               "hftpc-offline": vars_of(sc.offline),
+                               "observer": vars_of(sc.observer)}),
+        **environment(),
+    }
+    write_json(run_dir / "manifest.json", manifest)
+    stop = StopFlag()
+    runs: list[ControllerRun] = []
+    with stop_on_signals(stop):
+        for name in names:
+            if stop.stopped:
+                break
+            bar = progress_factory(name, sc.steps) if progress_factory else None
+            try:
+                runs.append(simulate_controller(sc, name, stop=stop, max_wall_s=max_wall_s,
+                                                progress=bar.advance if bar else None))
+            finally:
+                if bar:
+                    bar.close()
+    status = "interrupted" if stop.stopped else "complete"
+    if not runs:
+        raise RunFailedError("the run was stopped before any controller ran")
+    meta = scenario_meta(sc, [r.controller for r in runs])
+    summary = {"scenario": sc.name, "scenario_hash": sc.content_hash, "seed": sc.seed,
+               "status": status, "meta": meta,
+               "controllers": {r.controller: summarize_run(sc, r, meta, sc.steps) for r in runs}}
+    add_ratios(summary)
+    import pandas as pd
+
+    frames = [r.frame() for r in runs]
+    df = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+    write_parquet(run_dir / "steps.parquet", df)
+    write_json(run_dir / "summary.json", json_safe(summary))
+    from .report import write_report
+
+    write_report(run_dir, summary, df, plots=plots)
+    manifest.update({"finished": utc_now(), "status": status,
+                     "stop_reason": stop.reason or None,
+                     "solvers_used": json_safe({r.controller: r.describe.get("solver")
+                                                for r in runs})})
+    write_json(run_dir / "manifest.json", manifest)
+    if all(r.steps_run == 0 for r in runs):
+        raise RunFailedError("no controller could run: " + "; ".join(
+            f"{r.controller}: {r.message}" for r in runs))
+    return RunOutcome(run_dir, summary, runs, status)
+
+
+def vars_of(obj) -> dict:
+    from dataclasses import asdict, is_dataclass
+
+    return asdict(obj) if is_dataclass(obj) else dict(obj)
+
+
+def finite_or_none(x):
+    return None if x is None or not np.isfinite(x) else float(x)

@@ -1,0 +1,808 @@
+"""YAML scenario -> validated, frozen `Scenario`. Pydantic lives here only (the edge).
+
+Every error names the file, the key path and the YAML line, and is an `InputError` (exit 2).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any, Literal, Union
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from .errors import DimensionError, InputError, ScenarioError
+from .models import (
+    Bounds,
+    ControllerModel,
+    DelayBounds,
+    DelaySequence,
+    FaultEvent,
+    HFTPCSettings,
+    Membership,
+    MetricSettings,
+    Mode,
+    NoiseSpec,
+    ObserverSettings,
+    OfflineSettings,
+    ParameterDraw,
+    PlantSpec,
+    QPMPCSettings,
+    ReferenceSpec,
+    RegionRule,
+    Scenario,
+    SchedulePhase,
+    Switching,
+    Vertex,
+    frozen_array,
+)
+from .systems import zoh
+from .yaml_source import SourceDoc, format_path
+
+Number = Union[float, int]
+MatrixIn = Union[Number, list[Number], list[list[Number]]]
+NAMED_PLANTS = ("cart_pendulum", "hybrid_actuator_arm")
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+
+class VertexIn(_Strict):
+    A: MatrixIn | None = None
+    B: MatrixIn | None = None
+    Ad: MatrixIn | None = None
+
+
+class ModeIn(_Strict):
+    name: str | None = None
+    A: MatrixIn
+    B: MatrixIn
+    C: MatrixIn
+    Ad: MatrixIn | None = None
+    E: MatrixIn | None = None
+    c: MatrixIn | None = None
+    vertices: list[VertexIn] | None = None
+
+
+class DelayBoundsIn(_Strict):
+    min: int = Field(0, ge=0)
+    max: int = Field(0, ge=0)
+
+
+class FaultBoundsIn(_Strict):
+    loe_max: MatrixIn = 0.0
+
+
+class WeightsIn(_Strict):
+    Q0: MatrixIn
+    R0: MatrixIn
+
+
+class BoundsIn(_Strict):
+    u_min: MatrixIn | None = None
+    u_max: MatrixIn | None = None
+    y_min: MatrixIn | None = None
+    y_max: MatrixIn | None = None
+
+
+class RegionIn(_Strict):
+    mode: int = Field(ge=0)
+    a: list[Number] | None = None  # hyperplane a . s <= b
+    b: Number = 0.0
+    index: int | None = Field(None, ge=0)  # shorthand: s[index] <op> value
+    op: Literal["<=", "<", ">=", ">"] | None = None
+    value: Number | None = None
+
+
+class PhaseIn(_Strict):
+    mode: int = Field(ge=0)
+    duration: float = Field(gt=0)
+
+
+class MembershipIn(_Strict):
+    shape: Literal["sigmoid_band", "sigmoid", "gaussian", "triangle", "complement"]
+    center: Number = 0.0
+    slope: Number = 1.0
+    width: Number = 1.0
+    left: Number = -1.0
+    right: Number = 1.0
+
+
+class SwitchingIn(_Strict):
+    kind: Literal["single", "regions", "schedule", "fuzzy"] = "single"
+    signal: Literal["x", "y"] = "x"
+    regions: list[RegionIn] = []
+    default_mode: int = Field(0, ge=0)
+    schedule: list[PhaseIn] = []
+    repeat: bool = True
+    premise_index: int = Field(0, ge=0)
+    memberships: list[MembershipIn] = []
+
+
+class ModelIn(_Strict):
+    time: Literal["discrete", "continuous"] = "discrete"
+    modes: list[ModeIn] = Field(min_length=1)
+    delay: DelayBoundsIn = DelayBoundsIn()
+    faults: FaultBoundsIn = FaultBoundsIn()
+    weights: WeightsIn
+    bounds: BoundsIn = BoundsIn()
+    tracked: list[int] = [0]
+    switching: SwitchingIn = SwitchingIn()
+
+
+class ParameterIn(_Strict):
+    name: str = "p"
+    draw: Literal["fixed", "per_step"] = "fixed"
+    value: Number = 0.0
+    range: list[Number] | None = None
+    A_coeff: MatrixIn | None = None
+    B_coeff: MatrixIn | None = None
+
+
+class PlantIn(_Strict):
+    kind: Literal["linear", "cart_pendulum", "hybrid_actuator_arm"] = "linear"
+    modes: list[ModeIn] | None = None
+    parameter: ParameterIn | None = None
+    parameters: dict[str, Number] = {}
+    x_max: float = Field(1e6, gt=0)
+
+
+class DelayIn(_Strict):
+    kind: Literal["constant", "periodic", "random"] = "constant"
+    value: int = Field(0, ge=0)
+    sequence: list[int] = []
+    range: list[int] | None = None
+
+
+class FaultIn(_Strict):
+    target: Literal["actuator", "sensor"]
+    index: int = Field(0, ge=0)
+    kind: Literal["loe", "bias", "drift", "loss_of_accuracy", "freeze", "intermittent"]
+    onset: float = Field(ge=0)
+    magnitude: float = 0.0
+    end: float | None = None
+    period: float = Field(1.0, gt=0)
+    duty: float = Field(0.5, gt=0, le=1)
+    overshoot: float = 0.0
+
+
+class ReferenceIn(_Strict):
+    kind: Literal["constant", "step", "sine", "raised_cosine", "phases"] = "constant"
+    value: Number = 0.0
+    final: Number = 0.0
+    time: Number = 0.0
+    amplitude: Number = 0.0
+    frequency: Number = Field(0.0, ge=0)
+    offset: Number = 0.0
+    phase_values: list[Number] = []
+
+
+class InitialIn(_Strict):
+    x0: list[Number] | None = None
+    x0_hat: list[Number] | None = None
+
+
+class NoiseIn(_Strict):
+    measurement_std: MatrixIn = 0.0
+    process_std: MatrixIn = 0.0
+
+
+class ObserverIn(_Strict):
+    design: Literal["kalman", "poles", "lmi", "measured_state"] = "kalman"
+    estimate: Literal["actuator", "sensor", "none"] = "actuator"
+    poles: list[Number] = []
+    process_cov_state: float = Field(1e-4, gt=0)
+    process_cov_fault: float = Field(1e-2, gt=0)
+    measurement_cov: float = Field(1e-4, gt=0)
+    detection_threshold: float = Field(0.05, gt=0)
+    detection_hold: int = Field(3, ge=1)
+
+
+class QPMPCIn(_Strict):
+    horizon: int = Field(20, ge=1, le=500)
+    qp_solver: str = "daqp"
+    du_weight: float = Field(0.0, ge=0)
+    terminal: Literal["dare", "none"] = "dare"
+    warm_start: bool = True
+    time_limit_s: float | None = Field(None, gt=0)
+
+
+class HFTPCIn(_Strict):
+    sdp_solver: str = "clarabel"
+    fallback_solver: str | None = None
+    delay_method: Literal["augmented", "lk"] = "augmented"
+    fault_corners: bool = True
+    compensate: bool = True
+    certificate_tol: float = Field(1e-6, gt=0)
+    per_mode_remedy: bool = True
+    time_limit_s: float | None = Field(None, gt=0)
+
+
+class OfflineIn(_Strict):
+    n_ellipsoids: int = Field(40, ge=2, le=500)
+    ratio: float = Field(0.9, gt=0, lt=1)
+    sdp_solver: str = "clarabel"
+
+
+class ControllersIn(_Strict):
+    run: list[str] = ["hftpc", "qp-mpc"]
+    hftpc: HFTPCIn = HFTPCIn()
+    qp_mpc: QPMPCIn = Field(QPMPCIn(), alias="qp-mpc")
+    hftpc_offline: OfflineIn = Field(OfflineIn(), alias="hftpc-offline")
+
+
+class MetricsIn(_Strict):
+    band_abs: float = Field(0.02, ge=0)
+    band_rel: float = Field(0.02, ge=0)
+    tracked_output: int = Field(0, ge=0)
+
+
+class ScenarioIn(_Strict):
+    name: str
+    description: str = ""
+    Ts: float
+    steps: int = Field(ge=1, le=10_000_000)
+    seed: int = Field(0, ge=0)
+    model: ModelIn
+    plant: PlantIn = PlantIn()
+    delay: DelayIn = DelayIn()
+    faults: list[FaultIn] = []
+    reference: list[ReferenceIn] | ReferenceIn = ReferenceIn()
+    initial: InitialIn = InitialIn()
+    noise: NoiseIn = NoiseIn()
+    observer: ObserverIn = ObserverIn()
+    controllers: ControllersIn = ControllersIn()
+    metrics: MetricsIn = MetricsIn()
+    sources: dict[str, str] = {}
+    dissertation_table: dict[str, dict[str, str]] | None = None
+
+    @field_validator("Ts")
+    @classmethod
+    def _positive_ts(cls, v: float) -> float:
+        if not v > 0:
+            raise ValueError("sample time Ts must be > 0")
+        return v
+
+
+# ----------------------------------------------------------------------------------------
+
+
+def _pydantic_error(doc: SourceDoc, exc: ValidationError) -> ScenarioError:
+    err = exc.errors()[0]
+    loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and "[" in p and "]" in p))
+    # pydantic reports union branches as extra loc parts (e.g. 'list[float]'); drop those
+    loc = tuple(p for p in loc if p not in ("function-after[_positive_ts(), float]",))
+    path = tuple(_yaml_key(doc, loc))
+    msg = err["msg"]
+    if err["type"] == "extra_forbidden":
+        msg = f"unknown key '{path[-1]}'" + _did_you_mean(path)
+    elif err["type"] == "missing":
+        msg = f"missing required key '{path[-1]}'"
+    else:
+        got = err.get("input")
+        if got is not None and not isinstance(got, (dict, list)):
+            msg = f"{msg} (got {got!r})"
+    return doc.error(msg, path)
+
+
+_KNOWN_KEYS = {f for m in (ScenarioIn, ModelIn, ModeIn, PlantIn, ControllersIn, QPMPCIn, HFTPCIn,
+                           OfflineIn, ObserverIn, FaultIn, ReferenceIn, SwitchingIn, MetricsIn,
+                           BoundsIn, WeightsIn, DelayIn, InitialIn, NoiseIn)
+               for f in m.model_fields} | {"qp-mpc", "hftpc-offline"}
+
+
+def _did_you_mean(path: tuple) -> str:
+    import difflib
+
+    key = str(path[-1])
+    close = difflib.get_close_matches(key, sorted(_KNOWN_KEYS), n=1, cutoff=0.75)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def _yaml_key(doc: SourceDoc, loc: tuple):
+    for part in loc:
+        if part == "qp_mpc":
+            yield "qp-mpc"
+        elif part == "hftpc_offline":
+            yield "hftpc-offline"
+        else:
+            yield part
+
+
+def _finite_matrix(doc: SourceDoc, value: Any, path: tuple, shape: tuple[int, int] | None = None,
+                   what: str = "matrix") -> np.ndarray:
+    arr = np.array(value, dtype=float)
+    if arr.ndim == 0:
+        arr = arr.reshape(1, 1)
+    elif arr.ndim == 1:
+        arr = arr.reshape(1, -1) if shape is None or shape[0] == 1 else arr.reshape(-1, 1)
+    if arr.ndim != 2:
+        raise doc.error(f"{what} must be a list of rows", path, DimensionError)
+    if not np.all(np.isfinite(arr)):
+        raise doc.error(f"{what} has non-finite entries (nan/inf)", path)
+    if shape is not None and arr.shape != shape:
+        raise doc.error(f"incompatible dimensions of {what}; expected {shape} but found "
+                        f"{arr.shape}", path, DimensionError)
+    return arr
+
+
+def _vector(doc: SourceDoc, value: Any, path: tuple, size: int, what: str,
+            allow_inf: bool = False) -> np.ndarray:
+    arr = np.array(value, dtype=float).ravel()
+    if arr.size == 1 and size != 1:
+        arr = np.full(size, arr[0])
+    if arr.size != size:
+        raise doc.error(f"{what} must have {size} entries, found {arr.size}", path,
+                        DimensionError)
+    if np.any(np.isnan(arr)) or (not allow_inf and not np.all(np.isfinite(arr))):
+        raise doc.error(f"{what} has non-finite entries", path)
+    return arr
+
+
+def _square_weight(doc: SourceDoc, value: Any, path: tuple, size: int, name: str,
+                   definite: bool) -> np.ndarray:
+    arr = np.array(value, dtype=float)
+    if arr.ndim == 0 or (arr.ndim == 1 and arr.size == 1):
+        arr = float(arr.ravel()[0]) * np.eye(size)
+    elif arr.ndim == 1 and arr.size == size:
+        arr = np.diag(arr)
+    arr = _finite_matrix(doc, arr, path, (size, size), name)
+    if not np.allclose(arr, arr.T, atol=1e-10 * max(1.0, np.abs(arr).max())):
+        raise doc.error(f"{name} must be symmetric", path)
+    eig = np.linalg.eigvalsh(arr)
+    if definite and eig.min() <= 0:
+        raise doc.error(f"{name} must be positive definite (smallest eigenvalue {eig.min():.3g})",
+                        path)
+    if not definite and eig.min() < -1e-12 * max(1.0, abs(eig).max()):
+        raise doc.error(f"{name} must be positive semidefinite (smallest eigenvalue "
+                        f"{eig.min():.3g})", path)
+    return arr
+
+
+def _build_mode(doc: SourceDoc, spec: ModeIn, path: tuple, i: int, time: str, Ts: float,
+                dims: tuple[int, int, int] | None) -> Mode:
+    A = _finite_matrix(doc, spec.A, path + ("A",), None, "A")
+    n = A.shape[0]
+    if A.shape != (n, n):
+        raise doc.error(f"A must be square; found {A.shape}", path + ("A",), DimensionError)
+    if dims is not None and n != dims[0]:
+        raise doc.error(f"mode {i} has {n} states but mode 0 has {dims[0]}", path + ("A",),
+                        DimensionError)
+    B = _finite_matrix(doc, spec.B, path + ("B",), None, "B")
+    if B.ndim == 2 and B.shape[0] == 1 and n != 1:
+        B = B.reshape(-1, 1)
+    if B.shape[0] != n:
+        raise doc.error(f"incompatible dimensions of B; expected ({n}, m) but found {B.shape}",
+                        path + ("B",), DimensionError)
+    m = B.shape[1]
+    C = _finite_matrix(doc, spec.C, path + ("C",), None, "C")
+    if C.shape[1] != n:
+        raise doc.error(f"incompatible dimensions of C; expected (p, {n}) but found {C.shape}",
+                        path + ("C",), DimensionError)
+    p = C.shape[0]
+    if dims is not None and (m, p) != dims[1:]:
+        raise doc.error(f"mode {i} has {m} inputs and {p} outputs; mode 0 has {dims[1]} and "
+                        f"{dims[2]}", path, DimensionError)
+    Ad = (np.zeros((n, n)) if spec.Ad is None
+          else _finite_matrix(doc, spec.Ad, path + ("Ad",), (n, n), "Ad"))
+    E = B.copy() if spec.E is None else _finite_matrix(doc, spec.E, path + ("E",), None, "E")
+    if E.shape != (n, m):
+        raise doc.error(f"incompatible dimensions of E; expected ({n}, {m}) (actuator fault "
+                        f"distribution) but found {E.shape}", path + ("E",), DimensionError)
+    c = np.zeros(n) if spec.c is None else _vector(doc, spec.c, path + ("c",), n, "c")
+    verts_in = spec.vertices or [VertexIn()]
+    raw_vertices = []
+    for j, v in enumerate(verts_in):
+        vp = path + ("vertices", j)
+        Av = A if v.A is None else _finite_matrix(doc, v.A, vp + ("A",), (n, n), "vertex A")
+        Bv = B if v.B is None else _finite_matrix(doc, np.array(v.B, float).reshape(n, -1)
+                                                  if np.size(v.B) == n * m else v.B,
+                                                  vp + ("B",), (n, m), "vertex B")
+        Adv = Ad if v.Ad is None else _finite_matrix(doc, v.Ad, vp + ("Ad",), (n, n),
+                                                     "vertex Ad")
+        raw_vertices.append((Av, Bv, Adv))
+    if time == "continuous":
+        A_d, B_d, c_d = zoh(A, B, Ts, c)
+        _, E_d, _ = zoh(A, E, Ts)
+        verts = []
+        for Av, Bv, Adv in raw_vertices:
+            Avd, Bvd, _ = zoh(Av, Bv, Ts)
+            verts.append(Vertex(frozen_array(Avd), frozen_array(Bvd), frozen_array(Adv)))
+        A, B, E, c = A_d, B_d, E_d, c_d
+    else:
+        verts = [Vertex(frozen_array(a), frozen_array(b), frozen_array(d))
+                 for a, b, d in raw_vertices]
+    return Mode(spec.name or f"mode{i + 1}", frozen_array(A), frozen_array(B), frozen_array(C),
+                frozen_array(Ad), frozen_array(E), frozen_array(c), tuple(verts))
+
+
+def _build_modes(doc, specs, path, time, Ts) -> tuple[Mode, ...]:
+    modes: list[Mode] = []
+    for i, spec in enumerate(specs):
+        dims = (modes[0].n, modes[0].m, modes[0].p) if modes else None
+        modes.append(_build_mode(doc, spec, path + (i,), i, time, Ts, dims))
+    return tuple(modes)
+
+
+def _membership(spec: MembershipIn) -> Membership:
+    return Membership(spec.shape, float(spec.center), float(spec.slope), float(spec.width),
+                      float(spec.left), float(spec.right))
+
+
+def _build_switching(doc, sw: SwitchingIn, n_modes: int, n: int, p: int) -> Switching:
+    base = ("model", "switching")
+    sig_dim = n if sw.signal == "x" else p
+
+    def check_mode(mode: int, path: tuple) -> None:
+        if mode >= n_modes:
+            raise doc.error(f"mode {mode} does not exist (the model has {n_modes} modes, "
+                            f"numbered from 0)", path)
+
+    check_mode(sw.default_mode, base + ("default_mode",))
+    regions = []
+    for i, r in enumerate(sw.regions):
+        rp = base + ("regions", i)
+        check_mode(r.mode, rp + ("mode",))
+        if r.a is not None:
+            a = _vector(doc, r.a, rp + ("a",), sig_dim, "region normal a")
+            b = float(r.b)
+        elif r.index is not None and r.op is not None and r.value is not None:
+            if r.index >= sig_dim:
+                raise doc.error(f"index {r.index} out of range for signal '{sw.signal}' of size "
+                                f"{sig_dim}", rp + ("index",))
+            a = np.zeros(sig_dim)
+            sign = 1.0 if r.op in ("<=", "<") else -1.0
+            a[r.index] = sign
+            b = sign * float(r.value)
+        else:
+            raise doc.error("a region needs either 'a' and 'b' (a . s <= b) or 'index', 'op' and "
+                            "'value'", rp)
+        regions.append(RegionRule(r.mode, frozen_array(a), b))
+    for i, ph in enumerate(sw.schedule):
+        check_mode(ph.mode, base + ("schedule", i, "mode"))
+    if sw.kind == "regions" and not regions:
+        raise doc.error("switching kind 'regions' needs at least one region", base + ("regions",))
+    if sw.kind == "schedule" and not sw.schedule:
+        raise doc.error("switching kind 'schedule' needs phases", base + ("schedule",))
+    mems = tuple(_membership(m) for m in sw.memberships)
+    if sw.kind == "fuzzy":
+        if len(mems) != n_modes:
+            raise doc.error(f"fuzzy switching needs one membership per mode ({n_modes}), found "
+                            f"{len(mems)}", base + ("memberships",))
+        if sw.premise_index >= n:
+            raise doc.error(f"premise_index {sw.premise_index} out of range for {n} states",
+                            base + ("premise_index",))
+        from .switching import membership_values
+
+        grid = np.linspace(-10, 10, 2001)
+        vals = np.array([membership_values(mems, z) for z in grid])
+        if np.any(vals < -1e-9) or np.max(np.abs(vals.sum(axis=1) - 1.0)) > 1e-6:
+            worst = float(grid[np.argmax(np.abs(vals.sum(axis=1) - 1.0))])
+            raise doc.error(f"memberships must be >= 0 and sum to one (they do not at "
+                            f"z = {worst:.3g}); use shape 'complement' for the last rule",
+                            base + ("memberships",))
+    if sw.kind == "single" and n_modes > 1:
+        raise doc.error(f"the model has {n_modes} modes but switching kind is 'single'; choose "
+                        "'regions', 'schedule' or 'fuzzy'", base + ("kind",))
+    return Switching(sw.kind, sw.signal, tuple(regions), sw.default_mode,
+                     tuple(SchedulePhase(ph.mode, ph.duration) for ph in sw.schedule),
+                     sw.repeat, sw.premise_index, mems)
+
+
+def _bounds(doc, b: BoundsIn, m: int, p: int) -> Bounds:
+    base = ("model", "bounds")
+
+    def vec(v, key, size, default):
+        if v is None:
+            return np.full(size, default)
+        return _vector(doc, v, base + (key,), size, key, allow_inf=True)
+
+    u_max = vec(b.u_max, "u_max", m, np.inf)
+    u_min = vec(b.u_min, "u_min", m, -np.inf) if b.u_min is not None else -u_max
+    y_max = vec(b.y_max, "y_max", p, np.inf)
+    y_min = vec(b.y_min, "y_min", p, -np.inf) if b.y_min is not None else -y_max
+    for lo, hi, key in ((u_min, u_max, "u_min"), (y_min, y_max, "y_min")):
+        if np.any(lo > hi):
+            raise doc.error(f"bounds with min > max ({lo.tolist()} > {hi.tolist()})",
+                            base + (key,))
+    return Bounds(*(frozen_array(v) for v in (u_min, u_max, y_min, y_max)))
+
+
+def _plant(doc, sc: ScenarioIn, model: ControllerModel) -> PlantSpec:
+    pl = sc.plant
+    base = ("plant",)
+    n, m = model.n, model.m
+    if pl.kind == "linear":
+        if pl.parameters:
+            raise doc.error("'parameters' is for named plants; a linear plant takes 'modes' and "
+                            "'parameter'", base + ("parameters",))
+        if pl.modes is not None:
+            modes = _build_modes(doc, pl.modes, base + ("modes",), sc.model.time, sc.Ts)
+            if len(modes) != len(model.modes):
+                raise doc.error(f"the plant has {len(modes)} modes but the model has "
+                                f"{len(model.modes)}", base + ("modes",), DimensionError)
+            if (modes[0].n, modes[0].m, modes[0].p) != (n, m, model.p):
+                raise doc.error("plant dimensions differ from the model's", base + ("modes",),
+                                DimensionError)
+        else:
+            modes = model.modes
+        param = None
+        if pl.parameter is not None:
+            pp = pl.parameter
+            pb = base + ("parameter",)
+            lo, hi = (float(pp.value), float(pp.value)) if pp.range is None else map(float,
+                                                                                   pp.range)
+            if pp.range is not None and len(pp.range) != 2:
+                raise doc.error("range must be [low, high]", pb + ("range",))
+            if lo > hi:
+                raise doc.error("range with low > high", pb + ("range",))
+            if pp.draw == "per_step" and pp.range is None:
+                raise doc.error("a per_step parameter needs a range", pb + ("range",))
+            Ac = (np.zeros((n, n)) if pp.A_coeff is None
+                  else _finite_matrix(doc, pp.A_coeff, pb + ("A_coeff",), (n, n), "A_coeff"))
+            Bc = (np.zeros((n, m)) if pp.B_coeff is None
+                  else _finite_matrix(doc, pp.B_coeff, pb + ("B_coeff",), (n, m), "B_coeff"))
+            if sc.model.time == "continuous":
+                raise doc.error("parameter draws are defined on discrete models only", pb)
+            param = ParameterDraw(pp.name, pp.draw, float(pp.value), lo, hi, frozen_array(Ac),
+                                  frozen_array(Bc))
+        return PlantSpec("linear", modes, param, {}, (), pl.x_max)
+    from .plants import named_plant_parameters
+
+    try:
+        params = named_plant_parameters(pl.kind, dict(pl.parameters), n, m)
+    except InputError as exc:
+        raise doc.error(exc.detail, base + ("parameters",)) from None
+    return PlantSpec(pl.kind, (), None, params, tuple(md.Ad for md in model.modes), pl.x_max)
+
+
+def _delay(doc, d: DelayIn, bounds: DelayBounds) -> DelaySequence:
+    base = ("delay",)
+    if d.kind == "constant":
+        values = [d.value]
+        seq = DelaySequence("constant", d.value)
+    elif d.kind == "periodic":
+        if not d.sequence:
+            raise doc.error("a periodic delay needs a non-empty 'sequence'", base + ("sequence",))
+        if min(d.sequence) < 0:
+            raise doc.error("delays must be >= 0", base + ("sequence",))
+        values = d.sequence
+        seq = DelaySequence("periodic", 0, tuple(d.sequence))
+    else:
+        if d.range is None or len(d.range) != 2:
+            raise doc.error("a random delay needs 'range: [low, high]'", base + ("range",))
+        lo, hi = d.range
+        if lo > hi or lo < 0:
+            raise doc.error(f"delay range [{lo}, {hi}] must have 0 <= low <= high",
+                            base + ("range",))
+        values = [lo, hi]
+        seq = DelaySequence("random", 0, (), lo, hi)
+    if bounds.d_max == 0 and max(values) > 0:
+        raise doc.error("the plant is delayed but the model's delay bounds are [0, 0]; set "
+                        "model.delay.max", base)
+    if min(values) < bounds.d_min or max(values) > bounds.d_max:
+        raise doc.error(f"applied delays {min(values)}..{max(values)} lie outside the model's "
+                        f"bounds [{bounds.d_min}, {bounds.d_max}]", base)
+    return seq
+
+
+def _faults(doc, sc: ScenarioIn, m: int, p: int) -> tuple[FaultEvent, ...]:
+    out = []
+    t_end = sc.steps * sc.Ts
+    for i, f in enumerate(sc.faults):
+        fp = ("faults", i)
+        size = m if f.target == "actuator" else p
+        if f.index >= size:
+            what = "actuators" if f.target == "actuator" else "sensors"
+            raise doc.error(f"{f.target} {f.index} does not exist: the system has {size} "
+                            f"{what} (numbered from 0)", fp + ("index",))
+        if f.target == "actuator" and f.kind in ("loss_of_accuracy", "freeze"):
+            raise doc.error(f"fault kind '{f.kind}' applies to sensors", fp + ("kind",))
+        if f.target == "sensor" and f.kind == "loe":
+            raise doc.error("a sensor's loss is 'loss_of_accuracy'; 'loe' is for actuators",
+                            fp + ("kind",))
+        if f.onset >= t_end:
+            raise doc.error(f"onset {f.onset} s is past the end of the run ({t_end:g} s)",
+                            fp + ("onset",))
+        if f.end is not None and f.end <= f.onset:
+            raise doc.error("fault end must be after its onset", fp + ("end",))
+        if f.kind in ("loe", "loss_of_accuracy") and not 0 <= f.magnitude <= 1:
+            raise doc.error(f"a loss of effectiveness/accuracy is a fraction in [0, 1]; got "
+                            f"{f.magnitude}", fp + ("magnitude",))
+        out.append(FaultEvent(f.target, f.index, f.kind, float(f.onset), float(f.magnitude),
+                              float("inf") if f.end is None else float(f.end), float(f.period),
+                              float(f.duty), float(f.overshoot)))
+    return tuple(out)
+
+
+def _references(doc, sc: ScenarioIn, tracked: tuple[int, ...], n_phases: int):
+    refs = sc.reference if isinstance(sc.reference, list) else [sc.reference]
+    if len(refs) != len(tracked):
+        raise doc.error(f"{len(tracked)} tracked output(s) need {len(tracked)} reference(s), found "
+                        f"{len(refs)}", ("reference",), DimensionError)
+    out = []
+    for i, r in enumerate(refs):
+        if r.kind == "phases" and len(r.phase_values) != n_phases:
+            path = ("reference", i, "phase_values") if isinstance(sc.reference, list) else (
+                "reference", "phase_values")
+            raise doc.error(f"phase_values needs one value per schedule phase ({n_phases})", path)
+        out.append(ReferenceSpec(r.kind, float(r.value), float(r.final), float(r.time),
+                                 float(r.amplitude), float(r.frequency), float(r.offset),
+                                 tuple(float(v) for v in r.phase_values)))
+    return tuple(out)
+
+
+def _known_solver_names(doc: SourceDoc, sc: ScenarioIn) -> None:
+    from .models import CONTROLLER_NAMES
+    from .solvers import check_qp_solver, check_sdp_solver
+
+    for i, name in enumerate(sc.controllers.run):
+        if name not in CONTROLLER_NAMES:
+            raise doc.error(f"unknown controller '{name}'; known: {', '.join(CONTROLLER_NAMES)}",
+                            ("controllers", "run", i))
+    for path, name, check in (
+        (("controllers", "qp-mpc", "qp_solver"), sc.controllers.qp_mpc.qp_solver, check_qp_solver),
+        (("controllers", "hftpc", "sdp_solver"), sc.controllers.hftpc.sdp_solver, check_sdp_solver),
+        (("controllers", "hftpc-offline", "sdp_solver"), sc.controllers.hftpc_offline.sdp_solver,
+         check_sdp_solver),
+    ):
+        try:
+            check(name)
+        except InputError as exc:
+            raise doc.error(exc.detail, path) from None
+    if sc.controllers.hftpc.fallback_solver:
+        try:
+            check_sdp_solver(sc.controllers.hftpc.fallback_solver)
+        except InputError as exc:
+            raise doc.error(exc.detail, ("controllers", "hftpc", "fallback_solver")) from None
+
+
+def scenario_from_doc(doc: SourceDoc) -> Scenario:
+    """Validate a parsed document and build the frozen `Scenario`."""
+    if not isinstance(doc.data, dict):
+        raise ScenarioError("a scenario must be a mapping of keys (name, Ts, model, ...)",
+                            file=doc.file, line=1)
+    try:
+        sc = ScenarioIn.model_validate(doc.data)
+    except ValidationError as exc:
+        raise _pydantic_error(doc, exc) from None
+    mi = sc.model
+    modes = _build_modes(doc, mi.modes, ("model", "modes"), mi.time, sc.Ts)
+    n, m, p = modes[0].n, modes[0].m, modes[0].p
+    if mi.delay.min > mi.delay.max:
+        raise doc.error(f"delay bounds with min {mi.delay.min} > max {mi.delay.max}",
+                        ("model", "delay", "min"))
+    delay_bounds = DelayBounds(mi.delay.min, mi.delay.max)
+    loe = _vector(doc, mi.faults.loe_max, ("model", "faults", "loe_max"), m, "loe_max")
+    if np.any(loe < 0) or np.any(loe >= 1):
+        raise doc.error("loe_max entries must lie in [0, 1)", ("model", "faults", "loe_max"))
+    Q0 = _square_weight(doc, mi.weights.Q0, ("model", "weights", "Q0"), n, "Q0", definite=False)
+    R0 = _square_weight(doc, mi.weights.R0, ("model", "weights", "R0"), m, "R0", definite=True)
+    bounds = _bounds(doc, mi.bounds, m, p)
+    for i, idx in enumerate(mi.tracked):
+        if not 0 <= idx < p:
+            raise doc.error(f"tracked output {idx} does not exist (the system has {p} outputs)",
+                            ("model", "tracked", i))
+    if len(set(mi.tracked)) != len(mi.tracked):
+        raise doc.error("tracked outputs repeat", ("model", "tracked"))
+    if len(mi.tracked) > m:
+        raise doc.error(f"{len(mi.tracked)} tracked outputs but only {m} inputs",
+                        ("model", "tracked"))
+    switching = _build_switching(doc, mi.switching, len(modes), n, p)
+    model = ControllerModel(sc.Ts, modes, delay_bounds, frozen_array(loe), frozen_array(Q0),
+                            frozen_array(R0), bounds, tuple(mi.tracked), switching)
+    plant = _plant(doc, sc, model)
+    delay = _delay(doc, sc.delay, delay_bounds)
+    faults = _faults(doc, sc, m, p)
+    n_phases = len(switching.schedule)
+    references = _references(doc, sc, model.tracked, n_phases)
+    x0 = np.zeros(n) if sc.initial.x0 is None else _vector(doc, sc.initial.x0,
+                                                           ("initial", "x0"), n, "x0")
+    if plant.kind == "linear" and plant.modes and len(x0) != plant.modes[0].n:
+        raise doc.error("x0 dimension differs from the plant's", ("initial", "x0"))
+    x0_hat = np.zeros(n) if sc.initial.x0_hat is None else _vector(
+        doc, sc.initial.x0_hat, ("initial", "x0_hat"), n, "x0_hat")
+    noise = NoiseSpec(
+        frozen_array(_vector(doc, sc.noise.measurement_std, ("noise", "measurement_std"), p,
+                             "measurement_std")),
+        frozen_array(_vector(doc, sc.noise.process_std, ("noise", "process_std"), n,
+                             "process_std")))
+    if np.any(noise.measurement_std < 0) or np.any(noise.process_std < 0):
+        raise doc.error("noise standard deviations must be >= 0", ("noise",))
+    ob = sc.observer
+    if ob.design == "poles" and len(ob.poles) not in (0,):
+        pass
+    if not 0 <= sc.metrics.tracked_output < len(model.tracked):
+        raise doc.error(f"metrics.tracked_output indexes the tracked outputs (0..."
+                        f"{len(model.tracked) - 1})", ("metrics", "tracked_output"))
+    _known_solver_names(doc, sc)
+    canonical = json.dumps(doc.data, sort_keys=True, default=str).encode()
+    h = hashlib.sha256(canonical).hexdigest()[:16]
+    c = sc.controllers
+    return Scenario(
+        name=sc.name,
+        description=sc.description,
+        source_file=doc.file,
+        content_hash=h,
+        Ts=float(sc.Ts),
+        steps=int(sc.steps),
+        seed=int(sc.seed),
+        model=model,
+        plant=plant,
+        delay=delay,
+        faults=faults,
+        references=references,
+        x0=frozen_array(x0),
+        x0_hat=frozen_array(x0_hat),
+        noise=noise,
+        observer=ObserverSettings(ob.design, ob.estimate, tuple(float(v) for v in ob.poles),
+                                  ob.process_cov_state, ob.process_cov_fault, ob.measurement_cov,
+                                  ob.detection_threshold, ob.detection_hold),
+        qp_mpc=QPMPCSettings(**c.qp_mpc.model_dump()),
+        hftpc=HFTPCSettings(**c.hftpc.model_dump()),
+        offline=OfflineSettings(**c.hftpc_offline.model_dump()),
+        metrics=MetricSettings(**sc.metrics.model_dump()),
+        controllers=tuple(c.run),
+        annotations={"sources": dict(sc.sources),
+                     "dissertation_table": sc.dissertation_table},
+    )
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read, validate and build a scenario file (raises `InputError` with file/key/line)."""
+    return scenario_from_doc(SourceDoc.from_path(path))
+
+
+def load_scenario_text(text: str, file: str = "<string>") -> Scenario:
+    return scenario_from_doc(SourceDoc(text, file))
+
+
+__all__ = ["load_scenario", "load_scenario_text", "scenario_from_doc", "format_path",
+           "NAMED_PLANTS"]
+
+
+def override_settings(sc: Scenario, *, qp_solver: str | None = None,
+                      sdp_solver: str | None = None, horizon: int | None = None,
+                      controllers: list[str] | None = None, steps: int | None = None) -> Scenario:
+    """Command-line overrides, validated like the file's own values (UnknownNameError)."""
+    from dataclasses import replace
+
+    from .errors import UnknownNameError
+    from .models import CONTROLLER_NAMES
+    from .solvers import check_qp_solver, check_sdp_solver
+
+    for name in controllers or ():
+        if name not in CONTROLLER_NAMES:
+            raise UnknownNameError(f"unknown controller '{name}'; known: "
+                                   f"{', '.join(CONTROLLER_NAMES)}", key="--controller")
+    if qp_solver is not None:
+        sc = replace(sc, qp_mpc=replace(sc.qp_mpc, qp_solver=check_qp_solver(qp_solver)))
+    if sdp_solver is not None:
+        name = check_sdp_solver(sdp_solver)
+        sc = replace(sc, hftpc=replace(sc.hftpc, sdp_solver=name),
+                     offline=replace(sc.offline, sdp_solver=name))
+    if horizon is not None:
+        if horizon < 1:
+            raise InputError("the horizon must be >= 1", key="--horizon")
+        sc = replace(sc, qp_mpc=replace(sc.qp_mpc, horizon=int(horizon)))
+    if steps is not None and steps < 1:
+        raise InputError("--steps must be >= 1", key="--steps")
+    if steps is not None:
+        t_end = steps * sc.Ts
+        late = [f for f in sc.faults if f.onset >= t_end]
+        if late:
+            pass  # a shortened run simply does not reach those faults; recorded by the metrics
+    return sc
+
+
+def shipped_scenarios() -> list[Path]:
+    """Scenario files shipped with the project (the checkout's scenarios/ folder)."""
+    roots = [Path.cwd() / "scenarios", Path(__file__).resolve().parent.parent / "scenarios"]
+    for root in roots:
+        if root.is_dir():
+            return sorted(p.relative_to(root.parent) if root.parent == Path.cwd() else p
+                          for p in root.rglob("*.yaml"))
+    return []
