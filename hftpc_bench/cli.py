@@ -159,6 +159,46 @@ def compare(run_a: Path, run_b: Path) -> None:
         _fail(exc)
 
 
+@app.command()
+def sweep(
+    sweep_file: Path = typer.Argument(..., help="Sweep YAML file"),
+    workers: int | None = typer.Option(None, help="worker processes (default: CPU count)"),
+    scheduler: str | None = typer.Option(None, help="dask scheduler ADDRESS (its workers), "
+                                                    "or 'local' for a LocalCluster of "
+                                                    "--workers"),
+    out: Path | None = typer.Option(None, help="output directory (default "
+                                               "results/sweep-<name>)"),
+    resume: bool = typer.Option(False, help="skip tasks whose part file already exists"),
+    steps: int | None = typer.Option(None, help="steps per task (overrides the sweep's)"),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar, no summary"),
+) -> None:
+    """Grid / Monte Carlo robustness study: every axis point x controller, in parallel."""
+    from .sweep import load_sweep, run_sweep
+
+    try:
+        sw = load_sweep(sweep_file, steps=steps)
+        outcome = run_sweep(sw, workers=workers, scheduler=scheduler, out=out, resume=resume,
+                            progress_factory=_Progress(not quiet and sys.stderr.isatty()),
+                            argv=sys.argv)
+    except HftpcError as exc:
+        _fail(exc)
+        return
+    if not quiet:
+        for name, e in outcome.aggregate.get("controllers", {}).items():
+            rate = e.get("success_rate")
+            typer.echo(f"{name}: {e.get('done', 0)}/{e.get('tasks', 0)} done, success "
+                       f"{'—' if rate is None else f'{100 * rate:.0f} %'}, median step "
+                       f"{e.get('step_ms_median_sgm') or float('nan'):.3g} ms (shifted geo. mean)")
+        typer.echo(f"{outcome.ran} task(s) run, {outcome.skipped} already done, "
+                   f"{outcome.errors} error(s); {outcome.executor}; {outcome.exec_s:.1f} s")
+    typer.echo(f"sweep directory: {outcome.out_dir}")
+    if outcome.status == "interrupted":
+        typer.echo(f"interrupted ({outcome.stop_reason}): {outcome.done} of "
+                   f"{outcome.tasks_total} tasks done, kept in {outcome.out_dir / 'parts'}; "
+                   f"rerun with --resume to finish", err=True)
+        raise typer.Exit(3)
+
+
 def main() -> None:
     try:
         app()

@@ -18,9 +18,10 @@ class Diagnosis:
     radii: list[float] = field(default_factory=list)  # open-loop spectral radius per mode
 
     def radius_text(self) -> str:
-        unstable = any(r >= 1 for r in self.radii)
-        return ("spectral radius " + "/".join(f"{r:.4g}" for r in self.radii)
-                + (" (open-loop unstable)" if unstable else ""))
+        worst = max(self.radii, default=0.0)
+        tag = (" (open-loop unstable)" if worst > 1 + 1e-9 else
+               " (marginally stable)" if worst > 1 - 1e-9 else "")
+        return "spectral radius " + "/".join(f"{r:.4g}" for r in self.radii) + tag
 
 
 def diagnose(sc: Scenario) -> Diagnosis:

@@ -277,7 +277,8 @@ class ObserverSettings:
     process_cov_state: float = 1e-4
     process_cov_fault: float = 1e-2
     measurement_cov: float = 1e-4
-    detection_threshold: float = 0.05  # on ||f_hat|| relative to the bound scale
+    decay_rate: float = 0.7  # LMI design: error contraction per step
+    detection_threshold: float = 0.05  # on ||f_hat||, in the fault's units
     detection_hold: int = 3  # consecutive steps above threshold before the detector fires
 
 

@@ -78,7 +78,7 @@ def _filter_gain(Abar, Cbar, settings: ObserverSettings, n: int, mode_name: str)
                               f"{len(poles)}")
         L = place_poles(Abar.T, Cbar.T, poles).gain_matrix.T
     else:
-        L = _lmi_predictor_gain(Abar, Cbar)
+        L = _lmi_predictor_gain(Abar, Cbar, settings.decay_rate)
     try:
         return np.linalg.solve(Abar, L)
     except np.linalg.LinAlgError:
@@ -86,15 +86,16 @@ def _filter_gain(Abar, Cbar, settings: ObserverSettings, n: int, mode_name: str)
                           ) from None
 
 
-def _lmi_predictor_gain(Abar: np.ndarray, Cbar: np.ndarray) -> np.ndarray:
-    """L = P^-1 W from [P, (P A - W C)'; *, P] > 0 (Lyapunov decrease of the error)."""
+def _lmi_predictor_gain(Abar: np.ndarray, Cbar: np.ndarray, decay: float) -> np.ndarray:
+    """L = P^-1 W from [decay^2 P, (P A - W C)'; *, P] > 0: the error contracts at least by
+    `decay` per step in the P-norm (without a rate, min ||W|| gives a barely stable gain)."""
     import cvxpy as cp
 
     N, p = Abar.shape[0], Cbar.shape[0]
     P = cp.Variable((N, N), symmetric=True)
     W = cp.Variable((N, p))
     M = P @ Abar - W @ Cbar
-    blk = cp.bmat([[P, M.T], [M, P]])
+    blk = cp.bmat([[decay**2 * P, M.T], [M, P]])
     eps = 1e-6
     prob = cp.Problem(cp.Minimize(cp.norm(W, "fro")),
                       [0.5 * (blk + blk.T) >> eps * np.eye(2 * N), P >> np.eye(N)])

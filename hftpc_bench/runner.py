@@ -87,6 +87,19 @@ def add_ratios(summary: dict) -> None:
 
 
 @contextmanager
+def single_threaded_blas() -> Iterator[None]:
+    """One BLAS thread: per-step solves are small, and threads competing on 2 cores make
+    the timings noisy and slower (measured: >100 ms vs 3-6 ms per T-S QP-MPC step)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - a declared dependency
+        yield
+        return
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
+
+
+@contextmanager
 def stop_on_signals(stop: StopFlag) -> Iterator[None]:
     """SIGINT/SIGTERM set the stop flag instead of killing the process mid-write."""
     previous = {}
@@ -131,7 +144,7 @@ def run_scenario(sc: Scenario, controllers: list[str] | None = None, *,
     write_json(run_dir / "manifest.json", manifest)
     stop = StopFlag()
     runs: list[ControllerRun] = []
-    with stop_on_signals(stop):
+    with stop_on_signals(stop), single_threaded_blas():
         for name in names:
             if stop.stopped:
                 break

@@ -197,6 +197,7 @@ class ObserverIn(_Strict):
     process_cov_state: float = Field(1e-4, gt=0)
     process_cov_fault: float = Field(1e-2, gt=0)
     measurement_cov: float = Field(1e-4, gt=0)
+    decay_rate: float = Field(0.7, gt=0, lt=1)
     detection_threshold: float = Field(0.05, gt=0)
     detection_hold: int = Field(3, ge=1)
 
@@ -405,13 +406,17 @@ def _build_mode(doc: SourceDoc, spec: ModeIn, path: tuple, i: int, time: str, Ts
                                                      "vertex Ad")
         raw_vertices.append((Av, Bv, Adv))
     if time == "continuous":
+        # the delayed state x(t - d Ts) is held over a sample like an input (that is what the
+        # plants do), so Ad is discretised exactly as an input matrix
         A_d, B_d, c_d = zoh(A, B, Ts, c)
         _, E_d, _ = zoh(A, E, Ts)
+        _, Ad_d, _ = zoh(A, Ad, Ts)
         verts = []
         for Av, Bv, Adv in raw_vertices:
             Avd, Bvd, _ = zoh(Av, Bv, Ts)
-            verts.append(Vertex(frozen_array(Avd), frozen_array(Bvd), frozen_array(Adv)))
-        A, B, E, c = A_d, B_d, E_d, c_d
+            _, Advd, _ = zoh(Av, Adv, Ts)
+            verts.append(Vertex(frozen_array(Avd), frozen_array(Bvd), frozen_array(Advd)))
+        A, B, E, c, Ad = A_d, B_d, E_d, c_d, Ad_d
     else:
         verts = [Vertex(frozen_array(a), frozen_array(b), frozen_array(d))
                  for a, b, d in raw_vertices]
@@ -740,7 +745,7 @@ def scenario_from_doc(doc: SourceDoc) -> Scenario:
         noise=noise,
         observer=ObserverSettings(ob.design, ob.estimate, tuple(float(v) for v in ob.poles),
                                   ob.process_cov_state, ob.process_cov_fault, ob.measurement_cov,
-                                  ob.detection_threshold, ob.detection_hold),
+                                  ob.decay_rate, ob.detection_threshold, ob.detection_hold),
         qp_mpc=QPMPCSettings(**c.qp_mpc.model_dump()),
         hftpc=HFTPCSettings(**c.hftpc.model_dump()),
         offline=OfflineSettings(**c.hftpc_offline.model_dump()),

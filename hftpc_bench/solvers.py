@@ -12,7 +12,7 @@ QP_KNOWN = ("daqp", "quadprog", "osqp", "piqp", "proxqp", "clarabel", "highs", "
             "cvxopt", "gurobi", "mosek", "qpoases", "qpalm", "hpipm", "qpswift", "sip", "kvxopt",
             "jaxopt_osqp", "pdhcg", "qtqp")
 # backends whose qpsolvers interface accepts an initial guess that the solver really uses
-QP_WARM_START = frozenset({"daqp", "osqp", "piqp", "proxqp", "highs", "scs", "qpalm"})
+QP_WARM_START = frozenset({"daqp", "osqp", "proxqp", "cvxopt", "kvxopt", "hpipm", "sip", "pdhcg"})
 
 
 @lru_cache(maxsize=1)

@@ -62,11 +62,14 @@ def blend_modes(modes: tuple[Mode, ...], weights: np.ndarray) -> Mode:
 
 
 def steady_state_target(A: np.ndarray, B: np.ndarray, C_tracked: np.ndarray, r: np.ndarray,
-                        offset: np.ndarray | None = None, disturbance: np.ndarray | None = None):
+                        offset: np.ndarray | None = None, disturbance: np.ndarray | None = None,
+                        R: np.ndarray | None = None):
     """(x_ss, u_ss) with x_ss = A x_ss + B u_ss + offset + disturbance, C_t x_ss = r.
 
-    Least squares / minimum norm when the system is not square; A here already includes
-    the delayed term (A + Ad) because at rest x(k-d) = x(k).
+    A here already includes the delayed term (A + Ad) because at rest x(k-d) = x(k). When
+    the equilibria form a family (more inputs than tracked outputs), the one with the least
+    input effort u'Ru is chosen (target calculation as in Muske & Rawlings 1993); a target
+    that cannot be met exactly is met in the least-squares sense.
     """
     n, m = B.shape
     q = C_tracked.shape[0]
@@ -78,6 +81,16 @@ def steady_state_target(A: np.ndarray, B: np.ndarray, C_tracked: np.ndarray, r: 
     M = np.block([[A - np.eye(n), B], [C_tracked, np.zeros((q, m))]])
     rhs = np.concatenate([rhs_dyn, np.asarray(r, float).reshape(q)])
     sol, *_ = np.linalg.lstsq(M, rhs, rcond=None)
+    if R is not None:
+        _, sv, vt = np.linalg.svd(M)
+        rank = int(np.sum(sv > 1e-10 * max(sv.max(), 1.0)))
+        N = vt[rank:].T  # null space of M: the family of equilibria
+        if N.shape[1]:
+            W = np.zeros((n + m, n + m))
+            W[:n, :n] = 1e-9 * np.eye(n)
+            W[n:, n:] = R
+            G = N.T @ W @ N
+            sol = sol - N @ np.linalg.solve(G + 1e-14 * np.eye(len(G)), N.T @ W @ sol)
     return sol[:n], sol[n:]
 
 

@@ -24,8 +24,10 @@ model:
       B: [[0.0], [-1.445783], [0.0], [0.963855]]
       C: [[1.0, 0.0, 0.0, 0.0],          # stand-in: theta and cart position measured
           [0.0, 0.0, 1.0, 0.0]]          # (the printed C = [1 1 1 1] is garbled)
-      # dissertation: A1d entries, used as printed (the dissertation carries the same
-      # numbers into its discrete model; delay matrices here are discrete-time)
+      # dissertation: A1d = -a rho eps / (4l/3 - a m l) etc., a continuous-time coefficient of
+      # the delayed x4 (eq. 4.2); discretised by ZOH as a held input like A and B. (The
+      # dissertation copies the same numbers unchanged into its discrete model, which would
+      # make the delayed coupling 1/Ts = 33 times stronger than the plant's.)
       Ad: [[0.0, 0.0, 0.0, 0.0],
            [0.0, 0.0, 0.0, -0.005056],
            [0.0, 0.0, 0.0, 0.0],

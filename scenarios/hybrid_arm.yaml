@@ -22,8 +22,9 @@ model:
       B: [[0.0, 0.0], [0.0, 20.0], [10.0, 0.0]]
       C: [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]      # stand-in: angle and pressure measured
       c: [0.0, -46.087051, 0.0]
-      # derived: delayed dry-friction coupling -b_d theta_dot(k-d), discrete: -Ts b_d / I
-      Ad: [[0.0, 0.0, 0.0], [0.0, -0.02, 0.0], [0.0, 0.0, 0.0]]
+      # derived: delayed dry-friction coupling -b_d theta_dot(t - d Ts) / I (continuous,
+      # discretised by ZOH as a held input)
+      Ad: [[0.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 0.0]]
       vertices:
         - A: [[0.0, 1.0, 0.0], [14.495266, -2.743484, 27.434842], [0.0, 0.0, -10.0]]   # x0.9
           B: [[0.0, 0.0], [0.0, 27.434842], [10.0, 0.0]]

@@ -24,7 +24,8 @@ def tracking_target(model: ControllerModel, mode: Mode, reference: np.ndarray,
     """
     C_t = mode.C[list(model.tracked)]
     dist = None if fa_hat is None else mode.E @ fa_hat
-    return steady_state_target(mode.A + mode.Ad, mode.B, C_t, reference, mode.c, dist)
+    return steady_state_target(mode.A + mode.Ad, mode.B, C_t, reference, mode.c, dist,
+                               R=model.R0)
 
 
 def reference_now(ctx: ControlContext) -> np.ndarray:

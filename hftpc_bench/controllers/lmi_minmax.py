@@ -1,0 +1,623 @@
+"""HFTPC: online robust min-max MPC by LMIs (Kothare 1996) with fault-triggered vertex sets.
+
+formulations.md sections 2-5. Each step minimises an upper bound gamma on the worst-case
+infinite-horizon cost over the current vertex set (polytope.py) at the current deviation from
+the tracking target, and applies u = u_ss + F (x_hat - x_ss) + u_comp with F = Y Q^-1. Before
+the fault detector fires the healthy set is used; afterwards the set with the LOE corners and
+the estimated-fault compensation u_comp = -B^+ E f_a_hat (Algorithm 3.2, soundly). Every solve
+is checked in numpy (certificate.py) and an uncertified gain is never applied.
+
+One cvxpy Problem is built per vertex set with Parameters (DPP) and re-solved each step; the
+problem is solved in coordinates scaled by s = ||x|| so that it stays conditioned near the
+target (the LMIs are homogeneous: F is unchanged and gamma = s^2 gamma_scaled).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import cvxpy as cp
+import numpy as np
+
+from ..errors import DesignError
+from ..models import ControllerModel, Mode, ReferenceSpec, Scenario
+from ..solvers import check_sdp_solver
+from ..switching import ModeSelector
+from ..systems import unobservable_modes, uncontrollable_modes
+from .base import ControlContext, ControlResult, register
+from .certificate import Certificate, LMIData, LMISolution, LMIStructure, certify
+from .common import current_mode, tracking_target
+from .polytope import VertexSet, build_vertex_set, has_fault_corners, resolve_method
+
+AT_TARGET_NORM = 1e-9  # below this deviation norm the last gain is kept (nothing to solve)
+SOLVER_TIME_LIMIT_KEY = {"clarabel": "time_limit", "scs": "time_limit_secs",
+                         "mosek": "mosek_params"}
+
+
+# ----------------------------------------------------------------------------------------
+# weights and the parametrised problem
+# ----------------------------------------------------------------------------------------
+
+
+def weight_factor(M: np.ndarray, rel_tol: float = 1e-12) -> np.ndarray:
+    """A factor L (r x n) with L'L = M, zero rows dropped; for singular weights like C'C.
+
+    An all-zero weight gives one zero row, so the LMI keeps its shape.
+    """
+    M = 0.5 * (np.asarray(M, float) + np.asarray(M, float).T)
+    lam, V = np.linalg.eigh(M)
+    keep = lam > rel_tol * max(float(lam.max(initial=0.0)), 0.0)
+    if not np.any(keep):
+        return np.zeros((1, M.shape[0]))
+    return (np.sqrt(lam[keep])[:, None] * V[:, keep].T)
+
+
+def lmi_state_weight(model: ControllerModel, vset: VertexSet) -> np.ndarray:
+    """Factor of the state weight on the LMI's state (Q0 on x, zero on delayed copies)."""
+    Wh = weight_factor(model.Q0)
+    if vset.method == "augmented":
+        Wh = np.hstack([Wh, np.zeros((Wh.shape[0], vset.nz - Wh.shape[1]))])
+    return Wh
+
+
+def lmi_structure(model: ControllerModel, vset: VertexSet, nested: bool = False) -> LMIStructure:
+    b = model.bounds
+    u_rows = tuple(int(i) for i in np.flatnonzero(np.isfinite(b.u_min) | np.isfinite(b.u_max)))
+    y_rows = tuple(int(i) for i in np.flatnonzero(np.isfinite(b.y_min) | np.isfinite(b.y_max)))
+    if vset.method == "lk" and y_rows and vset.d_min == 0:
+        raise DesignError("output bounds with the Lyapunov-Krasovskii delay method need "
+                          "d_min >= 1 (the delayed state must be one of the stored past "
+                          "states); use delay_method 'augmented'")
+    return LMIStructure(vset, lmi_state_weight(model, vset), weight_factor(model.R0), u_rows,
+                        y_rows, nested)
+
+
+@dataclass
+class SolveOutcome:
+    """What one solve returned, and what it cost (solver's own time where it gives one)."""
+
+    solver: str
+    status: str
+    solution: LMISolution | None
+    solve_time_s: float
+    iterations: int
+    compile_s: float
+    setup_s: float
+    wall_s: float
+    error: str = ""
+
+    @property
+    def usable(self) -> bool:
+        return self.status == "optimal" and self.solution is not None
+
+
+def _psd(M: Any) -> cp.Constraint:
+    return 0.5 * (M + M.T) >> 0
+
+
+class KothareProblem:
+    """The min-gamma LMI problem of one vertex set, built once with cvxpy Parameters.
+
+    Parameters: scaled state x (nz, 1), inverse scaled bounds u_inv, y_inv, the LK history factor
+    G (n, d_max), and Q_prev for nested (offline) tables. Raises DesignError if not DPP.
+    """
+
+    def __init__(self, struct: LMIStructure) -> None:
+        self.struct = struct
+        vs = struct.vset
+        nz, m = vs.nz, vs.m
+        Wh, Rh = struct.Wh, struct.Rh
+        r = Wh.shape[0]
+        Q = cp.Variable((nz, nz), symmetric=True, name="Q")
+        Y = cp.Variable((m, nz), name="Y")
+        g = cp.Variable(name="gamma")
+        x = cp.Parameter((nz, 1), name="x")
+        self.Q, self.Y, self.gamma, self.x = Q, Y, g, x
+        self.X = self.Z = self.W = self.T = None
+        self.G = self.u_inv = self.y_inv = self.Q_prev = None
+        cons: list[cp.Constraint] = []
+        if struct.lk:
+            dm = vs.d_max
+            W = cp.Variable((nz, nz), symmetric=True, name="W")
+            T = cp.Variable((dm, dm), symmetric=True, name="T")
+            G = cp.Parameter((nz, dm), name="G")
+            self.W, self.T, self.G = W, T, G
+            cons.append(_psd(cp.bmat([[cp.reshape(1 - cp.trace(T), (1, 1), order="F"), x.T],
+                                      [x, Q]])))
+            cons.append(_psd(cp.bmat([[T, G.T], [G, W]])))
+            # With a rank-deficient Ad, W can grow without bound along ker Ad (S = gamma W^-1
+            # -> 0 there) and the optimum is not attained: solvers then stop "inaccurate".
+            # Capping W relative to Q keeps it attained; it is a sound restriction (it only
+            # removes candidates) and costs < 1 % of gamma in the tests.
+            cons.append(_psd(struct.lk_w_cap * vs.dbar * Q - W))
+        else:
+            cons.append(_psd(cp.bmat([[np.ones((1, 1)), x.T], [x, Q]])))
+        z = np.zeros
+        for j in range(vs.size):
+            A, B, Ad = vs.A[j], vs.B[j], vs.Ad[j]
+            AQBY = A @ Q + B @ Y
+            if struct.lk:
+                n = nz
+                W = self.W
+                M = cp.bmat([
+                    [Q, z((n, n)), AQBY.T, Q @ Wh.T, Y.T @ Rh.T, Q],
+                    [z((n, n)), W, W @ Ad.T, z((n, r)), z((n, m)), z((n, n))],
+                    [AQBY, Ad @ W, Q, z((n, r)), z((n, m)), z((n, n))],
+                    [Wh @ Q, z((r, n)), z((r, n)), g * np.eye(r), z((r, m)), z((r, n))],
+                    [Rh @ Y, z((m, n)), z((m, n)), z((m, r)), g * np.eye(m), z((m, n))],
+                    [Q, z((n, n)), z((n, n)), z((n, r)), z((n, m)), W / vs.dbar],
+                ])
+            else:
+                M = cp.bmat([
+                    [Q, AQBY.T, Q @ Wh.T, Y.T @ Rh.T],
+                    [AQBY, Q, z((nz, r)), z((nz, m))],
+                    [Wh @ Q, z((r, nz)), g * np.eye(r), z((r, m))],
+                    [Rh @ Y, z((m, nz)), z((m, r)), g * np.eye(m)],
+                ])
+            cons.append(_psd(M))
+        if struct.u_rows:
+            mb = len(struct.u_rows)
+            X = cp.Variable((mb, mb), symmetric=True, name="X")
+            u_inv = cp.Parameter(mb, nonneg=True, name="u_inv")
+            self.X, self.u_inv = X, u_inv
+            DY = cp.diag(u_inv) @ Y[list(struct.u_rows), :]
+            cons += [_psd(cp.bmat([[X, DY], [DY.T, Q]])), cp.diag(X) <= 1]
+        if struct.y_rows:
+            pb = len(struct.y_rows)
+            Z = cp.Variable((pb, pb), symmetric=True, name="Z")
+            y_inv = cp.Parameter(pb, nonneg=True, name="y_inv")
+            self.Z, self.y_inv = Z, y_inv
+            Dy = cp.diag(y_inv)
+            for j in range(vs.size):
+                Cb = vs.C[j][list(struct.y_rows)]
+                CAQBY = Dy @ (Cb @ (vs.A[j] @ Q + vs.B[j] @ Y))
+                if struct.lk:
+                    CAdW = Dy @ ((Cb @ vs.Ad[j]) @ self.W)
+                    M = cp.bmat([[Z, CAQBY, CAdW], [CAQBY.T, Q, z((nz, nz))],
+                                 [CAdW.T, z((nz, nz)), self.W]])
+                else:
+                    M = cp.bmat([[Z, CAQBY], [CAQBY.T, Q]])
+                cons.append(_psd(M))
+            cons.append(cp.diag(Z) <= 1)
+        if struct.nested:
+            Qp = cp.Parameter((nz, nz), name="Q_prev")
+            self.Q_prev = Qp
+            cons.append(_psd(Qp - Q))
+        self.problem = cp.Problem(cp.Minimize(g), cons)
+        if not self.problem.is_dcp(dpp=True):
+            raise DesignError(f"the LMI problem of vertex set '{vs.name}' is not DPP; it would "
+                              "be recompiled at every step")
+        self.n_solves = 0
+
+    def set_data(self, data: LMIData) -> None:
+        self.x.value = np.asarray(data.x, float).reshape(-1, 1)
+        if self.u_inv is not None:
+            self.u_inv.value = np.asarray(data.u_inv, float)
+        if self.y_inv is not None:
+            self.y_inv.value = np.asarray(data.y_inv, float)
+        if self.G is not None:
+            self.G.value = np.asarray(data.G, float)
+        if self.Q_prev is not None:
+            self.Q_prev.value = np.asarray(data.Q_prev, float)
+
+    def solve(self, data: LMIData, solver: str, time_limit_s: float | None = None,
+              options: dict | None = None) -> SolveOutcome:
+        """Solve at `data`; failure is an outcome (status 'solver_error'), never an exception."""
+        self.set_data(data)
+        opts = dict(options or {})
+        key = SOLVER_TIME_LIMIT_KEY.get(solver)
+        if time_limit_s is not None and key and key != "mosek_params":
+            opts[key] = float(time_limit_s)
+        t0 = time.perf_counter()
+        try:
+            self.problem.solve(solver=solver.upper(), warm_start=True, **opts)
+            status, err = str(self.problem.status), ""
+        except Exception as exc:  # cvxpy.SolverError, numerical errors inside a backend
+            status, err = "solver_error", f"{type(exc).__name__}: {exc}"
+        wall = time.perf_counter() - t0
+        self.n_solves += 1
+        stats = getattr(self.problem, "solver_stats", None)
+        st = getattr(stats, "solve_time", None) if stats is not None else None
+        it = getattr(stats, "num_iters", None) if stats is not None else None
+        setup = getattr(stats, "setup_time", None) if stats is not None else None
+        comp = getattr(self.problem, "compilation_time", None)
+        sol = None
+        if err == "" and self.Q.value is not None and self.Y.value is not None \
+                and self.gamma.value is not None:
+            val = (lambda v: None if v is None else np.array(v.value, float)
+                   if v.value is not None else None)
+            sol = LMISolution(np.array(self.Q.value, float), np.array(self.Y.value, float),
+                              float(self.gamma.value), val(self.X), val(self.Z), val(self.W),
+                              val(self.T))
+        return SolveOutcome(solver, status, sol, float(st) if st is not None else wall,
+                            int(it) if it is not None else -1,
+                            float(comp) if comp is not None else float("nan"),
+                            float(setup) if setup is not None else float("nan"), wall, err)
+
+
+# ----------------------------------------------------------------------------------------
+# data of one step (scaling, deviation coordinates)
+# ----------------------------------------------------------------------------------------
+
+
+def lk_weights(d_min: int, d_max: int) -> np.ndarray:
+    """n_j = 1 + max(0, d_max - max(j, d_min)), j = 1..d_max: how often x(k-j) enters V."""
+    return np.array([1 + max(0, d_max - max(j, d_min)) for j in range(1, d_max + 1)], float)
+
+
+def scaled_data(struct: LMIStructure, dev_hist: np.ndarray, v_max: np.ndarray,
+                w_max: np.ndarray, Q_prev: np.ndarray | None = None
+                ) -> tuple[LMIData, float]:
+    """The problem data at a deviation history (rows x(k), x(k-1), ...), scaled by its norm.
+
+    Returns (data, s). v_max / w_max: bounds of the bounded inputs / outputs (deviation).
+    """
+    vs = struct.vset
+    hist = np.asarray(dev_hist, float)
+    if vs.method == "lk":
+        x = hist[0]
+        nj = lk_weights(vs.d_min, vs.d_max)
+        G = (hist[1:vs.d_max + 1] * np.sqrt(nj)[:, None]).T  # (n, d_max)
+        s = float(np.linalg.norm(np.concatenate([x, G.ravel()])))
+    else:
+        x = hist[:vs.d_max + 1].ravel() if vs.method == "augmented" else hist[0]
+        G = None
+        s = float(np.linalg.norm(x))
+    sd = max(s, 1e-300)
+    u_inv = sd / np.asarray(v_max, float)
+    y_inv = sd / np.asarray(w_max, float)
+    data = LMIData(x / sd, u_inv, y_inv, None if G is None else G / sd,
+                   None if Q_prev is None else Q_prev / sd ** 2)
+    return data, s
+
+
+def reference_at(spec: ReferenceSpec, t: float) -> float:
+    """A reference's value at time t (used at design time only; the run supplies the rest)."""
+    if spec.kind == "constant":
+        return spec.value
+    if spec.kind == "step":
+        return spec.value if t < spec.time else spec.final
+    if spec.kind == "sine":
+        return spec.offset + spec.amplitude * np.sin(2 * np.pi * spec.frequency * t)
+    if spec.kind == "raised_cosine":
+        return spec.offset + spec.amplitude * (1 - np.cos(2 * np.pi * spec.frequency * t))
+    return spec.phase_values[0] if spec.phase_values else spec.value
+
+
+def initial_operating_point(scenario: Scenario) -> tuple[np.ndarray, Mode, np.ndarray,
+                                                         np.ndarray, np.ndarray]:
+    """(mode weights, mode, reference, x_ss, u_ss) at t = 0 from the observer's x_hat(0)."""
+    model = scenario.model
+    x0 = np.asarray(scenario.x0_hat, float)
+    sel = ModeSelector(model.switching, len(model.modes))
+    weights = sel.weights(0.0, x0, model.modes[0].C @ x0)
+    mode = current_mode(model, weights)
+    r0 = np.array([reference_at(rs, 0.0) for rs in scenario.references], float)
+    x_ss, u_ss = tracking_target(model, mode, r0, None)
+    return weights, mode, r0, x_ss, u_ss
+
+
+def deviation_bounds(model: ControllerModel, struct: LMIStructure, mode: Mode, center_u: np.ndarray,
+                     x_ss: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Symmetric bounds of the bounded inputs / outputs around the operating point."""
+    b = model.bounds
+    ur, yr = list(struct.u_rows), list(struct.y_rows)
+    v = np.minimum(b.u_max[ur] - center_u[ur], center_u[ur] - b.u_min[ur])
+    y_ss = mode.C @ x_ss
+    w = np.minimum(b.y_max[yr] - y_ss[yr], y_ss[yr] - b.y_min[yr])
+    return v, w
+
+
+def _fmt_eig(lam: complex) -> str:
+    if abs(lam.imag) < 1e-9:
+        return str(round(lam.real, 4))
+    return f"{lam.real:.4g}{lam.imag:+.4g}j"
+
+
+# ----------------------------------------------------------------------------------------
+# the controller
+# ----------------------------------------------------------------------------------------
+
+
+class HFTPC:
+    """Online LMI min-max MPC with a fault-triggered switch of the vertex set."""
+
+    name = "hftpc"
+
+    def __init__(self, scenario: Scenario, design: bool = True) -> None:
+        self.scenario = scenario
+        self.model = scenario.model
+        self.settings = scenario.hftpc
+        st = self.settings
+        self.solver = check_sdp_solver(st.sdp_solver)
+        self.fallback = check_sdp_solver(st.fallback_solver) if st.fallback_solver else None
+        self.method = resolve_method(self.model, st.delay_method)
+        self.use_fault_corners = bool(st.fault_corners and has_fault_corners(self.model))
+        self.solver_options: dict[str, dict] = {}  # extra per-solver options (tests, tuning)
+        self._problems: dict[tuple, KothareProblem] = {}
+        self.operation = "all-modes"
+        self.design_notes: list[str] = []
+        self.uncertifiable_modes: dict[int, str] = {}
+        self.design_gamma = float("nan")
+        self.design_certified: bool | None = None
+        self._F: np.ndarray | None = None  # last certified gain
+        self._last_faulty: bool | None = None
+        self.counts = {"steps": 0, "solves": 0, "failed": 0, "uncertified": 0, "fallback": 0}
+        if design:
+            self.design_check()
+
+    # -- vertex sets and problems ------------------------------------------------------
+
+    def problem(self, faulty: bool, modes: tuple[int, ...] | None) -> KothareProblem:
+        """The (cached) problem of a vertex set; built on first use."""
+        key = (bool(faulty), modes)
+        if key not in self._problems:
+            vs = build_vertex_set(self.model, modes, faulty=faulty, method=self.method)
+            self._problems[key] = KothareProblem(lmi_structure(self.model, vs))
+        return self._problems[key]
+
+    def _active_key(self, ctx: ControlContext) -> tuple[bool, tuple[int, ...] | None]:
+        faulty = bool(ctx.fault_detected and self.use_fault_corners)
+        modes = None if self.operation == "all-modes" else (ctx.mode,)
+        return faulty, modes
+
+    # -- one certified solve -------------------------------------------------------------
+
+    def solve_certified(self, prob: KothareProblem, data: LMIData
+                        ) -> tuple[SolveOutcome, Certificate | None, bool]:
+        """Solve with the main solver, then the fallback; return (outcome, cert, fell_back)."""
+        tol = self.settings.certificate_tol
+        out = prob.solve(data, self.solver, self.settings.time_limit_s,
+                         self.solver_options.get(self.solver))
+        cert = certify(prob.struct, out.solution, data, tol) if out.solution is not None else None
+        ok = out.usable and cert is not None and cert.certified
+        if not ok and self.fallback and self.fallback != self.solver:
+            out2 = prob.solve(data, self.fallback, self.settings.time_limit_s,
+                              self.solver_options.get(self.fallback))
+            cert2 = (certify(prob.struct, out2.solution, data, tol)
+                     if out2.solution is not None else None)
+            if out2.usable and cert2 is not None and cert2.certified:
+                out2.solve_time_s += out.solve_time_s
+                out2.wall_s += out.wall_s
+                return out2, cert2, True
+        return out, cert, False
+
+    # -- design time -------------------------------------------------------------------
+
+    def _design_history(self, struct: LMIStructure) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        _, mode, _, x_ss, u_ss = initial_operating_point(self.scenario)
+        dev = np.asarray(self.scenario.x0_hat, float) - x_ss
+        if np.linalg.norm(dev) < AT_TARGET_NORM:
+            dev = np.eye(self.model.n)[0]
+        hist = np.tile(dev, (self.model.delay.d_max + 1, 1))
+        v, w = deviation_bounds(self.model, struct, mode, u_ss, x_ss)
+        return hist, v, w
+
+    def _design_solve(self, faulty: bool, modes: tuple[int, ...] | None
+                      ) -> tuple[bool, str, float]:
+        prob = self.problem(faulty, modes)
+        hist, v, w = self._design_history(prob.struct)
+        if np.any(v <= 0) or np.any(w <= 0):
+            return False, "the target at t = 0 leaves no room inside the bounds", float("nan")
+        data, s = scaled_data(prob.struct, hist, v, w)
+        out, cert, _ = self.solve_certified(prob, data)
+        if out.usable and cert is not None and cert.certified:
+            return True, "certified", out.solution.gamma * s ** 2
+        if not out.usable:
+            why = f"solver status: {out.status}" + (f", {out.error}" if out.error else "")
+            return False, f"infeasible or not solved ({why})", float("nan")
+        return False, f"no certified solution ({cert.reason if cert else 'no values'})", \
+            float("nan")
+
+    def _structural_problems(self) -> dict[int, str]:
+        """Modes with an uncontrollable eigenvalue |lambda| >= 1, in plain words."""
+        found: dict[int, str] = {}
+        for i, md in enumerate(self.model.modes):
+            vs = build_vertex_set(self.model, (i,), faulty=False, method=self.method)
+            Wh = lmi_state_weight(self.model, vs)
+            for j in range(vs.size):
+                A = vs.A[j] + (vs.Ad[j] if vs.method == "lk" else 0.0)
+                bad = [lam for lam in uncontrollable_modes(A, vs.B[j]) if abs(lam) >= 1 - 1e-9]
+                if not bad:
+                    continue
+                hidden = unobservable_modes(A, Wh)
+                weighted = [lam for lam in bad if not any(abs(lam - h) < 1e-6 for h in hidden)]
+                lam = (weighted or bad)[0]
+                msg = (f"mode {i + 1} ({md.name}) is not stabilizable: eigenvalue "
+                       f"{_fmt_eig(lam)} is uncontrollable")
+                msg += (" and carries a positive state weight" if weighted else
+                        " (it carries no state weight, so the cost can stay finite)")
+                found[i] = msg if weighted else "~" + msg
+                break
+        return found
+
+    def design_check(self) -> None:
+        """Design-time feasibility: stabilizability per mode and one solve at x_hat(0).
+
+        Chooses all-modes or per-mode operation (Algorithm 3.1) and writes plain-words
+        design notes; raises DesignError when infeasible and the per-mode remedy is off.
+        """
+        model = self.model
+        n_modes = len(model.modes)
+        structural = self._structural_problems()
+        weighted = {i: msg for i, msg in structural.items() if not msg.startswith("~")}
+        for msg in structural.values():
+            if msg.startswith("~"):
+                self.design_notes.append(msg[1:])
+        ok, why, gam = self._design_solve(False, None)
+        self.design_certified, self.design_gamma = ok, gam
+        if not ok:
+            what = ("both modes" if n_modes == 2 else f"all {n_modes} modes") if n_modes > 1 \
+                else "the model"
+            parts = list(weighted.values())
+            parts.append(f"the LMI over {what} is infeasible at x̂(0): {why}")
+            if not self.settings.per_mode_remedy:
+                raise DesignError("; ".join(parts) + "; per_mode_remedy is off, so hftpc "
+                                  "cannot be designed for this scenario")
+            if n_modes > 1:
+                self.operation = "per-mode"
+                parts.append("remedy: per-mode solve (Algorithm 3.1): each step solves the "
+                             "min-max over the vertices of the active mode only")
+                for i in range(n_modes):
+                    label = f"mode {i + 1} ({model.modes[i].name})"
+                    if i in weighted:
+                        self.uncertifiable_modes[i] = weighted[i]
+                        parts.append(f"{label} cannot be certified at all: its steps are "
+                                     "counted as uncertified and keep the previous certified "
+                                     "gain")
+                        continue
+                    ok_i, why_i, _ = self._design_solve(False, (i,))
+                    if not ok_i:
+                        parts.append(f"{label} alone is not certified at x̂(0) ({why_i}); it "
+                                     "is retried every step")
+            else:
+                parts.append("steps without a certified solution keep the previous certified "
+                             "gain (or apply the saturated steady-state input)")
+            self.design_notes.append("; ".join(parts))
+        if self.use_fault_corners:
+            subsets: list[tuple[int, ...] | None] = (
+                [None] if self.operation == "all-modes"
+                else [(i,) for i in range(n_modes) if i not in self.uncertifiable_modes])
+            for modes in subsets:
+                ok_f, why_f, _ = self._design_solve(True, modes)
+                if not ok_f:
+                    vs = self.problem(True, modes).struct.vset
+                    self.design_notes.append(
+                        f"the faulty vertex set '{vs.name}' ({vs.size} vertices, with the LOE "
+                        f"corners) is not certified at x̂(0) ({why_f}); after a detected "
+                        "fault, steps without a certified solution keep the previous "
+                        "certified gain")
+
+    # -- per step ----------------------------------------------------------------------
+
+    def _compensation(self, mode: Mode, ctx: ControlContext) -> np.ndarray:
+        if not self.settings.compensate:
+            return np.zeros(self.model.m)
+        fa = np.asarray(ctx.fa_hat, float).reshape(-1)
+        if fa.size == 0 or not np.any(fa):
+            return np.zeros(self.model.m)
+        return -np.linalg.pinv(mode.B) @ (mode.E @ fa)
+
+    def _deviation_history(self, ctx: ControlContext, x_ss: np.ndarray) -> np.ndarray:
+        d = self.model.delay.d_max
+        hist = np.asarray(ctx.x_hist, float).reshape(-1, self.model.n)
+        if hist.shape[0] < d + 1:  # pad with the oldest known estimate
+            base = hist if hist.size else np.asarray(ctx.x_hat, float)[None]
+            hist = np.vstack([base, np.repeat(base[-1:], d + 1 - base.shape[0], axis=0)])
+        return hist[:d + 1] - x_ss
+
+    def _apply(self, F: np.ndarray | None, dev_hist: np.ndarray, center: np.ndarray) -> np.ndarray:
+        if F is None:
+            u = center
+        else:
+            z = dev_hist[0] if self.method in ("lk", "none") else dev_hist.ravel()
+            u = center + F @ z
+        b = self.model.bounds
+        return np.clip(u, b.u_min, b.u_max)
+
+    def step(self, ctx: ControlContext) -> ControlResult:
+        t_start = time.perf_counter()
+        self.counts["steps"] += 1
+        faulty, modes = self._active_key(ctx)
+        prob = self.problem(faulty, modes)
+        vs = prob.struct.vset
+        info: dict[str, Any] = {}
+        if self._last_faulty is not None and faulty != self._last_faulty:
+            info["event"] = "switched_to_faulty_set" if faulty else "switched_to_healthy_set"
+        self._last_faulty = faulty
+        mode = current_mode(self.model, ctx.mode_weights)
+        x_ss, u_ss = tracking_target(self.model, mode, np.asarray(ctx.reference, float), None)
+        u_comp = self._compensation(mode, ctx)
+        center = u_ss + u_comp
+        info["u_comp"] = u_comp.tolist()
+        dev = self._deviation_history(ctx, x_ss)
+
+        def result(u, status, *, certified, failed, gamma=float("nan"), solve_time=float("nan"),
+                   iterations=-1, F=None):
+            if failed:
+                self.counts["failed"] += 1
+            if certified is False:
+                self.counts["uncertified"] += 1
+            info.setdefault("F", None if F is None else np.asarray(F).ravel().tolist())
+            info.setdefault("min_eig_rel", float("nan"))
+            info.setdefault("spectral_radius_max", float("nan"))
+            info["step_s"] = time.perf_counter() - t_start
+            return ControlResult(np.asarray(u, float), status, solve_time, iterations, certified,
+                                 gamma, failed, vs.name, info)
+
+        v, w = deviation_bounds(self.model, prob.struct, mode, center, x_ss)
+        if np.any(v <= 0) or np.any(w <= 0):
+            return result(self._apply(None, dev, center), "target_infeasible",
+                          certified=False, failed=True)
+        data, s = scaled_data(prob.struct, dev, v, w)
+        if s < AT_TARGET_NORM:
+            return result(self._apply(self._F, dev, center), "at_target",
+                          certified=True if self._F is not None else None, failed=False,
+                          F=self._F)
+        mode_i = ctx.mode
+        if self.operation == "per-mode" and mode_i in self.uncertifiable_modes:
+            info["reason"] = self.uncertifiable_modes[mode_i]
+            status = ("uncertified_kept_previous" if self._F is not None else "failed_no_gain")
+            return result(self._apply(self._F, dev, center), status, certified=False,
+                          failed=True, F=self._F)
+        self.counts["solves"] += 1
+        out, cert, fell_back = self.solve_certified(prob, data)
+        info.update(solver=out.solver, solver_status=out.status, compile_s=out.compile_s,
+                    setup_s=out.setup_s, solve_wall_s=out.wall_s, scale=s)
+        if out.error:
+            info["error"] = out.error
+        if cert is not None:
+            info["min_eig_rel"] = cert.min_eig_rel
+            info["spectral_radius_max"] = cert.spectral_radius_max
+            if not cert.certified:
+                info["certificate"] = cert.reason
+        if out.usable and cert is not None and cert.certified:
+            F = out.solution.F
+            self._F = F
+            if fell_back:
+                self.counts["fallback"] += 1
+            return result(self._apply(F, dev, center), "fallback" if fell_back else "optimal",
+                          certified=True, failed=False, gamma=out.solution.gamma * s ** 2,
+                          solve_time=out.solve_time_s, iterations=out.iterations, F=F)
+        if self._F is not None:
+            status = ("uncertified_kept_previous" if out.usable else "failed_kept_previous")
+        else:
+            status = "failed_no_gain"
+        if out.solution is not None:
+            info["rejected_F"] = out.solution.F.ravel().tolist() if cert and cert.q_min_eig > 0 \
+                else None
+        return result(self._apply(self._F, dev, center), status, certified=False, failed=True,
+                      solve_time=out.solve_time_s, iterations=out.iterations, F=self._F)
+
+    def describe(self) -> dict:
+        sets = {}
+        for (faulty, modes), p in self._problems.items():
+            sets[p.struct.vset.name] = p.struct.vset.size
+        return {
+            "name": self.name,
+            "settings": asdict(self.settings),
+            "sdp_solver": self.solver,
+            "fallback_solver": self.fallback,
+            "delay_method": self.method,
+            "fault_corners_used": self.use_fault_corners,
+            "operation": self.operation,
+            "design_notes": list(self.design_notes),
+            "design_gamma": self.design_gamma,
+            "design_certified": self.design_certified,
+            "uncertifiable_modes": sorted(i + 1 for i in self.uncertifiable_modes),
+            "vertex_sets": sets,
+            "counts": dict(self.counts),
+        }
+
+
+@register("hftpc")
+def build(scenario: Scenario) -> HFTPC:
+    """Factory for the registry: design-time checks run here (may raise DesignError)."""
+    return HFTPC(scenario)
+
+
+__all__ = ["HFTPC", "KothareProblem", "SolveOutcome", "build", "initial_operating_point",
+           "lk_weights", "lmi_state_weight", "lmi_structure", "reference_at", "scaled_data",
+           "weight_factor"]

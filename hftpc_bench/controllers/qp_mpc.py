@@ -1,0 +1,753 @@
+"""Classical condensed QP-MPC (formulations.md section 7): the comparison controller `qp-mpc`.
+
+Prediction over N steps with the *nominal* model of the current mode (the membership-blended
+model for T-S systems), the exact delay-augmented state when the model has a state delay,
+and the constant offset c plus the estimated additive actuator fault held over the horizon:
+
+    Z = Phi z + Gamma U + Gamma_o e,    e = E fa_hat + c,    z = [x(k); x(k-1); ...; x(k-d_max)]
+
+Cost (x_0 is fixed, so its stage term is dropped):
+
+    J = sum_{i=1}^{N-1} |x_i - xs_i|^2_Q0 + |z_N - zs_N|^2_P + sum_{i=0}^{N-1} |u_i - us_i|^2_R0
+        + du sum_{i=0}^{N-1} |u_i - u_{i-1}|^2,            u_{-1} = u_prev
+
+with P the DARE solution of the (augmented) nominal model (or Q0), and (xs_i, us_i) from
+`tracking_target` at the preview reference of stage i (the last preview row repeated).
+The QP handed to the backend is  min 1/2 U'HU + f'U  s.t. lb <= U <= ub, G U <= h, scaled
+by s = 1/max diag(H) (the minimizer is unchanged; absolute solver tolerances then mean the
+same thing for every model) and with the rows of G normalised.
+
+For switched (one-hot) modes every matrix is built once per mode at construction; a step
+only forms the vectors f and h. For blended T-S models they are rebuilt each step.
+
+Warm start (solvers.QP_WARM_START), checked with qpsolvers 4.13 by iteration counts with and
+without `initvals`: daqp (primal_start), osqp and proxqp use it; piqp, clarabel and quadprog
+drop it; highs drops it with a warning; scs receives x without y, s and runs the same
+iterations. qpsolvers does not pass on the iteration counts of daqp, clarabel or highs (-1).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+import qpsolvers
+import scipy.linalg as sla
+import scipy.sparse as spa
+
+from ..models import ControllerModel, Mode, QPMPCSettings, Scenario
+from ..solvers import QP_WARM_START, check_qp_solver
+from ..systems import augment_cols, delay_augment
+from .base import ControlContext, ControlResult, register
+from .common import current_mode, tracking_target
+
+__all__ = ["DEFAULT_OPTIONS", "Prediction", "QPMPC", "QPOutcome", "as_sparse", "build",
+           "build_qp", "max_violation", "plan_cost", "prediction_matrices", "solve_qp"]
+
+# Accurate defaults: a comparison between controllers is meaningless if one backend stops at
+# 1e-3 (OSQP's default gives first inputs off by ~1e-3 on kothare1996, HiGHS' default
+# Hessian regularisation 1e-7 shifts the optimum by ~3e-3 there).
+DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
+    # no polishing: OSQP 1.1 prints "Polishing not needed" even when not verbose; 1e-9
+    # without it keeps first inputs within 2e-7 (relative) of DAQP on the shipped scenarios
+    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": False, "max_iter": 100000,
+             "raise_error": False},
+    "scs": {"eps_abs": 1e-8, "eps_rel": 1e-8},
+    # proxqp: with its own (Ruiz) preconditioner it reports feasible kothare1996 QPs with
+    # output bounds as primal infeasible; our scaling (unit diag H, unit rows of G) stands in.
+    # Without the duality-gap test it stops with gaps ~1e-3 (first inputs off by 1e-4).
+    "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0, "compute_preconditioner": False,
+               "check_duality_gap": True, "eps_duality_gap_abs": 1e-10,
+               "eps_duality_gap_rel": 0.0},
+    "piqp": {"eps_abs": 1e-9, "eps_rel": 1e-9},
+    "clarabel": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10},
+    "highs": {"qp_regularization_value": 1e-12},
+}
+# name of each backend's wall-clock limit (seconds); the others have none
+TIME_LIMIT_OPTION: dict[str, str] = {"daqp": "time_limit", "osqp": "time_limit",
+                                     "clarabel": "time_limit", "highs": "time_limit",
+                                     "scs": "time_limit_secs"}
+# backends whose qpsolvers wrapper converts dense matrices to CSC (with a warning) anyway
+SPARSE_BACKENDS = frozenset({"osqp", "clarabel", "highs", "scs", "qpalm", "qtqp"})
+FEAS_TOL = 1e-6  # independent feasibility check: max violation <= FEAS_TOL * scale
+# backends whose Solution.obj is 1/2 x'Px + q'x at the returned x (saves a product per step)
+OBJ_REPORTED = frozenset({"daqp", "quadprog"})
+
+
+# ----------------------------------------------------------------------------------------
+# Prediction and QP matrices of one nominal model
+# ----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class _Target:
+    """(x_ss, u_ss) as an affine map of (r, fa_hat), probed from `tracking_target`.
+
+    `tracking_target` is a least-squares (minimum norm) solve, hence affine; probing it once
+    per mode keeps ~20 lstsq calls per step out of the loop. If it is ever not affine the
+    probe detects it and each step calls it directly.
+    """
+
+    affine: bool
+    x0: np.ndarray
+    u0: np.ndarray
+    Lxr: np.ndarray  # (n, q)
+    Lur: np.ndarray  # (m, q)
+    Lxf: np.ndarray  # (n, m)
+    Luf: np.ndarray  # (m, m)
+
+
+_NO_TARGET = _Target(False, *(np.zeros((0, 0)),) * 6)
+
+
+def _probe_target(model: ControllerModel, mode: Mode) -> _Target:
+    q, m = len(model.tracked), mode.m
+    zr, zf = np.zeros(q), np.zeros(m)
+    x0, u0 = tracking_target(model, mode, zr, zf)
+    cols = [tracking_target(model, mode, np.eye(q)[j], zf) for j in range(q)]
+    Lxr = np.column_stack([c[0] - x0 for c in cols]) if q else np.zeros((mode.n, 0))
+    Lur = np.column_stack([c[1] - u0 for c in cols]) if q else np.zeros((m, 0))
+    cols = [tracking_target(model, mode, zr, np.eye(m)[j]) for j in range(m)]
+    Lxf = np.column_stack([c[0] - x0 for c in cols])
+    Luf = np.column_stack([c[1] - u0 for c in cols])
+    rng = np.random.default_rng(12345)
+    r, f = rng.standard_normal(q), rng.standard_normal(m)
+    xt, ut = tracking_target(model, mode, r, f)
+    xa, ua = x0 + Lxr @ r + Lxf @ f, u0 + Lur @ r + Luf @ f
+    scale = 1.0 + np.abs(np.concatenate([xt, ut])).max()
+    affine = bool(np.abs(np.concatenate([xt - xa, ut - ua])).max() <= 1e-9 * scale)
+    return _Target(affine, x0, u0, Lxr, Lur, Lxf, Luf)
+
+
+@dataclass(frozen=True, eq=False)
+class _Maps:
+    """One affine map y = K w + k0 of w = [z; fa_hat; vec(preview)] for preview length L.
+
+    y stacks f (the du term on u_prev added apart), Mw w and mw'w with
+    e_free'Qbar e_free + Us'Rbar Us = w'Mw w + 2 mw'w + c0 (e_free = Z(U=0) - Zs), then h
+    and the slack of the output rows no input moves: one matrix-vector product per step.
+    """
+
+    K: np.ndarray
+    k0: np.ndarray
+    c0: float
+    nU: int
+    nw: int
+    h_end: int
+
+
+@dataclass(frozen=True, eq=False)
+class Prediction:
+    """Everything of the condensed QP that does not depend on the state, reference or fault.
+
+    H, f, G, h are those of the *scaled* QP (cost times `scale`, rows of G normalised); the
+    prediction matrices Phi, Gamma, Gamma_o and the weights Qbar, Rbar are unscaled.
+    """
+
+    mode_name: str
+    N: int
+    n: int
+    m: int
+    q: int  # tracked outputs
+    nz: int  # augmented state size n (d_max + 1)
+    d_nom: int
+    d_max: int
+    Abar: np.ndarray
+    Bbar: np.ndarray
+    E: np.ndarray
+    c: np.ndarray
+    Phi: np.ndarray  # (nz N, nz): block i is Abar^(i+1)
+    Gamma: np.ndarray  # (nz N, m N)
+    Gamma_o: np.ndarray  # (nz N, n): response to a constant offset e on x+
+    Qbar: np.ndarray  # (nz N, nz N) state weights of stages 1..N (P at N)
+    Rbar: np.ndarray  # (m N, m N)
+    du_weight: float
+    terminal: str  # "dare" | "Q0" (DARE failed or not asked)
+    terminal_note: str | None
+    scale: float
+    H: np.ndarray  # scaled Hessian (dense)
+    GQ: np.ndarray  # scale * Gamma' Qbar
+    Rs: np.ndarray  # scale * Rbar
+    lb: np.ndarray | None
+    ub: np.ndarray | None
+    rhs_scale: float  # max(1, |finite input bounds|, |fixed output rows|)
+    G: np.ndarray | None  # normalised rows: input bounds that lb/ub cannot carry, outputs
+    Hw: np.ndarray | None  # h = Hw [z; fa_hat] + h0
+    h0: np.ndarray | None
+    n_output_rows: int
+    Xw: np.ndarray | None  # output rows no input can move: Xw [z; fa_hat] + x0 >= 0
+    x0: np.ndarray | None
+    target: _Target
+    maps: dict[int, _Maps] = field(default_factory=dict, repr=False)
+
+    @cached_property
+    def H_csc(self) -> spa.csc_matrix:
+        return spa.csc_matrix(self.H)
+
+    @cached_property
+    def G_csc(self) -> spa.csc_matrix | None:
+        return None if self.G is None else spa.csc_matrix(self.G)
+
+    def box_violation(self, U: np.ndarray) -> float:
+        """Largest violation of the input bounds of a single-input, output-unbounded QP.
+
+        Two reductions instead of the general `max_violation`; NaN if U is not finite.
+        """
+        v = max(self.lb[0] - float(U.min()), float(U.max()) - self.ub[0])
+        return v if v == v else math.nan
+
+    @property
+    def fast_check(self) -> Callable[[np.ndarray], float] | None:
+        if self.m == 1 and self.G is None and self.lb is not None and self.ub is not None:
+            return self.box_violation
+        return None
+
+    def predict(self, z: np.ndarray, U: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """Predicted augmented states z_1..z_N as rows (N, nz), e = E fa_hat + c."""
+        return (self.Phi @ z + self.Gamma_o @ e + self.Gamma @ U).reshape(self.N, self.nz)
+
+    def maps_for(self, L: int) -> _Maps:
+        got = self.maps.get(L)
+        if got is None:
+            got = self.maps[L] = _build_maps(self, L)
+        return got
+
+
+def _terminal_weight(Abar: np.ndarray, Bbar: np.ndarray, Qt: np.ndarray, R0: np.ndarray,
+                     wanted: str) -> tuple[np.ndarray, str, str | None]:
+    if wanted != "dare":
+        return Qt, "Q0", None
+    try:
+        P = sla.solve_discrete_are(Abar, Bbar, Qt, R0)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        return Qt, "Q0", f"DARE failed ({exc}); terminal weight Q0"
+    if not np.all(np.isfinite(P)):
+        return Qt, "Q0", "DARE returned non-finite values; terminal weight Q0"
+    return 0.5 * (P + P.T), "dare", None
+
+
+def _stage_rows(L: int, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """Preview row of x_1..x_N and of u_0..u_{N-1} (the last row repeated past the preview)."""
+    return np.minimum(np.arange(1, N + 1), L - 1), np.minimum(np.arange(N), L - 1)
+
+
+def _tile(nz: int, n: int) -> np.ndarray:
+    """(nz, n): a steady x repeated in every delayed copy (at rest x(k-j) = x(k))."""
+    return np.tile(np.eye(n), (nz // n, 1))
+
+
+def _build_maps(pred: Prediction, L: int) -> _Maps:
+    N, n, m, q, nz = pred.N, pred.n, pred.m, pred.q, pred.nz
+    t = pred.target
+    ix, iu = _stage_rows(L, N)
+    T = _tile(nz, n)
+    ones = np.ones((N, 1))
+    EP = np.zeros((nz * N, L * q))
+    UP = np.zeros((m * N, L * q))
+    TL = T @ t.Lxr
+    for i in range(N):
+        EP[i * nz:(i + 1) * nz, ix[i] * q:(ix[i] + 1) * q] = -TL
+        UP[i * m:(i + 1) * m, iu[i] * q:(iu[i] + 1) * q] = t.Lur
+    Ef = pred.Gamma_o @ pred.E - np.kron(ones, T @ t.Lxf)
+    Ew = np.hstack([pred.Phi, Ef, EP])
+    e0 = pred.Gamma_o @ pred.c - np.kron(ones, T @ t.x0[:, None]).ravel()
+    Uw = np.hstack([np.zeros((m * N, nz)), np.kron(ones, t.Luf), UP])
+    u0 = np.tile(t.u0, N)
+    Fw = pred.GQ @ Ew - pred.Rs @ Uw
+    f0 = pred.GQ @ e0 - pred.Rs @ u0
+    QE, RU = pred.Qbar @ Ew, pred.Rbar @ Uw
+    Mw = Ew.T @ QE + Uw.T @ RU
+    mw = QE.T @ e0 + RU.T @ u0
+    c0 = float(e0 @ (pred.Qbar @ e0) + u0 @ (pred.Rbar @ u0))
+    nw = Ew.shape[1]
+    blocks = [Fw, 0.5 * (Mw + Mw.T), mw[None, :]]
+    offs = [f0, np.zeros(nw), np.zeros(1)]
+    for Wz, w0 in ((pred.Hw, pred.h0), (pred.Xw, pred.x0)):
+        if Wz is not None:
+            pad = np.zeros((Wz.shape[0], L * q))
+            blocks.append(np.hstack([Wz, pad]))
+            offs.append(w0)
+    h_rows = 0 if pred.Hw is None else pred.Hw.shape[0]
+    nU = m * N
+    return _Maps(np.ascontiguousarray(np.vstack(blocks)), np.concatenate(offs), c0, nU, nw,
+                 nU + nw + 1 + h_rows)
+
+
+def prediction_matrices(model: ControllerModel, mode: Mode, settings: QPMPCSettings,
+                        probe_target: bool = True) -> Prediction:
+    """Build the constant part of the condensed QP for one nominal model (formulations §7).
+
+    `probe_target=False` (blended T-S models, rebuilt every step) skips the affine probe of
+    `tracking_target`: the step then calls it once per distinct preview row.
+    """
+    N, n, m = int(settings.horizon), mode.n, mode.m
+    d_max = int(model.delay.d_max)
+    d_nom = int(model.delay.nominal) if d_max > 0 else 0
+    Abar, Bbar = delay_augment(np.asarray(mode.A), np.asarray(mode.Ad), np.asarray(mode.B),
+                               d_nom, d_max)
+    nz = Abar.shape[0]
+    powers = [np.eye(nz)]
+    for _ in range(N):
+        powers.append(Abar @ powers[-1])
+    Phi = np.vstack(powers[1:])
+    AB = np.vstack(powers[:N]) @ Bbar  # block i: Abar^i Bbar
+    Gamma = np.zeros((nz * N, m * N))
+    for j in range(N):  # block column j: u_j reaches z_{j+1}, z_{j+2}, ... (lower Toeplitz)
+        Gamma[j * nz:, j * m:(j + 1) * m] = AB[:(N - j) * nz]
+    Gamma_o = np.cumsum(np.vstack(powers[:N]).reshape(N, nz, nz)[:, :, :n], axis=0)
+    Gamma_o = Gamma_o.reshape(N * nz, n)
+
+    Q0 = np.asarray(model.Q0, float)
+    R0 = np.asarray(model.R0, float)
+    Qt = np.zeros((nz, nz))
+    Qt[:n, :n] = Q0
+    P, terminal, note = _terminal_weight(Abar, Bbar, Qt, R0, settings.terminal)
+    Qbar = sla.block_diag(*([Qt] * (N - 1) + [P]))
+    Rbar = np.kron(np.eye(N), R0)
+    du = float(settings.du_weight)
+    H = Gamma.T @ Qbar @ Gamma + Rbar
+    if du > 0:
+        D = np.eye(m * N) - np.eye(m * N, k=-m)
+        H = H + du * D.T @ D
+    H = 0.5 * (H + H.T)
+    scale = 1.0 / float(np.max(np.diag(H)))
+    Hs = H * scale
+
+    # --- constraints: rows act on w' = [z; fa_hat] through e = E fa_hat + c -----------
+    E, c = np.asarray(mode.E, float), np.asarray(mode.c, float)
+    b = model.bounds
+    lb_full = np.tile(np.asarray(b.u_min, float), N)
+    ub_full = np.tile(np.asarray(b.u_max, float), N)
+    lb = lb_full if np.all(np.isfinite(lb_full)) else None
+    ub = ub_full if np.all(np.isfinite(ub_full)) else None
+    finite = np.concatenate([lb_full[np.isfinite(lb_full)], ub_full[np.isfinite(ub_full)]])
+    box_scale = max(1.0, float(np.abs(finite).max())) if finite.size else 1.0
+    rows, hw_rows, h0_rows = [], [], []
+    eye = np.eye(m * N)
+    zero_w = np.zeros(nz + m)
+    for full, sign, used in ((lb_full, -1.0, lb), (ub_full, 1.0, ub)):
+        if used is None:  # mixed finite/infinite input bounds: the finite ones as rows
+            for j in np.flatnonzero(np.isfinite(full)):
+                rows.append(sign * eye[j])
+                hw_rows.append(zero_w)
+                h0_rows.append(sign * full[j])
+    n_box_rows = len(rows)
+    xw_rows: list[np.ndarray] = []
+    x0_rows: list[float] = []
+    if b.has_output_bounds:
+        Cbar = augment_cols(np.asarray(mode.C, float), d_max)
+        p = Cbar.shape[0]
+
+        def stack(M: np.ndarray) -> np.ndarray:  # (I_N kron Cbar) M, block by block
+            return np.einsum("pz,izk->ipk", Cbar, M.reshape(N, nz, -1)).reshape(N * p, -1)
+
+        CG, CP, CO = stack(Gamma), stack(Phi), stack(Gamma_o)
+        y_min = np.tile(np.asarray(b.y_min, float), N)
+        y_max = np.tile(np.asarray(b.y_max, float), N)
+        row_tol = 1e-12 * max(1.0, float(np.abs(CG).max()) if CG.size else 1.0)
+        for bound, sign in ((y_max, 1.0), (y_min, -1.0)):
+            idx = np.flatnonzero(np.isfinite(bound))
+            g = sign * CG[idx]
+            wrow = np.hstack([-sign * CP[idx], -sign * CO[idx] @ E])
+            r0 = sign * (bound[idx] - CO[idx] @ c)
+            norm = np.linalg.norm(g, axis=1)
+            fixed = norm <= row_tol  # the output is fixed by z and e: checked, not solved for
+            xw_rows.extend(wrow[fixed])
+            x0_rows.extend(r0[fixed])
+            keep = ~fixed
+            rows.extend(g[keep] / norm[keep, None])
+            hw_rows.extend(wrow[keep] / norm[keep, None])
+            h0_rows.extend(r0[keep] / norm[keep])
+    G = np.array(rows) if rows else None
+    pred = Prediction(
+        mode_name=mode.name, N=N, n=n, m=m, q=len(model.tracked), nz=nz, d_nom=d_nom,
+        d_max=d_max, Abar=Abar, Bbar=Bbar, E=E, c=c, Phi=Phi, Gamma=Gamma, Gamma_o=Gamma_o,
+        Qbar=Qbar, Rbar=Rbar, du_weight=du, terminal=terminal, terminal_note=note,
+        scale=scale, H=Hs, GQ=scale * (Gamma.T @ Qbar),
+        Rs=scale * Rbar, lb=lb, ub=ub, G=G,
+        rhs_scale=max(box_scale, float(np.abs(x0_rows).max()) if x0_rows else 1.0),
+        Hw=np.array(hw_rows) if rows else None, h0=np.array(h0_rows) if rows else None,
+        n_output_rows=len(rows) - n_box_rows,
+        Xw=np.array(xw_rows) if xw_rows else None, x0=np.array(x0_rows) if xw_rows else None,
+        target=_probe_target(model, mode) if probe_target else _NO_TARGET)
+    return pred
+
+
+# ----------------------------------------------------------------------------------------
+# Per-step vectors
+# ----------------------------------------------------------------------------------------
+
+
+@dataclass(slots=True)
+class _StepQP:
+    """The vectors of one step's QP and what is needed to judge and price its solution."""
+
+    f: np.ndarray
+    h: np.ndarray | None
+    fixed_violation: float  # > 0: an output bound that no input can satisfy
+    scale_rhs: float  # of the constant bounds; solve_qp adds |h| when it matters
+    const: float  # J = (U'HU + 2 f'U) / scale + const
+
+
+def _slow_targets(pred: Prediction, model: ControllerModel, mode: Mode, preview: np.ndarray,
+                  fa_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Xs (N, n) and Us (m N,) by calling `tracking_target` once per distinct preview row."""
+    ix, iu = _stage_rows(preview.shape[0], pred.N)
+    by_row: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+    target = []
+    for r in preview:
+        key = r.tobytes()
+        if key not in by_row:
+            by_row[key] = tracking_target(model, mode, r, fa_hat)
+        target.append(by_row[key])
+    return (np.array([target[j][0] for j in ix]),
+            np.concatenate([target[j][1] for j in iu]))
+
+
+def _step_vectors(pred: Prediction, model: ControllerModel, mode: Mode, z: np.ndarray,
+                  fa_hat: np.ndarray, preview: np.ndarray, u_prev: np.ndarray) -> _StepQP:
+    if pred.target.affine:
+        mp = pred.maps_for(preview.shape[0])
+        w = np.concatenate((z, fa_hat, preview.ravel()))
+        y = mp.K @ w
+        y += mp.k0
+        nU, j = mp.nU, mp.nU + mp.nw
+        f = y[:nU]
+        const = float(w @ y[nU:j]) + 2.0 * float(y[j]) + mp.c0
+        h = y[j + 1:mp.h_end] if pred.Hw is not None else None
+        slack = y[mp.h_end:] if pred.Xw is not None else None
+    else:
+        zf = np.concatenate((z, fa_hat))
+        Xs, Us = _slow_targets(pred, model, mode, preview, fa_hat)
+        Zs = (Xs @ _tile(pred.nz, pred.n).T).ravel()
+        e_free = pred.Phi @ z + pred.Gamma_o @ (pred.E @ fa_hat + pred.c) - Zs
+        f = pred.GQ @ e_free - pred.Rs @ Us
+        const = float(e_free @ (pred.Qbar @ e_free) + Us @ (pred.Rbar @ Us))
+        h = None if pred.Hw is None else pred.Hw @ zf + pred.h0
+        slack = None if pred.Xw is None else pred.Xw @ zf + pred.x0
+    if pred.du_weight > 0:
+        f[:pred.m] -= (pred.scale * pred.du_weight) * u_prev
+        const += pred.du_weight * float(u_prev @ u_prev)
+    fixed_violation = 0.0 if slack is None else max(0.0, -float(slack.min()))
+    return _StepQP(f, h, fixed_violation, pred.rhs_scale, const)
+
+
+def _augmented_state(model: ControllerModel, x_hist: np.ndarray) -> np.ndarray:
+    """z = [x(k); ...; x(k - d_max)] from the estimate history (rows newest first)."""
+    if model.delay.d_max > 0:
+        return np.ravel(x_hist)
+    return x_hist[0] if x_hist.ndim > 1 else x_hist
+
+
+def _problem(pred: Prediction, sq: _StepQP, sparse: bool) -> qpsolvers.Problem:
+    P = pred.H_csc if sparse else pred.H
+    G = None if pred.G is None else (pred.G_csc if sparse else pred.G)
+    return qpsolvers.Problem(P, sq.f, G, sq.h, None, None, pred.lb, pred.ub)
+
+
+def plan_cost(pred: Prediction, sq: _StepQP, U: np.ndarray) -> float:
+    """The MPC cost J of the plan U (unscaled, constants included)."""
+    return float(U @ (pred.H @ U) + 2.0 * (sq.f @ U)) / pred.scale + sq.const
+
+
+def build_qp(model: ControllerModel, mode: Mode, x_hist: np.ndarray, fa_hat: np.ndarray,
+             reference_preview: np.ndarray, u_prev: np.ndarray,
+             settings: QPMPCSettings) -> qpsolvers.Problem:
+    """The exact (scaled, dense) QP a `QPMPC` step solves, for tests and cross-checks.
+
+    `x_hist` rows are [x(k), ..., x(k - d_max)] (a plain x(k) is accepted when d_max = 0).
+    The decision variable is U = [u(k); ...; u(k+N-1)]; the minimizer is the MPC plan.
+    """
+    pred = prediction_matrices(model, mode, settings)
+    preview = np.atleast_2d(np.asarray(reference_preview, float))
+    z = _augmented_state(model, np.asarray(x_hist, float))
+    sq = _step_vectors(pred, model, mode, z, np.asarray(fa_hat, float), preview,
+                       np.asarray(u_prev, float))
+    return _problem(pred, sq, sparse=False)
+
+
+# ----------------------------------------------------------------------------------------
+# Calling a backend
+# ----------------------------------------------------------------------------------------
+
+
+@dataclass(slots=True)
+class QPOutcome:
+    """What one backend call produced, judged by us and not only by the backend."""
+
+    x: np.ndarray | None
+    # "optimal"; "infeasible" when the backend says so (or an output bound no input can
+    # meet); "failed" otherwise: exception, no solution, or a solution our check rejects
+    status: str
+    solve_time_s: float
+    iterations: int = -1
+    backend_status: str | None = None
+    error: str | None = None
+    violation: float = float("nan")
+    obj: float = float("nan")  # 1/2 x'Px + q'x as the backend reports it (trusted ones only)
+
+
+def _iterations(backend: str, extras: Mapping) -> int:
+    """Iteration count where qpsolvers passes it on (not for daqp, clarabel, highs)."""
+    try:
+        if backend == "scs":
+            return int(extras["iter"])
+        if backend == "quadprog":
+            return int(np.ravel(extras["iterations"])[0])
+        info = extras.get("info")
+        if info is not None and hasattr(info, "iter"):
+            return int(info.iter)
+    except (KeyError, TypeError, ValueError, IndexError):
+        pass
+    return -1
+
+
+def _backend_status(extras: Mapping) -> str | None:
+    if "status" in extras:
+        return str(extras["status"])
+    info = extras.get("info")
+    return None if info is None or not hasattr(info, "status") else str(info.status)
+
+
+def max_violation(problem: qpsolvers.Problem, x: np.ndarray) -> float:
+    """Largest violation of lb <= x <= ub and G x <= h, computed by numpy."""
+    parts = [0.0]
+    if problem.lb is not None:
+        parts.append(float((problem.lb - x).max()))
+    if problem.ub is not None:
+        parts.append(float((x - problem.ub).max()))
+    if problem.G is not None:
+        parts.append(float((problem.G @ x - problem.h).max()))
+    if len(parts) == 1:
+        parts.append(0.0 if math.isfinite(float(x.sum())) else math.nan)
+    return math.nan if any(p != p for p in parts) else max(parts)
+
+
+def as_sparse(problem: qpsolvers.Problem) -> qpsolvers.Problem:
+    """The same QP with CSC matrices (what the sparse backends convert to anyway)."""
+    G = None if problem.G is None else spa.csc_matrix(problem.G)
+    A = None if problem.A is None else spa.csc_matrix(problem.A)
+    return qpsolvers.Problem(spa.csc_matrix(problem.P), problem.q, G, problem.h, A,
+                             problem.b, problem.lb, problem.ub)
+
+
+def solve_qp(problem: qpsolvers.Problem, backend: str, initvals: np.ndarray | None = None,
+             options: Mapping[str, Any] | None = None, scale_rhs: float = 1.0,
+             check: Callable[[np.ndarray], float] | None = None) -> QPOutcome:
+    """One qpsolvers call, timed alone, never raising; the result is checked independently.
+
+    `check(x)` returns the largest constraint violation (NaN if x is not finite); the
+    default is `max_violation` on the problem's own data.
+    """
+    opts = DEFAULT_OPTIONS.get(backend, {}) if options is None else options
+    if backend in SPARSE_BACKENDS and isinstance(problem.P, np.ndarray):
+        problem = as_sparse(problem)  # the controller hands them over as CSC already
+    if backend not in QP_WARM_START:
+        initvals = None  # e.g. HiGHS warns on every call otherwise
+    t0 = time.perf_counter()
+    try:
+        sol = qpsolvers.solve_problem(problem, solver=backend, initvals=initvals, **opts)
+    except Exception as exc:  # a solver problem is a result, not a crash
+        return QPOutcome(None, "failed", time.perf_counter() - t0,
+                         error=f"{type(exc).__name__}: {exc}")
+    dt = time.perf_counter() - t0
+    extras = sol.extras or {}
+    iters = _iterations(backend, extras) if extras else -1
+    x = sol.x
+    if not sol.found or x is None:
+        bstatus = _backend_status(extras)  # daqp, highs: qpsolvers passes no status on
+        word = "infeasible" if bstatus is not None and "infeas" in bstatus.lower() else "failed"
+        return QPOutcome(None, word, dt, iters, bstatus, "backend returned no solution")
+    x = np.asarray(x, float)
+    if x.shape != problem.q.shape:
+        viol = math.nan
+    else:
+        viol = max_violation(problem, x) if check is None else check(x)
+    if viol != viol:
+        return QPOutcome(None, "failed", dt, iters, _backend_status(extras),
+                         "non-finite or misshaped solution")
+    if viol > FEAS_TOL * scale_rhs and problem.h is not None:  # relative to |h| as well
+        scale_rhs = max(scale_rhs, float(np.abs(problem.h).max()))
+    if viol > FEAS_TOL * scale_rhs:
+        return QPOutcome(None, "failed", dt, iters, _backend_status(extras),
+                         f"independent check: constraint violation {viol:.3g}", viol)
+    obj = float(sol.obj) if backend in OBJ_REPORTED and sol.obj is not None else float("nan")
+    return QPOutcome(x, "optimal", dt, iters, None, None, viol, obj)
+
+
+# ----------------------------------------------------------------------------------------
+# The controller
+# ----------------------------------------------------------------------------------------
+
+
+@dataclass
+class _PlanState:
+    U: np.ndarray | None = None  # last plan (fresh or shifted)
+    age: int = 0  # shifts since it was fresh
+
+
+class QPMPC:
+    """Condensed QP-MPC with the nominal model of the current mode (formulations.md §7)."""
+
+    name = "qp-mpc"
+
+    def __init__(self, scenario: Scenario, solver_options: Mapping[str, Any] | None = None,
+                 settings: QPMPCSettings | None = None) -> None:
+        self.scenario = scenario
+        self.model: ControllerModel = scenario.model
+        self.settings: QPMPCSettings = settings or scenario.qp_mpc
+        if int(self.settings.horizon) < 1:
+            raise ValueError(f"qp-mpc horizon must be >= 1; found {self.settings.horizon}")
+        self.backend = check_qp_solver(self.settings.qp_solver)
+        self.sparse = self.backend in SPARSE_BACKENDS
+        opts = dict(DEFAULT_OPTIONS.get(self.backend, {}))
+        if solver_options:
+            opts.update(solver_options)
+        self.time_limit_option = TIME_LIMIT_OPTION.get(self.backend)
+        if self.settings.time_limit_s is not None and self.time_limit_option:
+            opts[self.time_limit_option] = float(self.settings.time_limit_s)
+        self.options = opts
+        self.warm_start = bool(self.settings.warm_start) and self.backend in QP_WARM_START
+        self._preds = tuple(prediction_matrices(self.model, md, self.settings)
+                            for md in self.model.modes)
+        self._one_hot = self.model.switching.kind != "fuzzy"
+        self._checks = tuple(pr.fast_check for pr in self._preds)
+        self._delayed = self.model.delay.d_max > 0
+        self._n_modes = len(self.model.modes)
+        self._warm = np.empty(self.model.m * int(self.settings.horizon))  # solvers copy it
+        self._plan = _PlanState()
+        self._blended_dare_failures = 0
+        self._blended_steps = 0
+        b = self.model.bounds
+        self._u_lo, self._u_hi = np.asarray(b.u_min, float), np.asarray(b.u_max, float)
+
+    # -- helpers ------------------------------------------------------------------------
+
+    def _prediction(self, mode: Mode) -> Prediction:
+        for md, pred in zip(self.model.modes, self._preds, strict=True):
+            if mode is md:
+                return pred
+        pred = prediction_matrices(self.model, mode, self.settings, probe_target=False)
+        self._blended_steps += 1
+        if pred.terminal_note is not None and self.settings.terminal == "dare":
+            self._blended_dare_failures += 1
+        return pred
+
+    def _clip(self, u: np.ndarray) -> np.ndarray:
+        return np.minimum(np.maximum(u, self._u_lo), self._u_hi)
+
+    def _fallback(self, ctx: ControlContext, m: int) -> tuple[np.ndarray, str]:
+        plan = self._plan
+        N = int(self.settings.horizon)
+        if plan.U is not None and plan.age < N - 1:
+            plan.U = np.concatenate([plan.U[m:], plan.U[-m:]])
+            plan.age += 1
+            return self._clip(plan.U[:m]), "shifted_plan"
+        plan.U = None
+        return self._clip(np.asarray(ctx.u_prev, float)), "saturated_previous"
+
+    # -- interface ----------------------------------------------------------------------
+
+    def step(self, ctx: ControlContext) -> ControlResult:
+        """Solve this step's QP; on any solver problem apply the documented fallback."""
+        model = self.model
+        if self._one_hot:  # switched: weights are one-hot, current_mode would pick modes[k]
+            idx = ctx.mode if self._n_modes > 1 else 0
+            mode, pred, check = model.modes[idx], self._preds[idx], self._checks[idx]
+        else:
+            mode = current_mode(model, ctx.mode_weights)
+            pred = self._prediction(mode)
+            check = pred.fast_check
+        m = pred.m
+        preview = ctx.reference_preview
+        if preview is None or len(preview) == 0:
+            preview = np.atleast_2d(ctx.reference)
+        z = ctx.x_hist.ravel() if self._delayed else ctx.x_hat
+        sq = _step_vectors(pred, model, mode, z, ctx.fa_hat, preview, ctx.u_prev)
+        problem = _problem(pred, sq, self.sparse)
+        plan = self._plan
+        initvals = None
+        if self.warm_start and plan.U is not None:  # the shifted previous plan
+            initvals = self._warm
+            initvals[:-m] = plan.U[m:]
+            initvals[-m:] = plan.U[-m:]
+        if sq.fixed_violation > FEAS_TOL * sq.scale_rhs:
+            out = QPOutcome(None, "infeasible", 0.0,
+                            error=f"output bound violated whatever the input "
+                                  f"(by {sq.fixed_violation:.3g})")
+        else:
+            out = solve_qp(problem, self.backend, initvals, self.options, sq.scale_rhs, check)
+        if out.x is not None:
+            U = out.x
+            plan.U, plan.age = U, 0
+            J = (2.0 * out.obj / pred.scale + sq.const if math.isfinite(out.obj)
+                 else plan_cost(pred, sq, U))
+            return ControlResult(self._clip(U[:m]), "optimal", out.solve_time_s,
+                                 out.iterations, None, failed=False, vertex_set=pred.mode_name,
+                                 info={"objective": J, "fallback": None,
+                                       "warm_started": initvals is not None})
+        u, how = self._fallback(ctx, m)
+        info = {"objective": float("nan"), "fallback": how, "error": out.error,
+                "backend_status": out.backend_status, "warm_started": initvals is not None}
+        return ControlResult(u, out.status, out.solve_time_s, out.iterations, None,
+                             failed=True, vertex_set=pred.mode_name, info=info)
+
+    def reset(self) -> None:
+        """Forget the previous plan (a new run)."""
+        self._plan = _PlanState()
+
+    def describe(self) -> dict:
+        s = self.settings
+        d_max = int(self.model.delay.d_max)
+        p0 = self._preds[0]
+        return {
+            "controller": self.name,
+            "formulation": "condensed QP over the nominal model of the current mode "
+                           "(formulations.md section 7)",
+            "backend": self.backend,
+            "backend_matrices": "scipy.sparse.csc_matrix" if self.sparse else "dense ndarray",
+            "solver_options": dict(self.options),
+            "horizon": int(s.horizon),
+            "du_weight": float(s.du_weight),
+            "terminal": s.terminal,
+            "terminal_per_mode": {pr.mode_name: pr.terminal for pr in self._preds},
+            "terminal_fallbacks": {pr.mode_name: pr.terminal_note for pr in self._preds
+                                   if pr.terminal_note},
+            "blended_dare_failures": self._blended_dare_failures,
+            "blended_steps": self._blended_steps,
+            "warm_start_requested": bool(s.warm_start),
+            "warm_start": self.warm_start,
+            "warm_start_note": None if self.warm_start or not s.warm_start else
+            f"{self.backend} ignores initial guesses through qpsolvers",
+            "time_limit_s": s.time_limit_s,
+            "time_limit_option": self.time_limit_option if s.time_limit_s is not None else None,
+            "time_limit_supported": self.time_limit_option is not None,
+            "delay_model": ({"kind": "augmented (exact)", "d_nom": p0.d_nom, "d_max": d_max,
+                             "state_dim": p0.nz} if d_max > 0 else {"kind": "none"}),
+            "fault_in_prediction": "E fa_hat + c held constant over the horizon",
+            "model_update": ("blended T-S model rebuilt each step"
+                             if self.model.switching.kind == "fuzzy"
+                             else "matrices built once per mode"),
+            "cost_scale_per_mode": {pr.mode_name: pr.scale for pr in self._preds},
+            # condensing an unstable model over a long horizon is ill-conditioned
+            "hessian_condition_per_mode": {pr.mode_name: float(np.linalg.cond(pr.H))
+                                           for pr in self._preds},
+            "n_variables": p0.m * p0.N,
+            "n_inequalities_per_mode": {pr.mode_name: 0 if pr.G is None else pr.G.shape[0]
+                                        for pr in self._preds},
+            "input_bounds_as": "lb/ub" if p0.lb is not None or p0.ub is not None else
+            ("rows of G" if self.model.bounds.has_input_bounds else "none"),
+            "failure_fallback": "previous plan shifted by one step, else previous input "
+                                "saturated to the bounds",
+        }
+
+
+@register("qp-mpc")
+def build(scenario: Scenario) -> QPMPC:
+    """Registry factory."""
+    return QPMPC(scenario)
