@@ -37,11 +37,17 @@ def run_once(sweep: Path, workers: int, steps: int | None, out: Path) -> dict:
     total_s = time.perf_counter() - t0
     if proc.returncode != 0:
         sys.exit(f"sweep with {workers} worker(s) failed ({proc.returncode}):\n{proc.stderr}")
+    import pandas as pd
+
     session = json.loads((out / "manifest.json").read_text())["sessions"][-1]
     agg = json.loads((out / "aggregate.json").read_text())
+    work_s = float(pd.read_parquet(out / "tasks.parquet")["task_wall_s"].sum())
     return {"workers": workers, "tasks": session["tasks_run"], "exec_s": session["exec_s"],
             "total_s": total_s, "tasks_per_s": session["tasks_run"] / session["exec_s"],
             "ok": sum(c.get("success", 0) for c in agg["controllers"].values()),
+            # summed task times: if these differ between configurations, the machine (or the
+            # code) was not the same for both and the ratio says little
+            "work_s": work_s, "efficiency": work_s / (session["exec_s"] * workers),
             "load_before": load_before, "load_after": os.getloadavg()[0]}
 
 
@@ -60,13 +66,19 @@ def main(argv: list[str] | None = None) -> int:
             r = run_once(args.sweep, w, args.steps, Path(tmp) / f"w{w}")
             rows.append(r)
             print(f"  {w} worker(s): {r['tasks']} tasks ({r['ok']} ok) in {r['exec_s']:.1f} s "
-                  f"-> {r['tasks_per_s']:.3f} tasks/s (process {r['total_s']:.1f} s; load "
-                  f"average {r['load_before']:.1f} -> {r['load_after']:.1f})", flush=True)
+                  f"-> {r['tasks_per_s']:.3f} tasks/s; summed task time {r['work_s']:.1f} s, "
+                  f"parallel efficiency {100 * r['efficiency']:.0f} % (process "
+                  f"{r['total_s']:.1f} s; load average {r['load_before']:.1f} -> "
+                  f"{r['load_after']:.1f})", flush=True)
     base = rows[0]
     for r in rows[1:]:
         ratio = r["tasks_per_s"] / base["tasks_per_s"]
         r["ratio_over_first"] = ratio
         print(f"throughput ratio {r['workers']} / {base['workers']} worker(s): {ratio:.2f}x")
+    busy = max(max(r["load_before"], r["load_after"]) for r in rows)
+    if busy > (os.cpu_count() or 1) + 0.5:
+        print(f"warning: load average up to {busy:.1f} on {os.cpu_count()} CPU(s): other "
+              "processes competed for the cores; rerun on a quiet machine")
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2) + "\n")
     return 0

@@ -199,6 +199,44 @@ def sweep(
         raise typer.Exit(3)
 
 
+@app.command()
+def regress(
+    baseline: Path = typer.Option(Path("results/baseline.json"), help="baseline JSON file"),
+    scenarios: list[str] | None = typer.Option(
+        None, "--scenarios", "-s", help="subset of the regression set (repeatable or "
+                                        "comma-separated; default: all six)"),
+    update: bool = typer.Option(False, "--update", help="record a new baseline instead"),
+    fail_on_timing: bool = typer.Option(False, "--fail-on-timing",
+                                        help="let the timing verdict fail the exit code"),
+    timing_threshold: float = typer.Option(0.25, help="relative move of a normalized median "
+                                                      "that the timing gate flags"),
+    alpha: float = typer.Option(0.01, help="significance level of the Mann-Whitney U test"),
+    steps: int | None = typer.Option(None, help="steps per scenario (default: the "
+                                                   "baseline's; with --update: the set's)"),
+    repeats: int | None = typer.Option(None, help="closed-loop repeats for timing samples "
+                                                     "(default 3)"),
+    min_cpu_share: float = typer.Option(0.8, help="judge timing only when a closed loop's "
+                                                  "best repeat got this share of a CPU"),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="no per-run progress lines"),
+) -> None:
+    """CI regression gate: deterministic signals vs the baseline, and same-run timing ratios."""
+    from .errors import RegressionFound
+    from .regress import run_regress
+
+    progress = None if quiet else (lambda line: typer.echo(line, err=True))
+    try:
+        rep = run_regress(baseline, scenarios=scenarios, update=update,
+                          fail_on_timing=fail_on_timing, timing_threshold=timing_threshold,
+                          alpha=alpha, steps=steps, repeats=repeats,
+                          min_cpu_share=min_cpu_share, progress=progress)
+    except HftpcError as exc:
+        _fail(exc)
+        return
+    typer.echo(rep.render())
+    if rep.regressed:
+        _fail(RegressionFound(rep.verdict_line()))
+
+
 def main() -> None:
     try:
         app()

@@ -297,6 +297,8 @@ class HFTPCSettings:
     sdp_solver: str = "clarabel"
     fallback_solver: str | None = None
     delay_method: Literal["augmented", "lk"] = "augmented"
+    delay_reduce: bool = True  # augmented: store only the delayed components Ad reads (exact)
+    accept_certified_inaccurate: bool = False  # apply "optimal_inaccurate" if the certificate holds
     fault_corners: bool = True  # add LOE corners once a fault is detected (Algorithm 3.2)
     compensate: bool = True  # add u_comp from the fault estimate
     certificate_tol: float = 1e-6  # relative smallest eigenvalue accepted

@@ -299,10 +299,16 @@ def plot_faults(df: pd.DataFrame, meta: dict, path: Path | str) -> Path:
     """Fault truth against each controller's estimate, actuator channels then sensor ones."""
     Ts = float(meta.get("Ts", 1.0))
     cols = list(df.columns)
+    def _silent(c: str) -> bool:  # a channel with no fault and no estimate: no panel
+        h = c.replace("_true_", "_hat_")
+        vals = [np.nan_to_num(_num(df[x])) for x in (c, h) if x in df.columns]
+        return all(not np.any(np.abs(v) > 1e-12) for v in vals)
+
     pairs = [
         (c, c.replace("_true_", "_hat_"))
         for kind in ("fa", "fs")
         for c in _indexed(cols, f"{kind}_true_")
+        if not _silent(c)
     ]
     rows = max(1, len(pairs))
     fig, axes = _new_figure(rows, 1)
@@ -312,8 +318,9 @@ def plot_faults(df: pd.DataFrame, meta: dict, path: Path | str) -> Path:
         for j, name in enumerate(names):
             d = _sub(df, name)
             t = _time(d, Ts)
-            if j == 0:
-                ax.plot(t, _num(d[tc]), color="k", lw=1.3, label="truth")
+            # the truth depends on each controller's own input (a LOE scales u), so each
+            # controller's truth is drawn beside its estimate
+            ax.plot(t, _num(d[tc]), color=_color(j), lw=1.4, alpha=0.55, label=f"{name} truth")
             if hc in d.columns:
                 ax.plot(t, _num(d[hc]), color=_color(j), lw=0.9, ls="--", label=f"{name} estimate")
         _onsets(ax, meta, label=False)

@@ -215,6 +215,8 @@ class HFTPCIn(_Strict):
     sdp_solver: str = "clarabel"
     fallback_solver: str | None = None
     delay_method: Literal["augmented", "lk"] = "augmented"
+    delay_reduce: bool = True
+    accept_certified_inaccurate: bool = False
     fault_corners: bool = True
     compensate: bool = True
     certificate_tol: float = Field(1e-6, gt=0)

@@ -146,7 +146,8 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
             break
         t = k * sc.Ts
         y_true = plant.output(x, k)
-        y_meas = injector.sense(y_true, t) + meas_noise[k]
+        y_faulty = injector.sense(y_true, t)
+        y_meas = y_faulty + meas_noise[k]
         w_plant = plant.mode_weights(x, k)
         w_prior = selector.weights(t, x_hat, y_meas)
         est = observer.step(y_meas, u_prev, k, w_prior)
@@ -187,7 +188,7 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
         for i in range(p):
             cols[f"y_{i}"][k] = y_meas[i]
             cols[f"ytrue_{i}"][k] = y_true[i]
-            cols[f"fs_true_{i}"][k] = y_meas[i] - y_true[i] - meas_noise[k][i]
+            cols[f"fs_true_{i}"][k] = y_faulty[i] - y_true[i]
             cols[f"fs_hat_{i}"][k] = est.fs_hat[i]
         for i in range(n):
             cols[f"x_{i}"][k] = x[i]

@@ -418,14 +418,11 @@ def load_sweep(path: str | Path, *, steps: int | None = None) -> Sweep:
                                 f"every random axis), so they need the same count; axes"
                                 f"[{random_count[1]}] has {random_count[0]}",
                                 where + ("random", "count"), InputError)
-        axis = Axis(ax.key, key_path, kind, vals, i)
-        for j, v in enumerate(vals):
-            vwhere = where + (("values", j) if kind == "grid" else ("random",))
-            _validate_point(doc, base, [(key_path, v)], vwhere,
-                            f"axis '{ax.key}' = {v!r}", scenario_from_doc)
-            if kind == "random" and j >= 50:  # draws of one range: a sample suffices here
-                break
-        axes.append(axis)
+        try:  # the key path must lead somewhere in the base document
+            _doc_with(base, [(key_path, vals[0])])
+        except _PathError as exc:
+            raise doc.error(str(exc), where + ("key",), InputError) from None
+        axes.append(Axis(ax.key, key_path, kind, vals, i))
 
     # points: product of grid axes x joint random samples; full validation of each
     grid = [a for a in axes if a.kind == "grid"]
@@ -444,11 +441,8 @@ def load_sweep(path: str | Path, *, steps: int | None = None) -> Sweep:
             for a in rand:
                 vals_by_axis[a.index] = a.values[s]
             values = tuple(vals_by_axis[a.index] for a in axes)
-            overrides = [(a.path, v) for a, v in zip(axes, values, strict=True)]
-            label = ", ".join(f"{a.key} = {v!r}" for a, v in zip(axes, values, strict=True))
-            pdoc = _validate_point(doc, base, overrides, ("axes",), f"the point {label}",
-                                   scenario_from_doc)
             index = ci * n_samples + s
+            pdoc = _validate_point(doc, base, axes, values, combo, scenario_from_doc)
             seed = (int(pdoc.data.get("seed", 0)) if seed_from_axis
                     else _point_seed(seeds[index]))
             points.append(Point(index, values, _doc_hash(pdoc.data), seed))
@@ -464,24 +458,37 @@ def load_sweep(path: str | Path, *, steps: int | None = None) -> Sweep:
 
 
 def _same(a: Any, b: Any) -> bool:
-    return type(a) is type(b) and a == b or (isinstance(a, (int, float)) and not
-                                             isinstance(a, bool) and isinstance(b, (int, float))
-                                             and not isinstance(b, bool) and a == b)
+    """Equal values of one kind (1 and 1.0 are the same number; True is not 1)."""
+    def number(x: Any) -> bool:
+        return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+    if number(a) and number(b):
+        return a == b
+    return type(a) is type(b) and a == b
 
 
-def _validate_point(doc: SourceDoc, base: SourceDoc, overrides: list, where: tuple, label: str,
-                    build: Callable[[SourceDoc], Any]) -> SourceDoc:
-    try:
-        pdoc = _doc_with(base, overrides)
-    except _PathError as exc:
-        raise doc.error(str(exc), where[:2] + ("key",) if len(where) >= 2 else where,
-                        InputError) from None
+def _validate_point(doc: SourceDoc, base: SourceDoc, axes: Sequence[Axis], values: tuple,
+                    combo: tuple, build: Callable[[SourceDoc], Any]) -> SourceDoc:
+    """Validate one point's document; on failure name the axis value to blame if one alone
+    breaks the scenario, else the combination."""
+    pdoc = _doc_with(base, [(a.path, v) for a, v in zip(axes, values, strict=True)])
     try:
         build(pdoc)
+        return pdoc
     except InputError as exc:
-        raise doc.error(f"{label} makes the scenario invalid: {exc}", where,
-                        InputError) from None
-    return pdoc
+        combined = exc
+    grid_pos = iter(combo)
+    for a, v in zip(axes, values, strict=True):
+        where = ("axes", a.index) + (("values", next(grid_pos)) if a.kind == "grid"
+                                     else ("random",))
+        try:
+            build(_doc_with(base, [(a.path, v)]))
+        except InputError as exc:
+            raise doc.error(f"axis '{a.key}' = {v!r} makes the scenario invalid: {exc}", where,
+                            InputError) from None
+    label = ", ".join(f"{a.key} = {v!r}" for a, v in zip(axes, values, strict=True))
+    raise doc.error(f"the point {label} makes the scenario invalid: {combined}", ("axes",),
+                    InputError)
 
 
 # ----------------------------------------------------------------------------- the worker
@@ -673,14 +680,15 @@ class _DaskExecutor(_Executor):
         distributed = _import_distributed()
         self.cluster = None
         if scheduler == "local":
-            self.cluster = distributed.LocalCluster(
-                n_workers=workers, threads_per_worker=1, processes=True,
-                dashboard_address=None, silence_logs=40)
+            with _sigint_ignored():  # inherited by the worker processes: Ctrl-C is ours
+                self.cluster = distributed.LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True,
+                    dashboard_address=None, silence_logs=40)
             self.client = distributed.Client(self.cluster)
             self.description = f"dask LocalCluster, {workers} worker(s) x 1 thread"
         else:
             try:
-                self.client = distributed.Client(scheduler, timeout="20s")
+                self.client = distributed.Client(scheduler, timeout="10s")
             except (OSError, TimeoutError, ValueError) as exc:
                 raise InputError(f"cannot connect to the dask scheduler at '{scheduler}' "
                                  f"({exc})", key="--scheduler") from None
@@ -715,6 +723,23 @@ class _DaskExecutor(_Executor):
         self.client.close()
         if self.cluster is not None:
             self.cluster.close()
+
+
+@contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored while child processes start (an ignored signal survives exec), so a
+    terminal's Ctrl-C reaches only this process, which stops the sweep cleanly."""
+    import signal
+
+    try:
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _import_distributed():
@@ -804,7 +829,8 @@ def run_sweep(sweep: Sweep, *, workers: int | None = None, scheduler: str | None
     """Run every task not already done, write parts as they finish, then the report.
 
     SIGINT/SIGTERM stop submitting, drop the running tasks, keep every finished part and
-    return status 'interrupted' (the CLI exits 3).
+    return status 'interrupted' (the CLI exits 3). Nothing is written before the output
+    directory is known to be usable and the executor has started.
     """
     from .results import environment, utc_now, write_json
     from .runner import stop_on_signals
@@ -814,22 +840,26 @@ def run_sweep(sweep: Sweep, *, workers: int | None = None, scheduler: str | None
     if workers < 1:
         raise InputError("--workers must be >= 1", key="--workers")
     if scheduler is not None:
-        _import_distributed()  # before anything is written
+        _import_distributed()
     out_dir = Path(out) if out is not None else Path("results") / f"sweep-{sweep.name}"
     prev = _prepare_out(sweep, out_dir, resume)
     parts = out_dir / "parts"
-    parts.mkdir(parents=True, exist_ok=True)
-    write_json(out_dir / "plan.json", _plan(sweep))
     done_ids = {p.name[: -len(".parquet")] for p in parts.glob("*.parquet")
-                if not p.name.endswith(".error.parquet")}
+                if not p.name.endswith(".error.parquet")} if parts.is_dir() else set()
     todo = [t for t in sweep.tasks if t.task_id not in done_ids]
     skipped = len(sweep.tasks) - len(todo)
     stale = len(done_ids - {t.task_id for t in sweep.tasks})  # from an edited sweep
-    session = {"started": utc_now(), "finished": None,
-               "command_line": argv if argv is not None else sys.argv,
-               "executor": None, "workers": workers, "scheduler": scheduler,
-               "resume": resume, "tasks_to_run": len(todo), "tasks_skipped": skipped,
-               "stale_parts_ignored": stale, "tasks_run": 0, "status": "running"}
+
+    stop = StopFlag()
+    ran = errors = 0
+    broken = ""
+    executor_desc = "none (nothing to run)"
+    session: dict[str, Any] = {
+        "started": utc_now(), "finished": None,
+        "command_line": argv if argv is not None else sys.argv, "executor": executor_desc,
+        "workers": workers, "scheduler": scheduler, "resume": resume,
+        "tasks_to_run": len(todo), "tasks_skipped": skipped, "stale_parts_ignored": stale,
+        "tasks_run": 0, "status": "running"}
     manifest = {
         "sweep": sweep.name, "description": sweep.description, "sweep_file": sweep.file,
         "sweep_hash": sweep.file_hash, "base_scenario": sweep.base_file,
@@ -841,60 +871,65 @@ def run_sweep(sweep: Sweep, *, workers: int | None = None, scheduler: str | None
         "status": "running", "sessions": list((prev or {}).get("sessions", [])) + [session],
         **environment(),
     }
-    write_json(out_dir / "manifest.json", manifest)
 
-    stop = StopFlag()
-    ran = errors = 0
+    def start_files() -> None:
+        parts.mkdir(parents=True, exist_ok=True)
+        write_json(out_dir / "plan.json", _plan(sweep))
+        write_json(out_dir / "manifest.json", manifest)
+
     t_exec = time.perf_counter()
-    executor_desc = "none (nothing to run)"
-    bar = progress_factory(f"sweep {sweep.name}", len(todo)) if (progress_factory and todo) \
-        else None
-    broken = ""
-    try:
-        if todo:
-            saved_env = {var: os.environ.get(var) for var in THREAD_ENV}
-            for var in THREAD_ENV:  # inherited by every spawned worker before numpy loads
-                os.environ[var] = "1"
-            with stop_on_signals(stop), _restore_env(saved_env):
-                ex: _Executor = (_DaskExecutor(scheduler, workers) if scheduler is not None
-                                 else _LocalExecutor(workers))
-                executor_desc = ex.description
-                session["executor"] = executor_desc
-                write_json(out_dir / "manifest.json", manifest)
+    if not todo:
+        start_files()
+    else:
+        saved_env = {var: os.environ.get(var) for var in THREAD_ENV}
+        for var in THREAD_ENV:  # inherited by every spawned worker before numpy loads
+            os.environ[var] = "1"
+        with stop_on_signals(stop), _restore_env(saved_env):
+            t_exec = time.perf_counter()  # worker start-up counts: the user waits for it too
+            ex: _Executor = (_DaskExecutor(scheduler, workers) if scheduler is not None
+                             else _LocalExecutor(workers))
+            executor_desc = session["executor"] = ex.description
+            bar = progress_factory(f"sweep {sweep.name}", len(todo)) if progress_factory \
+                else None
+            inflight: dict[Any, Task] = {}
+
+            def harvest(fut: Any) -> str:
+                nonlocal ran, errors
+                row, dead = _collect(ex, fut, sweep, inflight.pop(fut))
+                if not dead:
+                    _write_part(parts, row)
+                    ran += 1
+                    errors += row["status"] == "error"
+                    if bar:
+                        bar.advance(1)
+                return dead
+
+            try:
+                start_files()
                 pending = deque(todo)
-                inflight: dict[Any, Task] = {}
-                window = 2 * ex.capacity
-                try:
-                    while (pending or inflight) and not stop.stopped and not broken:
-                        while pending and len(inflight) < window and not stop.stopped:
-                            t = pending.popleft()
-                            inflight[ex.submit(task_spec(sweep, t))] = t
-                        for fut in ex.wait(list(inflight), timeout=0.25):
-                            t = inflight.pop(fut)
-                            row, broken = _collect(ex, fut, sweep, t)
-                            if broken:
-                                break
-                            _write_part(parts, row)
-                            ran += 1
-                            errors += row["status"] == "error"
-                            if bar:
-                                bar.advance(1)
-                    if stop.stopped or broken:  # keep what finished meanwhile, drop the rest
-                        for fut in [f for f in inflight if f.done()]:
-                            row, err = _collect(ex, fut, sweep, inflight.pop(fut))
-                            if not err:
-                                _write_part(parts, row)
-                                ran += 1
-                                errors += row["status"] == "error"
-                        ex.abort()
-                finally:
-                    if stop.stopped or broken:
-                        _quiet_close(ex)
-                    else:
-                        ex.close()
-    finally:
-        if bar:
-            bar.close()
+                window = 2 * ex.capacity  # submit lazily: a stop leaves little to cancel
+                while (pending or inflight) and not stop.stopped and not broken:
+                    while pending and len(inflight) < window and not stop.stopped:
+                        t = pending.popleft()
+                        inflight[ex.submit(task_spec(sweep, t))] = t
+                    for fut in ex.wait(list(inflight), timeout=0.25):
+                        broken = harvest(fut)
+                        if broken:
+                            break
+                if stop.stopped or broken:  # keep what finished meanwhile, drop the rest
+                    for fut in [f for f in inflight if f.done()]:
+                        harvest(fut)
+                    ex.abort()
+                    _quiet_close(ex)
+                else:
+                    ex.close()
+            except BaseException:
+                ex.abort()
+                _quiet_close(ex)
+                raise
+            finally:
+                if bar:
+                    bar.close()
     exec_s = time.perf_counter() - t_exec
     status = "interrupted" if (stop.stopped or broken) else "complete"
     tasks_df = consolidate(out_dir)
@@ -907,9 +942,8 @@ def run_sweep(sweep: Sweep, *, workers: int | None = None, scheduler: str | None
     if broken:
         raise RunFailedError(f"{broken}; {done} of {len(sweep.tasks)} tasks are done (kept in "
                              f"{parts}); rerun with --resume to finish")
-    all_err = tasks_df is not None and len(tasks_df) and bool((tasks_df["status"] ==
-                                                                "error").all())
-    if status == "complete" and all_err:
+    if status == "complete" and tasks_df is not None and len(tasks_df) and bool(
+            (tasks_df["status"] == "error").all()):
         first = str(tasks_df["message"].iloc[0])
         raise RunFailedError(f"every task failed to run; the first: {first} (see "
                              f"{out_dir / 'tasks.parquet'})")
@@ -1175,6 +1209,7 @@ def _figures(tasks: pd.DataFrame, plan: dict, fig_dir: Path) -> list[Path]:
                 a.text(0.5, 0.5, "no finite values (undefined, e.g. no fault phase in the run, "
                        "or never converged)", transform=a.transAxes, ha="center", va="center",
                        fontsize=8, color="0.4")
+                a.set_yticks([])
             a.set_ylabel(m.split(".", 1)[1] if m.startswith("metrics.") else m, fontsize=8)
             if m.startswith("timing."):
                 ymin = np.nanmin(np.asarray(tasks[m], dtype=float)) if len(tasks) else np.nan

@@ -185,6 +185,29 @@ axes:
     assert f"{ARM}:" in msg and "outside the model's bounds" in msg
 
 
+def test_axes_are_validated_together(tmp_path):
+    """Only the combination decides: onset 4.0 is fine with end 5.0, though not with 3.8."""
+    def sweep(onsets: str, ends: str) -> Path:
+        return _write(tmp_path / "pair.yaml", f"""\
+name: pair
+base: {ARM}
+controllers: [qp-mpc]
+axes:
+  - key: faults[1].onset
+    values: {onsets}
+  - key: faults[1].end
+    values: {ends}
+""")
+
+    assert len(load_sweep(sweep("[4.0]", "[5.0]")).points) == 1
+    with pytest.raises(InputError) as info:  # (2.0, 1.8): each alone is valid, not both
+        load_sweep(sweep("[1.0, 2.0]", "[1.8, 3.0]"))
+    msg = str(info.value)
+    assert ":4, key 'axes'" in msg
+    assert "the point faults[1].onset = 2.0, faults[1].end = 1.8 makes" in msg
+    assert "fault end must be after its onset" in msg
+
+
 def test_scheduler_without_distributed_exits_2(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
     out = tmp_path / "out"

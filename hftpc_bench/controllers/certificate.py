@@ -100,31 +100,44 @@ def _sym(M: np.ndarray) -> np.ndarray:
     return 0.5 * (M + M.T)
 
 
-def _rel_min_eig(M: np.ndarray) -> float:
+def _rel_min_eig(M: np.ndarray, scale: float | None = None) -> float:
     ev = np.linalg.eigvalsh(_sym(M))
-    scale = float(np.max(np.abs(ev)))
-    if not np.isfinite(scale):
+    if scale is None:
+        scale = float(np.max(np.abs(ev)))
+    if not np.isfinite(scale) or not np.all(np.isfinite(ev)):
         return -np.inf
     return float(ev[0] / scale) if scale > 0 else 0.0
 
 
-def lmi_blocks(struct: LMIStructure, sol: LMISolution, data: LMIData) -> list[tuple[str, np.ndarray]]:
-    """Every matrix inequality block of the problem, evaluated at `sol` (each must be >= 0)."""
+def lmi_blocks(struct: LMIStructure, sol: LMISolution, data: LMIData
+               ) -> list[tuple[str, np.ndarray, float | None]]:
+    """Every matrix inequality block at `sol` (each must be >= 0), with its reference scale.
+
+    The scale (None) is the block's own norm, except for a difference of two terms: when
+    such a constraint is active the block is ~0 and its own norm says nothing, so the sum
+    of the terms' norms is used.
+    """
     vs = struct.vset
     Q, Y, g = sol.Q, sol.Y, float(sol.gamma)
     Wh, Rh = struct.Wh, struct.Rh
     nz, m, r = vs.nz, vs.m, Wh.shape[0]
     x = np.asarray(data.x, float).reshape(nz, 1)
-    blocks: list[tuple[str, np.ndarray]] = []
+    blocks: list[tuple[str, np.ndarray, float | None]] = []
+
+    def add(name: str, M: np.ndarray, *terms: np.ndarray) -> None:
+        scale = float(sum(np.linalg.norm(_sym(t), 2) for t in terms)) if terms else None
+        blocks.append((name, M, scale))
+
     if struct.lk:
         W, T, G = sol.W, sol.T, data.G
         if W is None or T is None or G is None:
             raise ValueError("an LK solution needs W, T and the history factor G")
-        blocks.append(("initial", np.block([[np.array([[1.0 - np.trace(T)]]), x.T], [x, Q]])))
-        blocks.append(("history", np.block([[T, G.T], [G, W]])))
-        blocks.append(("lk_cap", struct.lk_w_cap * vs.dbar * Q - W))
+        add("initial", np.block([[np.array([[1.0 - np.trace(T)]]), x.T], [x, Q]]))
+        add("history", np.block([[T, G.T], [G, W]]))
+        cap = struct.lk_w_cap * vs.dbar * Q
+        add("lk_cap", cap - W, cap, W)
     else:
-        blocks.append(("initial", np.block([[np.ones((1, 1)), x.T], [x, Q]])))
+        add("initial", np.block([[np.ones((1, 1)), x.T], [x, Q]]))
     Z0 = np.zeros
     for j in range(vs.size):
         A, B, Ad = vs.A[j], vs.B[j], vs.Ad[j]
@@ -146,13 +159,13 @@ def lmi_blocks(struct: LMIStructure, sol: LMISolution, data: LMIData) -> list[tu
                 [Wh @ Q, Z0((r, nz)), g * np.eye(r), Z0((r, m))],
                 [Rh @ Y, Z0((m, nz)), Z0((m, r)), g * np.eye(m)],
             ])
-        blocks.append((f"vertex {j}", M))
+        add(f"vertex {j}", M)
     if struct.u_rows:
         X = sol.X
         if X is None:
             raise ValueError("a solution with input bounds needs X")
         DY = np.asarray(data.u_inv, float)[:, None] * Y[list(struct.u_rows)]
-        blocks.append(("input", np.block([[X, DY], [DY.T, Q]])))
+        add("input", np.block([[X, DY], [DY.T, Q]]))
     if struct.y_rows:
         Z = sol.Z
         if Z is None:
@@ -167,11 +180,11 @@ def lmi_blocks(struct: LMIStructure, sol: LMISolution, data: LMIData) -> list[tu
                               [CAdW.T, Z0((nz, nz)), W]])
             else:
                 M = np.block([[Z, CAQBY], [CAQBY.T, Q]])
-            blocks.append((f"output {j}", M))
+            add(f"output {j}", M)
     if struct.nested:
         if data.Q_prev is None:
             raise ValueError("a nested problem needs Q_prev")
-        blocks.append(("nested", data.Q_prev - Q))
+        add("nested", data.Q_prev - Q, data.Q_prev, Q)
     return blocks
 
 
@@ -204,7 +217,7 @@ def certify(struct: LMIStructure, sol: LMISolution, data: LMIData,
         blocks = lmi_blocks(struct, sol, data)
     except ValueError as exc:
         return Certificate(False, -np.inf, "structure", q_min, False, np.inf, (), str(exc))
-    rel = [(_rel_min_eig(M), name) for name, M in blocks]
+    rel = [(_rel_min_eig(M, scale), name) for name, M, scale in blocks]
     min_rel, worst = min(rel)
     viol = 0.0
     if struct.u_rows and sol.X is not None:

@@ -25,15 +25,21 @@ from ..errors import DesignError
 from ..models import ControllerModel, Mode, ReferenceSpec, Scenario
 from ..solvers import check_sdp_solver
 from ..switching import ModeSelector
-from ..systems import unobservable_modes, uncontrollable_modes
+from ..systems import uncontrollable_modes, unobservable_modes
 from .base import ControlContext, ControlResult, register
 from .certificate import Certificate, LMIData, LMISolution, LMIStructure, certify
 from .common import current_mode, tracking_target
-from .polytope import VertexSet, build_vertex_set, has_fault_corners, resolve_method
+from .polytope import VertexSet, build_vertex_set, has_fault_corners, lmi_state, resolve_method
 
 AT_TARGET_NORM = 1e-9  # below this deviation norm the last gain is kept (nothing to solve)
-SOLVER_TIME_LIMIT_KEY = {"clarabel": "time_limit", "scs": "time_limit_secs",
-                         "mosek": "mosek_params"}
+SOLVER_TIME_LIMIT_KEY = {"clarabel": "time_limit", "scs": "time_limit_secs"}
+# Options tried in turn for one solver before the configured fallback solver. Clarabel's
+# chordal decomposition makes these small dense LMIs slower (5x on the angular example) and
+# fails on the pendulum's LK problem, but rescues the arm's faulty set: first without it
+# (warm data updates), then once more with Clarabel's defaults from a fresh start.
+SOLVER_ATTEMPTS: dict[str, tuple[dict, ...]] = {
+    "clarabel": ({"chordal_decomposition_enable": False}, {}),
+}
 
 
 # ----------------------------------------------------------------------------------------
@@ -88,9 +94,6 @@ class SolveOutcome:
     wall_s: float
     error: str = ""
 
-    @property
-    def usable(self) -> bool:
-        return self.status == "optimal" and self.solution is not None
 
 
 def _psd(M: Any) -> cp.Constraint:
@@ -203,31 +206,32 @@ class KothareProblem:
             self.Q_prev.value = np.asarray(data.Q_prev, float)
 
     def solve(self, data: LMIData, solver: str, time_limit_s: float | None = None,
-              options: dict | None = None) -> SolveOutcome:
+              options: dict | None = None, warm_start: bool = True) -> SolveOutcome:
         """Solve at `data`; failure is an outcome (status 'solver_error'), never an exception."""
         self.set_data(data)
         opts = dict(options or {})
         key = SOLVER_TIME_LIMIT_KEY.get(solver)
-        if time_limit_s is not None and key and key != "mosek_params":
+        if time_limit_s is not None and key:
             opts[key] = float(time_limit_s)
         t0 = time.perf_counter()
         try:
-            self.problem.solve(solver=solver.upper(), warm_start=True, **opts)
+            self.problem.solve(solver=solver.upper(), warm_start=warm_start, **opts)
             status, err = str(self.problem.status), ""
         except Exception as exc:  # cvxpy.SolverError, numerical errors inside a backend
             status, err = "solver_error", f"{type(exc).__name__}: {exc}"
         wall = time.perf_counter() - t0
         self.n_solves += 1
-        stats = getattr(self.problem, "solver_stats", None)
+        stats = getattr(self.problem, "solver_stats", None) if not err else None  # not stale
         st = getattr(stats, "solve_time", None) if stats is not None else None
         it = getattr(stats, "num_iters", None) if stats is not None else None
         setup = getattr(stats, "setup_time", None) if stats is not None else None
-        comp = getattr(self.problem, "compilation_time", None)
+        comp = getattr(self.problem, "compilation_time", None) if not err else None
         sol = None
         if err == "" and self.Q.value is not None and self.Y.value is not None \
                 and self.gamma.value is not None:
-            val = (lambda v: None if v is None else np.array(v.value, float)
-                   if v.value is not None else None)
+            def val(v: cp.Variable | None) -> np.ndarray | None:
+                return None if v is None or v.value is None else np.array(v.value, float)
+
             sol = LMISolution(np.array(self.Q.value, float), np.array(self.Y.value, float),
                               float(self.gamma.value), val(self.X), val(self.Z), val(self.W),
                               val(self.T))
@@ -235,6 +239,70 @@ class KothareProblem:
                             int(it) if it is not None else -1,
                             float(comp) if comp is not None else float("nan"),
                             float(setup) if setup is not None else float("nan"), wall, err)
+
+
+def solver_attempts(solver: str, fallback: str | None = None,
+                    extra: dict[str, dict] | None = None) -> list[tuple[str, dict, bool, bool]]:
+    """(solver, options, warm start, is the fallback) in the order they are tried."""
+    names = [solver] + ([fallback] if fallback and fallback != solver else [])
+    out = []
+    for k, name in enumerate(names):
+        for i, opts in enumerate(SOLVER_ATTEMPTS.get(name, ({},))):
+            out.append((name, {**opts, **(extra or {}).get(name, {})}, i == 0, k > 0))
+    return out
+
+
+@dataclass
+class CertifiedSolve:
+    """The result of `certified_solve`: the outcome used, its certificate, and how."""
+
+    outcome: SolveOutcome
+    cert: Certificate | None
+    accepted: bool  # a certified solve that may be applied
+    fell_back: bool  # it came from the fallback solver
+    tried: list[str]  # "solver:status" of every attempt
+
+    @property
+    def inaccurate(self) -> bool:
+        """Accepted although the solver said "optimal_inaccurate" (the certificate holds)."""
+        return self.accepted and self.outcome.status != "optimal"
+
+
+def acceptable(out: SolveOutcome, cert: Certificate | None, accept_inaccurate: bool) -> bool:
+    """Status "optimal" (or, if allowed, "optimal_inaccurate") AND the certificate holds."""
+    ok_status = out.status == "optimal" or (accept_inaccurate and
+                                            out.status == "optimal_inaccurate")
+    return bool(ok_status and out.solution is not None and cert is not None and cert.certified)
+
+
+def certified_solve(prob: KothareProblem, data: LMIData,
+                    attempts: list[tuple[str, dict, bool, bool]], tol: float,
+                    time_limit_s: float | None = None, accept_inaccurate: bool = False
+                    ) -> CertifiedSolve:
+    """Try each attempt until one is acceptable (solver status AND numpy certificate).
+
+    The outcome's times and iterations add up every attempt. Without an acceptable solve,
+    the first attempt's outcome is returned (the configured solver's own answer).
+    """
+    first: tuple[SolveOutcome, Certificate | None] | None = None
+    spent = [0.0, 0.0, 0]
+    tried: list[str] = []
+    chosen, fell_back = None, False
+    for name, opts, warm, is_fallback in attempts:
+        out = prob.solve(data, name, time_limit_s, opts, warm_start=warm)
+        cert = certify(prob.struct, out.solution, data, tol) if out.solution else None
+        spent[0] += out.solve_time_s
+        spent[1] += out.wall_s
+        spent[2] += max(out.iterations, 0)
+        tried.append(f"{name}:{out.status}")
+        if first is None:
+            first = (out, cert)
+        if acceptable(out, cert, accept_inaccurate):
+            chosen, fell_back = (out, cert), is_fallback
+            break
+    out, cert = chosen or first  # type: ignore[misc]
+    out.solve_time_s, out.wall_s, out.iterations = spent[0], spent[1], spent[2]
+    return CertifiedSolve(out, cert, chosen is not None, fell_back, tried)
 
 
 # ----------------------------------------------------------------------------------------
@@ -256,13 +324,12 @@ def scaled_data(struct: LMIStructure, dev_hist: np.ndarray, v_max: np.ndarray,
     """
     vs = struct.vset
     hist = np.asarray(dev_hist, float)
+    x = lmi_state(vs, hist)
     if vs.method == "lk":
-        x = hist[0]
         nj = lk_weights(vs.d_min, vs.d_max)
         G = (hist[1:vs.d_max + 1] * np.sqrt(nj)[:, None]).T  # (n, d_max)
         s = float(np.linalg.norm(np.concatenate([x, G.ravel()])))
     else:
-        x = hist[:vs.d_max + 1].ravel() if vs.method == "augmented" else hist[0]
         G = None
         s = float(np.linalg.norm(x))
     sd = max(s, 1e-300)
@@ -343,7 +410,8 @@ class HFTPC:
         self.design_gamma = float("nan")
         self.design_certified: bool | None = None
         self._F: np.ndarray | None = None  # last certified gain
-        self._last_faulty: bool | None = None
+        self._last_faulty = False  # Algorithm 3.2 starts on the healthy set
+        self._design_at_x0 = True
         self.counts = {"steps": 0, "solves": 0, "failed": 0, "uncertified": 0, "fallback": 0}
         if design:
             self.design_check()
@@ -354,7 +422,8 @@ class HFTPC:
         """The (cached) problem of a vertex set; built on first use."""
         key = (bool(faulty), modes)
         if key not in self._problems:
-            vs = build_vertex_set(self.model, modes, faulty=faulty, method=self.method)
+            vs = build_vertex_set(self.model, modes, faulty=faulty, method=self.method,
+                                  reduce_delay=self.settings.delay_reduce)
             self._problems[key] = KothareProblem(lmi_structure(self.model, vs))
         return self._problems[key]
 
@@ -365,31 +434,22 @@ class HFTPC:
 
     # -- one certified solve -------------------------------------------------------------
 
-    def solve_certified(self, prob: KothareProblem, data: LMIData
-                        ) -> tuple[SolveOutcome, Certificate | None, bool]:
-        """Solve with the main solver, then the fallback; return (outcome, cert, fell_back)."""
-        tol = self.settings.certificate_tol
-        out = prob.solve(data, self.solver, self.settings.time_limit_s,
-                         self.solver_options.get(self.solver))
-        cert = certify(prob.struct, out.solution, data, tol) if out.solution is not None else None
-        ok = out.usable and cert is not None and cert.certified
-        if not ok and self.fallback and self.fallback != self.solver:
-            out2 = prob.solve(data, self.fallback, self.settings.time_limit_s,
-                              self.solver_options.get(self.fallback))
-            cert2 = (certify(prob.struct, out2.solution, data, tol)
-                     if out2.solution is not None else None)
-            if out2.usable and cert2 is not None and cert2.certified:
-                out2.solve_time_s += out.solve_time_s
-                out2.wall_s += out.wall_s
-                return out2, cert2, True
-        return out, cert, False
+    def _attempts(self) -> list[tuple[str, dict, bool, bool]]:
+        return solver_attempts(self.solver, self.fallback, self.solver_options)
+
+    def solve_certified(self, prob: KothareProblem, data: LMIData) -> CertifiedSolve:
+        """One certified solve with this controller's solvers and settings."""
+        return certified_solve(prob, data, self._attempts(), self.settings.certificate_tol,
+                               self.settings.time_limit_s,
+                               self.settings.accept_certified_inaccurate)
 
     # -- design time -------------------------------------------------------------------
 
     def _design_history(self, struct: LMIStructure) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         _, mode, _, x_ss, u_ss = initial_operating_point(self.scenario)
         dev = np.asarray(self.scenario.x0_hat, float) - x_ss
-        if np.linalg.norm(dev) < AT_TARGET_NORM:
+        self._design_at_x0 = bool(np.linalg.norm(dev) >= AT_TARGET_NORM)
+        if not self._design_at_x0:
             dev = np.eye(self.model.n)[0]
         hist = np.tile(dev, (self.model.delay.d_max + 1, 1))
         v, w = deviation_bounds(self.model, struct, mode, u_ss, x_ss)
@@ -402,20 +462,24 @@ class HFTPC:
         if np.any(v <= 0) or np.any(w <= 0):
             return False, "the target at t = 0 leaves no room inside the bounds", float("nan")
         data, s = scaled_data(prob.struct, hist, v, w)
-        out, cert, _ = self.solve_certified(prob, data)
-        if out.usable and cert is not None and cert.certified:
+        res = self.solve_certified(prob, data)
+        out, cert = res.outcome, res.cert
+        if res.accepted:
             return True, "certified", out.solution.gamma * s ** 2
-        if not out.usable:
-            why = f"solver status: {out.status}" + (f", {out.error}" if out.error else "")
-            return False, f"infeasible or not solved ({why})", float("nan")
-        return False, f"no certified solution ({cert.reason if cert else 'no values'})", \
-            float("nan")
+        if cert is not None and not cert.certified:
+            return False, f"no certified solution ({cert.reason})", float("nan")
+        return False, f"{out.solver} returned '{out.status}'", float("nan")
 
-    def _structural_problems(self) -> dict[int, str]:
-        """Modes with an uncontrollable eigenvalue |lambda| >= 1, in plain words."""
-        found: dict[int, str] = {}
+    def _structural_problems(self) -> dict[int, tuple[str, bool]]:
+        """Modes with an uncontrollable eigenvalue |lambda| >= 1: (plain words, weighted).
+
+        weighted: the state weight sees the mode (it is observable through Wx^1/2), so the
+        cost bound of any min-max over a set containing this mode is infinite.
+        """
+        found: dict[int, tuple[str, bool]] = {}
         for i, md in enumerate(self.model.modes):
-            vs = build_vertex_set(self.model, (i,), faulty=False, method=self.method)
+            vs = build_vertex_set(self.model, (i,), faulty=False, method=self.method,
+                                  reduce_delay=self.settings.delay_reduce)
             Wh = lmi_state_weight(self.model, vs)
             for j in range(vs.size):
                 A = vs.A[j] + (vs.Ad[j] if vs.method == "lk" else 0.0)
@@ -429,7 +493,7 @@ class HFTPC:
                        f"{_fmt_eig(lam)} is uncontrollable")
                 msg += (" and carries a positive state weight" if weighted else
                         " (it carries no state weight, so the cost can stay finite)")
-                found[i] = msg if weighted else "~" + msg
+                found[i] = (msg, bool(weighted))
                 break
         return found
 
@@ -442,17 +506,16 @@ class HFTPC:
         model = self.model
         n_modes = len(model.modes)
         structural = self._structural_problems()
-        weighted = {i: msg for i, msg in structural.items() if not msg.startswith("~")}
-        for msg in structural.values():
-            if msg.startswith("~"):
-                self.design_notes.append(msg[1:])
+        weighted = {i: msg for i, (msg, w) in structural.items() if w}
+        self.design_notes += [msg for msg, w in structural.values() if not w]
         ok, why, gam = self._design_solve(False, None)
         self.design_certified, self.design_gamma = ok, gam
         if not ok:
             what = ("both modes" if n_modes == 2 else f"all {n_modes} modes") if n_modes > 1 \
                 else "the model"
             parts = list(weighted.values())
-            parts.append(f"the LMI over {what} is infeasible at x̂(0): {why}")
+            where = "x̂(0)" if self._design_at_x0 else "a unit state (x̂(0) is at the target)"
+            parts.append(f"the LMI over {what} is infeasible at {where}: {why}")
             if not self.settings.per_mode_remedy:
                 raise DesignError("; ".join(parts) + "; per_mode_remedy is off, so hftpc "
                                   "cannot be designed for this scenario")
@@ -508,12 +571,9 @@ class HFTPC:
             hist = np.vstack([base, np.repeat(base[-1:], d + 1 - base.shape[0], axis=0)])
         return hist[:d + 1] - x_ss
 
-    def _apply(self, F: np.ndarray | None, dev_hist: np.ndarray, center: np.ndarray) -> np.ndarray:
-        if F is None:
-            u = center
-        else:
-            z = dev_hist[0] if self.method in ("lk", "none") else dev_hist.ravel()
-            u = center + F @ z
+    def _apply(self, F: np.ndarray | None, vs: VertexSet, dev_hist: np.ndarray,
+               center: np.ndarray) -> np.ndarray:
+        u = center if F is None else center + F @ lmi_state(vs, dev_hist)
         b = self.model.bounds
         return np.clip(u, b.u_min, b.u_max)
 
@@ -524,7 +584,7 @@ class HFTPC:
         prob = self.problem(faulty, modes)
         vs = prob.struct.vset
         info: dict[str, Any] = {}
-        if self._last_faulty is not None and faulty != self._last_faulty:
+        if faulty != self._last_faulty:
             info["event"] = "switched_to_faulty_set" if faulty else "switched_to_healthy_set"
         self._last_faulty = faulty
         mode = current_mode(self.model, ctx.mode_weights)
@@ -549,23 +609,24 @@ class HFTPC:
 
         v, w = deviation_bounds(self.model, prob.struct, mode, center, x_ss)
         if np.any(v <= 0) or np.any(w <= 0):
-            return result(self._apply(None, dev, center), "target_infeasible",
+            return result(self._apply(None, vs, dev, center), "target_infeasible",
                           certified=False, failed=True)
         data, s = scaled_data(prob.struct, dev, v, w)
         if s < AT_TARGET_NORM:
-            return result(self._apply(self._F, dev, center), "at_target",
+            return result(self._apply(self._F, vs, dev, center), "at_target",
                           certified=True if self._F is not None else None, failed=False,
                           F=self._F)
         mode_i = ctx.mode
         if self.operation == "per-mode" and mode_i in self.uncertifiable_modes:
             info["reason"] = self.uncertifiable_modes[mode_i]
             status = ("uncertified_kept_previous" if self._F is not None else "failed_no_gain")
-            return result(self._apply(self._F, dev, center), status, certified=False,
+            return result(self._apply(self._F, vs, dev, center), status, certified=False,
                           failed=True, F=self._F)
         self.counts["solves"] += 1
-        out, cert, fell_back = self.solve_certified(prob, data)
+        res = self.solve_certified(prob, data)
+        out, cert = res.outcome, res.cert
         info.update(solver=out.solver, solver_status=out.status, compile_s=out.compile_s,
-                    setup_s=out.setup_s, solve_wall_s=out.wall_s, scale=s)
+                    setup_s=out.setup_s, solve_wall_s=out.wall_s, scale=s, attempts=res.tried)
         if out.error:
             info["error"] = out.error
         if cert is not None:
@@ -573,34 +634,49 @@ class HFTPC:
             info["spectral_radius_max"] = cert.spectral_radius_max
             if not cert.certified:
                 info["certificate"] = cert.reason
-        if out.usable and cert is not None and cert.certified:
+        if res.accepted:
             F = out.solution.F
             self._F = F
-            if fell_back:
+            if res.fell_back:
                 self.counts["fallback"] += 1
-            return result(self._apply(F, dev, center), "fallback" if fell_back else "optimal",
-                          certified=True, failed=False, gamma=out.solution.gamma * s ** 2,
-                          solve_time=out.solve_time_s, iterations=out.iterations, F=F)
-        if self._F is not None:
-            status = ("uncertified_kept_previous" if out.usable else "failed_kept_previous")
-        else:
+            status = "fallback" if res.fell_back else "certified" if res.inaccurate else "optimal"
+            return result(self._apply(F, vs, dev, center), status, certified=True, failed=False,
+                          gamma=out.solution.gamma * s ** 2, solve_time=out.solve_time_s,
+                          iterations=out.iterations, F=F)
+        if out.solution is not None and cert is not None and cert.q_min_eig > 0:
+            info["rejected_F"] = out.solution.F.ravel().tolist()
+        if self._F is None:
             status = "failed_no_gain"
-        if out.solution is not None:
-            info["rejected_F"] = out.solution.F.ravel().tolist() if cert and cert.q_min_eig > 0 \
-                else None
-        return result(self._apply(self._F, dev, center), status, certified=False, failed=True,
+        elif cert is not None and not cert.certified:
+            status = "uncertified_kept_previous"
+        else:
+            status = "failed_kept_previous"
+        return result(self._apply(self._F, vs, dev, center), status, certified=False, failed=True,
                       solve_time=out.solve_time_s, iterations=out.iterations, F=self._F)
 
+    def _delay_state(self) -> str:
+        vs = next(iter(self._problems.values())).struct.vset if self._problems else \
+            build_vertex_set(self.model, None, method=self.method,
+                             reduce_delay=self.settings.delay_reduce)
+        if vs.method == "none":
+            return "x(k) (no delay)"
+        if vs.method == "lk":
+            return (f"x(k); delays {vs.d_min}..{vs.d_max} through the Lyapunov-Krasovskii "
+                    "functional")
+        if vs.delay_keep is None:
+            return f"full history [x(k); ...; x(k-{vs.d_max})] (nz = {vs.nz})"
+        return (f"x(k) and components {list(vs.delay_keep)} of x(k-1)..x(k-{vs.d_max}) (the "
+                f"ones Ad reads; nz = {vs.nz})")
+
     def describe(self) -> dict:
-        sets = {}
-        for (faulty, modes), p in self._problems.items():
-            sets[p.struct.vset.name] = p.struct.vset.size
+        sets = {p.struct.vset.name: p.struct.vset.size for p in self._problems.values()}
         return {
             "name": self.name,
             "settings": asdict(self.settings),
             "sdp_solver": self.solver,
             "fallback_solver": self.fallback,
             "delay_method": self.method,
+            "delay_state": self._delay_state(),
             "fault_corners_used": self.use_fault_corners,
             "operation": self.operation,
             "design_notes": list(self.design_notes),
@@ -618,6 +694,8 @@ def build(scenario: Scenario) -> HFTPC:
     return HFTPC(scenario)
 
 
-__all__ = ["HFTPC", "KothareProblem", "SolveOutcome", "build", "initial_operating_point",
+__all__ = ["HFTPC", "CertifiedSolve", "KothareProblem", "SolveOutcome", "acceptable", "build",
+           "certified_solve",
+           "deviation_bounds", "initial_operating_point", "solver_attempts",
            "lk_weights", "lmi_state_weight", "lmi_structure", "reference_at", "scaled_data",
            "weight_factor"]

@@ -1,0 +1,959 @@
+"""`regress`: the CI regression gate.
+
+A fixed, short benchmark set (the four seed scenarios and the two validation scenarios, both
+controllers, a bounded number of steps, a fixed seed) is run and compared with a committed
+baseline (results/baseline.json).
+
+* Hard gates on deterministic signals, per (scenario, controller): run status and steps run,
+  status counts, certified / uncertified / failed step counts, iteration counts (exactly,
+  only for solvers whose counts are deterministic and only when the environment matches the
+  baseline's; otherwise a warning), the x and u trajectories and the headline metrics within
+  stated tolerances, and agreement between repeats of the same run (determinism).
+* A timing gate on ratios measured in the same process, never on absolute seconds from
+  another machine: each controller's per-step time (each step's fastest of R repeats, since
+  noise only adds time) is divided by the median of a fixed calibration kernel timed in
+  blocks interleaved with the controller runs. A pair is flagged only when its normalized
+  time moves beyond a threshold (the median over steps of current/baseline, steps paired by
+  index) AND its per-step samples differ significantly from the baseline's stored ones by a
+  Mann-Whitney U test (asv-style). The timing verdict fails the gate only when asked
+  (`fail_on_timing`). BLAS runs single-threaded during the gate.
+
+Import direction: regress -> runner/simulate -> ... (nothing below imports this module).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import HftpcError, InputError, NoBaselineError, RunFailedError
+from .metrics import json_safe, timing_stats
+from .results import environment, read_json, utc_now, write_atomic
+
+SCHEMA = "hftpc-bench/regress-baseline"
+SCHEMA_VERSION = 1
+DEFAULT_BASELINE = Path("results/baseline.json")
+CONTROLLERS: tuple[str, ...] = ("hftpc", "qp-mpc")
+
+#: the benchmark set: name -> (file relative to the checkout, default steps). Short runs, but
+#: long enough that switched_process and hybrid_arm cross a fault onset after the start.
+BENCHMARK_SET: dict[str, tuple[str, int]] = {
+    "servo_network": ("scenarios/servo_network.yaml", 60),
+    "switched_process": ("scenarios/switched_process.yaml", 70),
+    "fuzzy_pendulum": ("scenarios/fuzzy_pendulum.yaml", 30),
+    "hybrid_arm": ("scenarios/hybrid_arm.yaml", 90),
+    "kothare1996_angular": ("scenarios/validation/kothare1996_angular.yaml", 40),
+    "kothare1996_constrained": ("scenarios/validation/kothare1996_constrained.yaml", 60),
+}
+SEED = 0
+DEFAULT_REPEATS = 3
+#: wall-clock budget (s) for the extra repeats of one (scenario, controller) pair: a slow
+#: pair (fuzzy_pendulum's hftpc) is repeated only as often as fits, so the gate stays short
+REPEAT_BUDGET_S = 12.0
+
+#: tolerances of the deterministic gates (stored in the baseline, printed with the results)
+TRAJ_RTOL = 1e-6
+TRAJ_ATOL = 1e-8
+METRIC_RTOL = 1e-6
+METRIC_ATOL = 1e-9
+HEADLINE_METRICS: tuple[str, ...] = ("iae", "ise", "convergence_time_s",
+                                     "convergence_time_faulty_s", "max_violation",
+                                     "detection_delay_s")
+#: solvers whose iteration counts are reproducible on the same machine and build
+DETERMINISTIC_ITERATIONS = frozenset({"clarabel", "daqp", "quadprog"})
+
+#: timing gate defaults
+DEFAULT_TIMING_THRESHOLD = 0.25
+DEFAULT_ALPHA = 0.01
+#: a closed loop whose best repeat got less CPU than this (CPU time / wall time) was starved
+#: by other processes; its step times then measure the neighbours, so timing is not judged
+DEFAULT_MIN_CPU_SHARE = 0.8
+CALIB_BLOCK = 40  # kernel timings per interleaved calibration block
+CALIB_N = 120
+CALIB_PY_LOOP = 1500
+CALIB_DESCRIPTION = (f"scipy cho_factor/cho_solve + numpy solve of a fixed {CALIB_N}x{CALIB_N} "
+                     f"SPD matrix plus a {CALIB_PY_LOOP}-iteration Python loop")
+SIG_DIGITS = 12  # trajectories and metrics in the baseline
+TIMING_DIGITS = 5
+
+
+# --------------------------------------------------------------------------- records
+
+
+@dataclass
+class Check:
+    """One deterministic comparison of one (scenario, controller) pair."""
+
+    scenario: str
+    controller: str
+    check: str
+    baseline: str
+    current: str
+    passed: bool
+    detail: str = ""
+    warn_only: bool = False  # a difference that is reported but never fails the gate
+
+
+@dataclass
+class TimingCheck:
+    """One timing comparison: a controller's normalized per-step time or the hftpc/qp ratio."""
+
+    scenario: str
+    subject: str  # a controller name or "hftpc/qp-mpc"
+    baseline: float | None
+    current: float | None
+    change: float | None  # relative change, current / baseline - 1
+    p_value: float | None
+    verdict: str  # same | slower | faster | moved | busy | n/a
+    note: str = ""
+
+
+@dataclass
+class RegressReport:
+    """What the gate checked and found; `exit_code` is the CLI's (0 ok, 1 regression)."""
+
+    baseline_path: Path
+    updated: bool
+    settings: dict
+    checks: list[Check] = field(default_factory=list)
+    timing: list[TimingCheck] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    calibration_ms: float = float("nan")
+    baseline_calibration_ms: float | None = None
+    current: dict = field(default_factory=dict)  # the run as a baseline document
+    elapsed_s: float = 0.0
+
+    @property
+    def failures(self) -> list[Check]:
+        return [c for c in self.checks if not c.passed and not c.warn_only]
+
+    @property
+    def timing_slower(self) -> list[TimingCheck]:
+        return [t for t in self.timing if t.verdict == "slower"]
+
+    @property
+    def timing_busy(self) -> list[TimingCheck]:
+        return [t for t in self.timing if t.verdict == "busy" and t.subject in CONTROLLERS]
+
+    @property
+    def regressed(self) -> bool:
+        return bool(self.failures) or (self.settings.get("fail_on_timing", False)
+                                       and bool(self.timing_slower))
+
+    @property
+    def exit_code(self) -> int:
+        return 1 if self.regressed else 0
+
+    def verdict_line(self) -> str:
+        if self.updated:
+            return f"baseline written to {self.baseline_path}"
+        det = (f"deterministic: {len(self.failures)} regression(s) in {len(self.checks)} checks"
+               if self.failures else f"deterministic: ok ({len(self.checks)} checks)")
+        slow = self.timing_slower
+        busy = self.timing_busy
+        busy_txt = (f"; {len(busy)} pair(s) not judged: the machine was busy"
+                    if busy else "")
+        if not slow:
+            tim = "timing: ok (nothing slower beyond threshold)" + busy_txt
+        elif self.settings.get("fail_on_timing"):
+            tim = (f"timing: {len(slow)} slower beyond threshold (failing: --fail-on-timing)"
+                   + busy_txt)
+        else:
+            tim = (f"timing: {len(slow)} slower beyond threshold "
+                   "(not failing: pass --fail-on-timing)" + busy_txt)
+        return f"{det}; {tim}"
+
+    def render(self) -> str:
+        """The plain-text table CI logs show."""
+        return render_report(self)
+
+
+# --------------------------------------------------------------------------- calibration
+
+
+class Calibration:
+    """A fixed dense-linear-algebra + interpreter workload whose cost tracks machine speed.
+
+    Timed in blocks between controller runs, so the normalizer sees the same machine state
+    (frequency scaling, noisy neighbours) as the controllers it normalizes.
+    """
+
+    def __init__(self) -> None:
+        import scipy.linalg as sla
+
+        self._sla = sla
+        rng = np.random.default_rng(20240601)
+        M = rng.standard_normal((CALIB_N, CALIB_N))
+        self.A = M @ M.T + CALIB_N * np.eye(CALIB_N)
+        self.b = rng.standard_normal(CALIB_N)
+        self.samples_ms: list[float] = []
+        self.block_medians_ms: list[float] = []
+        self.cpu_s = 0.0
+        self.wall_s = 0.0
+        self._kernel()  # first call pays for imports and allocations
+
+    def _kernel(self) -> float:
+        c = self._sla.cho_factor(self.A, check_finite=False)
+        x = self._sla.cho_solve(c, self.b, check_finite=False)
+        y = np.linalg.solve(self.A, self.b)
+        s = 0.0
+        for i in range(CALIB_PY_LOOP):
+            s += i * 0.5
+        return float(x[0] + y[0]) + s
+
+    def block(self, n: int = CALIB_BLOCK) -> None:
+        out = []
+        c0, w0 = time.process_time(), time.perf_counter()
+        for _ in range(n):
+            t0 = time.perf_counter()
+            self._kernel()
+            out.append((time.perf_counter() - t0) * 1e3)
+        self.cpu_s += time.process_time() - c0
+        self.wall_s += time.perf_counter() - w0
+        self.samples_ms.extend(out)
+        self.block_medians_ms.append(float(np.median(out)))
+
+    @property
+    def cpu_share(self) -> float:
+        """CPU time / wall time of this pure-CPU kernel: < 1 when neighbours took the CPU."""
+        return self.cpu_s / self.wall_s if self.wall_s > 0 else float("nan")
+
+    @property
+    def median_ms(self) -> float:
+        return float(np.median(self.samples_ms)) if self.samples_ms else float("nan")
+
+
+# --------------------------------------------------------------------------- running
+
+
+@contextmanager
+def single_threaded_blas() -> Iterator[str]:
+    """One BLAS thread while the gate runs, as asv does for micro-benchmarks: a 2-core CI
+    runner with busy neighbours makes spinning BLAS threads dominate small-matrix timings, and
+    a fixed thread count keeps floating-point reductions the same on every machine."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl ships with scipy's stack
+        yield "unchanged (threadpoolctl not installed)"
+        return
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield "1"
+
+
+def _checkout_root() -> Path:
+    """The checkout holding scenarios/: the package's parent, else the working directory."""
+    for root in (Path(__file__).resolve().parent.parent, Path.cwd()):
+        if (root / "scenarios").is_dir():
+            return root
+    return Path.cwd()
+
+
+def _round(v: float, digits: int) -> float | None:
+    f = float(v)
+    if not math.isfinite(f):
+        return None
+    return float(f"{f:.{digits}g}")
+
+
+def _rounded_list(a: np.ndarray, digits: int) -> list[float | None]:
+    return [_round(v, digits) for v in np.asarray(a, float).ravel()]
+
+
+def _channels(cols: Mapping[str, np.ndarray], prefix: str, n: int) -> dict[str, np.ndarray]:
+    out = {}
+    i = 0
+    while f"{prefix}_{i}" in cols:
+        out[f"{prefix}_{i}"] = np.asarray(cols[f"{prefix}_{i}"][:n], float)
+        i += 1
+    return out
+
+
+def _solver_of(sc: Any, controller: str) -> str:
+    if controller == "qp-mpc":
+        return str(sc.qp_mpc.qp_solver)
+    return str(sc.hftpc.sdp_solver)
+
+
+def _record(sc: Any, run: Any, steps: int) -> dict:
+    """The deterministic signals and timing samples of one closed loop."""
+    from .runner import scenario_meta, summarize_run
+
+    n = int(run.steps_run)
+    cols = run.columns
+    status = [str(s) for s in cols["status"][:n]]
+    uniq, counts = np.unique(np.array(status, dtype=object).astype(str), return_counts=True)
+    status_counts = {str(k): int(v) for k, v in zip(uniq.tolist(), counts.tolist(), strict=True)}
+    cert = np.asarray(cols["certified"][:n], float)
+    summary = summarize_run(sc, run, scenario_meta(sc, list(CONTROLLERS)), steps)
+    metrics = summary.get("metrics") or {}
+    step_ms = np.asarray(cols["step_ms"][1:n], float)  # step 0 compiles: excluded
+    return {
+        "run_status": str(run.status),
+        "steps_run": n,
+        "message": run.message,
+        "status_counts": status_counts,
+        "certified_steps": int(np.count_nonzero(cert == 1.0)),
+        "uncertified_steps": int(np.count_nonzero(cert == 0.0)),
+        "failed_steps": int(np.count_nonzero(np.asarray(cols["failed"][:n], bool))),
+        "solver": _solver_of(sc, run.controller),
+        "iterations": [int(v) for v in np.asarray(cols["iterations"][:n]).tolist()],
+        "metrics": {k: metrics.get(k) for k in HEADLINE_METRICS},
+        "x": _channels(cols, "x", n),
+        "u": _channels(cols, "u", n),
+        "step_ms": step_ms,
+        "status_seq": status,
+    }
+
+
+def _same_signals(a: dict, b: dict) -> list[str]:
+    """What differs bit-for-bit between two repeats of the same closed loop."""
+    diffs = []
+    for key in ("run_status", "steps_run", "status_seq", "iterations"):
+        if a[key] != b[key]:
+            diffs.append(key)
+    for group in ("x", "u"):
+        if a[group].keys() != b[group].keys() or any(
+                not np.array_equal(a[group][c], b[group][c], equal_nan=True) for c in a[group]):
+            diffs.append(group)
+    return diffs
+
+
+def per_step_min(per_repeat: np.ndarray) -> np.ndarray:
+    """Each step's fastest repeat: noise (preemption, neighbours) only ever adds time."""
+    a = np.where(np.isfinite(per_repeat), per_repeat, np.inf)
+    m = a.min(axis=0) if a.size else np.zeros(0)
+    return np.where(np.isfinite(m), m, np.nan)
+
+
+def _run_set(names: Sequence[str], steps: Mapping[str, int], seed: int, repeats: int,
+             progress: Callable[[str], None] | None) -> tuple[dict, Calibration, list[str]]:
+    """Run every (scenario, controller) `repeats` times, calibration blocks in between."""
+    from .controllers import controller_names
+    from .scenario import load_scenario
+    from .simulate import simulate_controller
+
+    controller_names()  # import every controller (cvxpy, solvers) before anything is timed
+    root = _checkout_root()
+    calib = Calibration()
+    scen: dict[str, Any] = {}
+    for name in names:
+        path = root / BENCHMARK_SET[name][0]
+        sc = load_scenario(path)
+        scen[name] = replace(sc, steps=int(steps[name]), seed=int(seed))
+    records: dict[str, dict[str, list[dict]]] = {n: {c: [] for c in CONTROLLERS} for n in names}
+    planned = {(n, c): repeats for n in names for c in CONTROLLERS}
+    calib.block()
+    for r in range(repeats):
+        for name in names:
+            sc = scen[name]
+            for ctrl in CONTROLLERS:
+                if r >= planned[(name, ctrl)]:
+                    continue
+                calib.block()
+                local_ms = calib.block_medians_ms[-1]
+                c0, t0 = time.process_time(), time.perf_counter()
+                try:
+                    run = simulate_controller(sc, ctrl, steps=sc.steps, seed=sc.seed)
+                    rec = _record(sc, run, sc.steps)
+                except HftpcError as exc:
+                    raise RunFailedError(f"regress: {name} / {ctrl} could not run: {exc}") from exc
+                except Exception as exc:  # a bug in a controller: the run itself failed
+                    raise RunFailedError(f"regress: {name} / {ctrl} crashed: "
+                                         f"{type(exc).__name__}: {exc}") from exc
+                wall = time.perf_counter() - t0
+                rec["cpu_share"] = (time.process_time() - c0) / wall if wall > 0 else 1.0
+                rec["calib_local_ms"] = local_ms
+                records[name][ctrl].append(rec)
+                if r == 0:  # slow pairs get only the extra repeats that fit the budget
+                    extra = int(REPEAT_BUDGET_S // wall) if wall > 0 else repeats
+                    planned[(name, ctrl)] = 1 + min(repeats - 1, extra)
+                if progress is not None:
+                    progress(f"regress: {name} / {ctrl} repeat {r + 1}/"
+                             f"{planned[(name, ctrl)]}: "
+                             f"{rec['steps_run']} steps, {rec['run_status']}, "
+                             f"{wall:.1f} s, CPU share {rec['cpu_share']:.2f}")
+    calib.block()
+    nondet: list[str] = []
+    bad_pairs: set[tuple[str, str]] = set()
+    for name in names:
+        for ctrl in CONTROLLERS:
+            first = records[name][ctrl][0]
+            for other in records[name][ctrl][1:]:
+                d = _same_signals(first, other)
+                if d:
+                    nondet.append(f"{name} / {ctrl}: repeats differ in {', '.join(d)}")
+                    bad_pairs.add((name, ctrl))
+                    break
+    doc = {}
+    for name in names:
+        sc = scen[name]
+        ctrl_docs = {}
+        for ctrl in CONTROLLERS:
+            recs = records[name][ctrl]
+            first = recs[0]
+            width = max(rc["step_ms"].size for rc in recs)
+            per_rep = np.full((len(recs), width), np.nan)
+            for i, rc in enumerate(recs):
+                per_rep[i, :rc["step_ms"].size] = rc["step_ms"]
+            ctrl_docs[ctrl] = {**first, "step_ms_repeats": per_rep,
+                               "calib_local_ms": [rc["calib_local_ms"] for rc in recs],
+                               "cpu_share": max(rc["cpu_share"] for rc in recs),
+                               "repeats_agree": None if len(recs) < 2
+                               else (name, ctrl) not in bad_pairs}
+        doc[name] = {"file": BENCHMARK_SET[name][0], "content_hash": sc.content_hash,
+                     "steps": int(sc.steps), "seed": int(sc.seed), "Ts": float(sc.Ts),
+                     "controllers": ctrl_docs}
+    return doc, calib, nondet
+
+
+# --------------------------------------------------------------------------- the baseline
+
+
+def _baseline_document(runs: dict, calib: Calibration, settings: dict) -> dict:
+    """The compact JSON form of a run: rounded trajectories, per-step timings."""
+    cal = calib.median_ms
+    scenarios = {}
+    for name, s in runs.items():
+        ctrls = {}
+        for ctrl, rec in s["controllers"].items():
+            best = per_step_min(rec["step_ms_repeats"])
+            norm = best / cal
+            fin = norm[np.isfinite(norm)]
+            ctrls[ctrl] = {
+                "run_status": rec["run_status"],
+                "steps_run": rec["steps_run"],
+                "status_counts": rec["status_counts"],
+                "certified_steps": rec["certified_steps"],
+                "uncertified_steps": rec["uncertified_steps"],
+                "failed_steps": rec["failed_steps"],
+                "solver": rec["solver"],
+                "iterations": rec["iterations"],
+                "metrics": {k: (None if v is None else _round(v, SIG_DIGITS))
+                            for k, v in rec["metrics"].items()},
+                "trajectory": {c: _rounded_list(v, SIG_DIGITS)
+                               for g in ("x", "u") for c, v in rec[g].items()},
+                "timing": {
+                    "step_ms": json_safe(timing_stats(best)),
+                    "normalized_median": _round(float(np.median(fin)), TIMING_DIGITS)
+                    if fin.size else None,
+                    "normalized_samples": _rounded_list(norm, TIMING_DIGITS),
+                    "n_samples": int(fin.size),
+                    "repeats": int(rec["step_ms_repeats"].shape[0]),
+                    "cpu_share": _round(rec["cpu_share"], 3),
+                },
+            }
+        scenarios[name] = {k: s[k] for k in ("file", "content_hash", "steps", "seed", "Ts")}
+        scenarios[name]["controllers"] = ctrls
+    return json_safe({
+        "schema": SCHEMA,
+        "schema_version": SCHEMA_VERSION,
+        "created": utc_now(),
+        "manifest": {"environment": environment(), "command_line": list(sys.argv),
+                     "settings": settings},
+        "calibration": {"description": CALIB_DESCRIPTION, "median_ms": _round(cal, 6),
+                        "cpu_share": _round(calib.cpu_share, 3),
+                        "n": len(calib.samples_ms),
+                        "block_medians_ms": [_round(v, 4) for v in calib.block_medians_ms]},
+        "scenarios": scenarios,
+    })
+
+
+def _dumps(obj: Any, indent: int = 0) -> str:
+    """JSON with nesting indented but every list of numbers on one line (small, diffable)."""
+    pad, inner = " " * indent, " " * (indent + 2)
+    if isinstance(obj, dict):
+        if not obj:
+            return "{}"
+        items = [f"{inner}{json.dumps(str(k))}: {_dumps(v, indent + 2)}" for k, v in obj.items()]
+        return "{\n" + ",\n".join(items) + "\n" + pad + "}"
+    if isinstance(obj, list) and any(isinstance(v, (dict, list)) for v in obj):
+        return "[\n" + ",\n".join(inner + _dumps(v, indent + 2) for v in obj) + "\n" + pad + "]"
+    return json.dumps(obj, allow_nan=False)
+
+
+def write_baseline(path: Path | str, doc: dict) -> Path:
+    return write_atomic(path, _dumps(doc) + "\n")
+
+
+def load_baseline(path: Path | str) -> dict:
+    """The baseline, or NoBaselineError (exit 2) saying what is wrong with it."""
+    path = Path(path)
+    if not path.exists():
+        raise NoBaselineError("no baseline; record one with `hftpc-bench regress --update`",
+                              file=str(path))
+    try:
+        doc = read_json(path)
+    except InputError as exc:
+        raise NoBaselineError(exc.detail, file=str(path), line=exc.line) from None
+    if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
+        raise NoBaselineError(f"not a regress baseline (expected schema '{SCHEMA}')",
+                              file=str(path))
+    if doc.get("schema_version") != SCHEMA_VERSION:
+        raise NoBaselineError(f"baseline schema version {doc.get('schema_version')!r}, this "
+                              f"version reads {SCHEMA_VERSION}; re-record it with --update",
+                              file=str(path), key="schema_version")
+    scen = doc.get("scenarios")
+    if not isinstance(scen, dict) or not scen:
+        raise NoBaselineError("the baseline holds no scenarios", file=str(path), key="scenarios")
+    for name, s in scen.items():
+        ok = (isinstance(s, dict) and isinstance(s.get("steps"), int)
+              and isinstance(s.get("controllers"), dict)
+              and all(c in s["controllers"] for c in CONTROLLERS))
+        if not ok:
+            raise NoBaselineError("malformed entry (needs steps and both controllers)",
+                                  file=str(path), key=f"scenarios.{name}")
+        for c in CONTROLLERS:
+            e = s["controllers"][c]
+            missing = [k for k in ("run_status", "steps_run", "status_counts", "trajectory",
+                                   "metrics", "iterations", "timing") if k not in e]
+            if missing:
+                raise NoBaselineError(f"missing {', '.join(missing)}", file=str(path),
+                                      key=f"scenarios.{name}.controllers.{c}")
+    return doc
+
+
+# --------------------------------------------------------------------------- comparing
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+def _fmt_counts(d: Mapping[str, int]) -> str:
+    return ", ".join(f"{k}={v}" for k, v in sorted(d.items())) or "none"
+
+
+def _env_key(env: Mapping) -> dict:
+    """What must match for iteration counts to be compared exactly."""
+    return {"versions": env.get("versions"), "python": env.get("python"),
+            "cpu_model": env.get("cpu_model"), "platform": env.get("platform")}
+
+
+def _env_diff(a: Mapping, b: Mapping) -> list[str]:
+    ka, kb = _env_key(a), _env_key(b)
+    out = []
+    va, vb = ka.pop("versions") or {}, kb.pop("versions") or {}
+    for pkg in sorted(set(va) | set(vb)):
+        if va.get(pkg) != vb.get(pkg):
+            out.append(f"{pkg} {va.get(pkg)} -> {vb.get(pkg)}")
+    for k in ka:
+        if ka[k] != kb[k]:
+            out.append(f"{k} {ka[k]!r} -> {kb[k]!r}")
+    return out
+
+
+def _traj_check(name: str, ctrl: str, group: str, base: Mapping[str, list],
+                cur: Mapping[str, np.ndarray]) -> Check:
+    """max_k |a_k - b_k|_inf <= atol + rtol * max_k |b_k|_inf over the group's channels."""
+    chans = sorted(c for c in base if c.startswith(group + "_"))
+    if sorted(c for c in cur) != chans:
+        return Check(name, ctrl, f"{group} trajectory", f"channels {chans}",
+                     f"channels {sorted(cur)}", False, "different channels")
+    if not chans:
+        return Check(name, ctrl, f"{group} trajectory", "none", "none", True)
+    b = np.array([[np.nan if v is None else v for v in base[c]] for c in chans], float)
+    a = np.array([cur[c] for c in chans], float)
+    if a.shape != b.shape:
+        return Check(name, ctrl, f"{group} trajectory", f"{b.shape[1]} steps",
+                     f"{a.shape[1]} steps", False, "different lengths")
+    nan_a, nan_b = ~np.isfinite(a), ~np.isfinite(b)
+    if np.any(nan_a != nan_b):
+        return Check(name, ctrl, f"{group} trajectory", "finite pattern", "changed", False,
+                     "non-finite values differ")
+    fin = ~nan_b
+    scale = float(np.max(np.abs(b[fin]))) if fin.any() else 0.0
+    dev = float(np.max(np.abs(a[fin] - b[fin]))) if fin.any() else 0.0
+    tol = TRAJ_ATOL + TRAJ_RTOL * scale
+    ok = dev <= tol
+    k = int(np.argmax(np.max(np.where(fin, np.abs(a - b), 0.0), axis=0))) if not ok else -1
+    rel = dev / scale if scale > 0 else dev
+    detail = "" if ok else f"worst at step {k}: max |d{group}| = {dev:.3g} (rel {rel:.3g})"
+    return Check(name, ctrl, f"{group} trajectory", f"scale {scale:.4g}",
+                 f"max dev {dev:.3g} (tol {tol:.3g})", ok, detail)
+
+
+def _metric_close(a: Any, b: Any) -> bool:
+    if a is None or b is None:
+        return a is None and b is None
+    return abs(float(a) - float(b)) <= METRIC_ATOL + METRIC_RTOL * abs(float(b))
+
+
+def _compare_pair(name: str, ctrl: str, base: dict, cur: dict, env_same: bool,
+                  env_note: str) -> list[Check]:
+    checks = [Check(name, ctrl, "run status", f"{base['run_status']} ({base['steps_run']} steps)",
+                    f"{cur['run_status']} ({cur['steps_run']} steps)",
+                    base["run_status"] == cur["run_status"]
+                    and base["steps_run"] == cur["steps_run"]),
+              Check(name, ctrl, "status counts", _fmt_counts(base["status_counts"]),
+                    _fmt_counts(cur["status_counts"]),
+                    dict(base["status_counts"]) == dict(cur["status_counts"]))]
+    for key in ("certified_steps", "uncertified_steps", "failed_steps"):
+        checks.append(Check(name, ctrl, key.replace("_", " "), _fmt(base.get(key)),
+                            _fmt(cur[key]), base.get(key) == cur[key]))
+    solver = cur["solver"]
+    same_iters = list(base["iterations"]) == list(cur["iterations"])
+    if solver not in DETERMINISTIC_ITERATIONS:
+        note = f"{solver}: iteration counts not gated (not deterministic)"
+        checks.append(Check(name, ctrl, "iterations", f"sum {sum(base['iterations'])}",
+                            f"sum {sum(cur['iterations'])}", same_iters, note, warn_only=True))
+    else:
+        checks.append(Check(name, ctrl, "iterations", f"sum {sum(base['iterations'])}",
+                            f"sum {sum(cur['iterations'])}", same_iters,
+                            "" if env_same or same_iters else f"not gated: {env_note}",
+                            warn_only=not env_same))
+    traj = base["trajectory"]
+    checks.append(_traj_check(name, ctrl, "x", {c: v for c, v in traj.items()
+                                                if c.startswith("x_")}, cur["x"]))
+    checks.append(_traj_check(name, ctrl, "u", {c: v for c, v in traj.items()
+                                                if c.startswith("u_")}, cur["u"]))
+    for m in HEADLINE_METRICS:
+        b, a = base["metrics"].get(m), cur["metrics"].get(m)
+        ok = _metric_close(a, b)
+        detail = ""
+        if not ok and a is not None and b is not None:
+            detail = f"change {float(a) - float(b):+.3g}"
+        checks.append(Check(name, ctrl, m, _fmt(b), _fmt(a), ok, detail))
+    agree = cur["repeats_agree"]
+    checks.append(Check(name, ctrl, "repeats agree", "yes",
+                        "n/a (1 repeat)" if agree is None else ("yes" if agree else "no"),
+                        agree is not False,
+                        "" if agree is not False else "the closed loop is not deterministic"))
+    return checks
+
+
+def _mwu_p(a: np.ndarray, b: np.ndarray) -> float | None:
+    from scipy.stats import mannwhitneyu
+
+    if a.size < 2 or b.size < 2:
+        return None
+    return float(mannwhitneyu(a, b, alternative="two-sided").pvalue)
+
+
+def _paired_change(cur: np.ndarray, base: np.ndarray) -> float | None:
+    """Median over steps of cur_k / base_k - 1 (steps paired by index), else None.
+
+    The deterministic gates make both step sequences the same, so pairing compares each
+    step with itself; that is stable where a median of pooled times is not (hftpc's times
+    are bimodal where some steps skip the solve).
+    """
+    if cur.shape != base.shape:
+        return None
+    ok = np.isfinite(cur) & np.isfinite(base) & (base > 0)
+    if np.count_nonzero(ok) < 2:
+        return None
+    return float(np.median(cur[ok] / base[ok])) - 1.0
+
+
+def _timing_checks(name: str, base: dict, cur_runs: dict, cal: float, threshold: float,
+                   alpha: float, min_share: float) -> list[TimingCheck]:
+    out = []
+    busy: list[str] = []
+    changes: dict[str, float] = {}
+    pvals: list[float] = []
+    medians_cur: dict[str, float] = {}
+    medians_base: dict[str, float] = {}
+    for ctrl in CONTROLLERS:
+        bt = base["controllers"][ctrl].get("timing") or {}
+        bs = np.array([np.nan if v is None else v for v in bt.get("normalized_samples") or []],
+                      float)
+        cs = per_step_min(cur_runs["controllers"][ctrl]["step_ms_repeats"]) / cal
+        bf, cf = bs[np.isfinite(bs)], cs[np.isfinite(cs)]
+        if bf.size < 2 or cf.size < 2 or not math.isfinite(cal):
+            out.append(TimingCheck(name, ctrl, None, None, None, None, "n/a"))
+            continue
+        bm, cm = float(np.median(bf)), float(np.median(cf))
+        medians_base[ctrl], medians_cur[ctrl] = bm, cm
+        change = _paired_change(cs, bs)
+        if change is None:  # different step sequences: fall back to the medians
+            change = cm / bm - 1.0 if bm > 0 else None
+        p = _mwu_p(cf, bf)
+        if p is not None:
+            pvals.append(p)
+        verdict, note = "same", ""
+        share_c = float(cur_runs["controllers"][ctrl]["cpu_share"])
+        share_b = bt.get("cpu_share")
+        if change is not None:
+            changes[ctrl] = change
+            if abs(change) > threshold and p is not None and p < alpha:
+                verdict = "slower" if change > 0 else "faster"
+        if share_c < min_share or (share_b is not None and float(share_b) < min_share):
+            which = "this run" if share_c < min_share else "the baseline"
+            got = share_c if share_c < min_share else float(share_b)
+            verdict, note = "busy", f"{which}: best repeat got {got:.0%} of a CPU"
+            busy.append(ctrl)
+        out.append(TimingCheck(name, ctrl, bm, cm, change, p, verdict, note))
+    if busy and len(changes) == 2:
+        rb = medians_base["hftpc"] / medians_base["qp-mpc"]
+        rc = medians_cur["hftpc"] / medians_cur["qp-mpc"]
+        out.append(TimingCheck(name, "hftpc/qp-mpc", rb, rc, None, None, "busy",
+                               "a controller's timing was not judged"))
+    elif len(changes) == 2 and all(medians_base[c] > 0 for c in CONTROLLERS):
+        rb = medians_base["hftpc"] / medians_base["qp-mpc"]
+        rc = medians_cur["hftpc"] / medians_cur["qp-mpc"]
+        change = (1.0 + changes["hftpc"]) / (1.0 + changes["qp-mpc"]) - 1.0
+        p = min(pvals) if pvals else None
+        moved = abs(change) > threshold and p is not None and p < alpha
+        out.append(TimingCheck(name, "hftpc/qp-mpc", rb, rc, change, p,
+                               "moved" if moved else "same"))
+    return out
+
+
+# --------------------------------------------------------------------------- output
+
+
+def _table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
+              for i, h in enumerate(headers)]
+    line = "  ".join(h.ljust(w) for h, w in zip(headers, widths, strict=True))
+    out = [line, "  ".join("-" * w for w in widths)]
+    out += ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
+    return out
+
+
+def render_report(rep: RegressReport) -> str:
+    s = rep.settings
+    lines = [f"hftpc-bench regress: baseline {rep.baseline_path}"
+             + (" (written now)" if rep.updated else "")]
+    steps = ", ".join(f"{k}={v}" for k, v in s["steps"].items())
+    lines.append(f"benchmark set: {len(s['steps'])} scenario(s) x {len(CONTROLLERS)} controllers "
+                 f"({', '.join(CONTROLLERS)}), seed {s['seed']}, repeats {s['repeats']}, "
+                 f"BLAS threads {s.get('blas_threads', '?')}; "
+                 f"steps: {steps}")
+    tol = s["tolerances"]
+    lines.append(f"deterministic gates: statuses, status counts, certified/uncertified/failed "
+                 f"counts exact; trajectories max|a-b| <= atol + rtol*max|baseline| per x and u "
+                 f"(rtol {tol['trajectory_rtol']:g}, atol {tol['trajectory_atol']:g}); metrics "
+                 f"{', '.join(HEADLINE_METRICS)} within rtol {tol['metric_rtol']:g}, "
+                 f"atol {tol['metric_atol']:g}; iterations exact for "
+                 f"{', '.join(sorted(DETERMINISTIC_ITERATIONS))} when the environment matches")
+    t = s["timing"]
+    base_cal = ("" if rep.baseline_calibration_ms is None
+                else f", baseline {rep.baseline_calibration_ms:.4g} ms")
+    lines.append(f"timing gate: per-step time (fastest of up to {s['repeats']} repeats; extra "
+                 f"repeats of a pair within {s.get('repeat_budget_s', REPEAT_BUDGET_S):g} s) / "
+                 f"calibration "
+                 f"median ({CALIB_DESCRIPTION}): {rep.calibration_ms:.4g} ms this run{base_cal}; "
+                 f"flagged when the normalized time moves > {t['threshold']:.0%} (median of "
+                 f"per-step ratios) and Mann-Whitney U p < {t['alpha']:g}; not judged when a "
+                 f"closed loop's best repeat got < {t['min_cpu_share']:.0%} of a CPU (busy "
+                 f"machine); fails the gate only with --fail-on-timing"
+                 + (" (on)" if s.get("fail_on_timing") else " (off)"))
+    if rep.updated:
+        lines.append("")
+        rows = []
+        for name, sdoc in rep.current.get("scenarios", {}).items():
+            for ctrl, e in sdoc["controllers"].items():
+                med = (e["timing"].get("step_ms") or {}).get("median")
+                rows.append([name, ctrl, f"{e['run_status']} ({e['steps_run']} steps)",
+                             _fmt_counts(e["status_counts"]),
+                             "—" if med is None else f"{med:.3g}",
+                             _fmt(e["timing"].get("normalized_median"))])
+        lines += _table(["scenario", "controller", "run", "statuses", "step ms (median)",
+                         "normalized"], rows)
+    else:
+        lines.append("")
+        lines.append("Deterministic gates")
+        rows = []
+        pairs: dict[tuple[str, str], list[Check]] = {}
+        for c in rep.checks:
+            pairs.setdefault((c.scenario, c.controller), []).append(c)
+        for (name, ctrl), cs in pairs.items():
+            by = {c.check: c for c in cs}
+            bad = [c for c in cs if not c.passed and not c.warn_only]
+            warn = [c for c in cs if not c.passed and c.warn_only]
+            metrics_ok = all(by[m].passed for m in HEADLINE_METRICS if m in by)
+            counts_ok = all(by[k].passed for k in ("status counts", "certified steps",
+                                                   "uncertified steps", "failed steps"))
+            rows.append([name, ctrl, by["run status"].current,
+                         "same" if counts_ok else "CHANGED",
+                         "same" if by["iterations"].passed else
+                         ("differs (not gated)" if by["iterations"].warn_only else "CHANGED"),
+                         by["x trajectory"].current, by["u trajectory"].current,
+                         "same" if metrics_ok else "CHANGED",
+                         "REGRESSION" if bad else ("ok (warnings)" if warn else "ok")])
+        lines += _table(["scenario", "controller", "run", "counts", "iterations", "x", "u",
+                         "metrics", "verdict"], rows)
+        moved = [c for c in rep.checks if not c.passed]
+        if moved:
+            lines.append("")
+            lines.append("What moved")
+            for c in moved:
+                tag = "warning" if c.warn_only else "REGRESSION"
+                more = f" ({c.detail})" if c.detail else ""
+                lines.append(f"  [{tag}] {c.scenario} / {c.controller} / {c.check}: "
+                             f"{c.baseline} -> {c.current}{more}")
+        lines.append("")
+        lines.append("Timing (baseline/now: normalized median step time; change: median of "
+                     "per-step ratios; hftpc/qp-mpc: ratio of step times in the same run)")
+        trows = []
+        for t_ in rep.timing:
+            trows.append([t_.scenario, t_.subject, _fmt(t_.baseline), _fmt(t_.current),
+                          "—" if t_.change is None else f"{t_.change:+.1%}",
+                          "—" if t_.p_value is None else f"{t_.p_value:.2g}", t_.verdict,
+                          t_.note])
+        lines += _table(["scenario", "subject", "baseline", "now", "change", "p (MWU)",
+                         "verdict", "note"], trows)
+    if rep.warnings:
+        lines.append("")
+        lines += [f"warning: {w}" for w in rep.warnings]
+    lines.append("")
+    lines.append(f"{rep.verdict_line()} [{rep.elapsed_s:.1f} s]")
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- entry point
+
+
+def _select(scenarios: Sequence[str] | None) -> list[str]:
+    if not scenarios:
+        return list(BENCHMARK_SET)
+    names: list[str] = []
+    for item in scenarios:
+        for n in str(item).split(","):
+            n = n.strip()
+            if n.endswith(".yaml"):
+                n = Path(n).stem
+            if not n:
+                continue
+            if n not in BENCHMARK_SET:
+                raise InputError(f"'{n}' is not in the regression set; known: "
+                                 f"{', '.join(BENCHMARK_SET)}", key="--scenarios")
+            if n not in names:
+                names.append(n)
+    if not names:
+        raise InputError("no scenario named", key="--scenarios")
+    return names
+
+
+def _validate(timing_threshold: float, alpha: float, steps: int | None,
+              repeats: int | None) -> None:
+    if not (math.isfinite(timing_threshold) and timing_threshold > 0):
+        raise InputError(f"must be a positive fraction (e.g. 0.25); got {timing_threshold}",
+                         key="--timing-threshold")
+    if not (0 < alpha < 1):
+        raise InputError(f"must be in (0, 1); got {alpha}", key="--alpha")
+    if steps is not None and steps < 3:
+        raise InputError(f"must be >= 3 (step 0 is excluded from timing); got {steps}",
+                         key="--steps")
+    if repeats is not None and repeats < 1:
+        raise InputError(f"must be >= 1; got {repeats}", key="--repeats")
+
+
+def run_regress(baseline: Path | str = DEFAULT_BASELINE, *,
+                scenarios: Sequence[str] | None = None, update: bool = False,
+                fail_on_timing: bool = False,
+                timing_threshold: float = DEFAULT_TIMING_THRESHOLD,
+                alpha: float = DEFAULT_ALPHA, steps: int | None = None,
+                repeats: int | None = None, min_cpu_share: float = DEFAULT_MIN_CPU_SHARE,
+                progress: Callable[[str], None] | None = None) -> RegressReport:
+    """Run the regression set and compare it with `baseline` (or, with `update`, record it).
+
+    Without `update` the step counts and seed come from the baseline unless `steps` is given
+    (which must then match it). Raises NoBaselineError / InputError (exit 2) for unusable
+    input and RunFailedError (exit 3) when a closed loop cannot run at all; a regression is
+    a result (`report.exit_code == 1`), not an exception.
+    """
+    t_start = time.perf_counter()
+    _validate(timing_threshold, alpha, steps, repeats)
+    if not (0 <= min_cpu_share <= 1):
+        raise InputError(f"must be in [0, 1]; got {min_cpu_share}", key="--min-cpu-share")
+    names = _select(scenarios)
+    baseline = Path(baseline)
+    repeats = DEFAULT_REPEATS if repeats is None else int(repeats)
+    base_doc: dict | None = None
+    seed = SEED
+    if update:
+        step_map = {n: int(steps) if steps is not None else BENCHMARK_SET[n][1] for n in names}
+    else:
+        base_doc = load_baseline(baseline)
+        missing = [n for n in names if n not in base_doc["scenarios"]]
+        if missing:
+            raise NoBaselineError(f"scenario(s) {', '.join(missing)} not in the baseline; "
+                                  f"re-record it with --update", file=str(baseline))
+        step_map = {n: int(base_doc["scenarios"][n]["steps"]) for n in names}
+        if steps is not None:
+            off = [f"{n} ({step_map[n]})" for n in names if step_map[n] != int(steps)]
+            if off:
+                raise NoBaselineError(f"the baseline was recorded with other step counts: "
+                                      f"{', '.join(off)}; drop --steps or re-record with "
+                                      f"--update --steps {steps}", file=str(baseline))
+        seed = int(base_doc["scenarios"][names[0]].get("seed", SEED))
+    settings = {
+        "seed": seed, "repeats": repeats, "repeat_budget_s": REPEAT_BUDGET_S, "steps": step_map,
+        "controllers": list(CONTROLLERS),
+        "tolerances": {"trajectory_rtol": TRAJ_RTOL, "trajectory_atol": TRAJ_ATOL,
+                       "trajectory_rule": "max|a-b| <= atol + rtol * max|baseline| per x, u",
+                       "metric_rtol": METRIC_RTOL, "metric_atol": METRIC_ATOL,
+                       "metrics": list(HEADLINE_METRICS),
+                       "iterations_exact_for": sorted(DETERMINISTIC_ITERATIONS)},
+        "timing": {"threshold": float(timing_threshold), "alpha": float(alpha),
+                   "min_cpu_share": float(min_cpu_share),
+                   "test": "scipy.stats.mannwhitneyu two-sided",
+                   "samples": "per step (1..n-1), the fastest of the repeats, / calibration",
+                   "change": "median over steps of current/baseline (paired by step)",
+                   "calibration": CALIB_DESCRIPTION,
+                   "calibration_block": CALIB_BLOCK},
+        "fail_on_timing": bool(fail_on_timing),
+    }
+    with single_threaded_blas() as blas_threads:
+        settings["blas_threads"] = blas_threads
+        runs, calib, nondet = _run_set(names, step_map, seed, repeats, progress)
+    cur_doc = _baseline_document(runs, calib, settings)
+    report = RegressReport(baseline, update, settings, calibration_ms=calib.median_ms,
+                           current=cur_doc)
+    if update:
+        if nondet:
+            raise RunFailedError("cannot record a baseline from non-deterministic closed "
+                                 "loops: " + "; ".join(nondet))
+        starved = [f"{n} / {c} ({e['timing']['cpu_share']:.0%})"
+                   for n, sd in cur_doc["scenarios"].items()
+                   for c, e in sd["controllers"].items()
+                   if (e["timing"].get("cpu_share") or 0.0) < min_cpu_share]
+        if starved:
+            report.warnings.append(
+                "the machine was busy while recording (best-repeat CPU share below "
+                f"{min_cpu_share:.0%}: {', '.join(starved)}); the timing gate will not judge "
+                "these pairs; re-record on a quiet machine")
+        write_baseline(baseline, cur_doc)
+        report.elapsed_s = time.perf_counter() - t_start
+        return report
+
+    if base_doc is None:  # unreachable: loaded above whenever not updating
+        raise NoBaselineError("no baseline loaded", file=str(baseline))
+    benv = (base_doc.get("manifest") or {}).get("environment") or {}
+    cenv = cur_doc["manifest"]["environment"]
+    diff = _env_diff(benv, cenv)
+    env_same = not diff
+    env_note = "environment differs from the baseline's (" + "; ".join(diff[:4]) + ")"
+    if diff:
+        report.warnings.append(env_note + ": iteration counts are reported, not gated")
+        if benv.get("cpu_model") != cenv.get("cpu_model"):
+            report.warnings.append("baseline recorded on another CPU; normalized timings may "
+                                   "shift")
+    report.baseline_calibration_ms = (base_doc.get("calibration") or {}).get("median_ms")
+    for name in names:
+        bs = base_doc["scenarios"][name]
+        cur = runs[name]
+        if bs.get("content_hash") != cur["content_hash"]:
+            report.warnings.append(f"{name}: the scenario file changed since the baseline "
+                                   "(content hash differs); expect differences")
+        for ctrl in CONTROLLERS:
+            report.checks += _compare_pair(name, ctrl, bs["controllers"][ctrl],
+                                           cur["controllers"][ctrl], env_same, env_note)
+        report.timing += _timing_checks(name, bs, cur, calib.median_ms, timing_threshold,
+                                        alpha, min_cpu_share)
+    report.elapsed_s = time.perf_counter() - t_start
+    return report

@@ -1,0 +1,129 @@
+"""The comparison run end to end: the run directory, its keys, the table, the report."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from hftpc_bench.cli import app
+from hftpc_bench.runner import run_scenario
+from hftpc_bench.scenario import load_scenario
+
+from .conftest import SCENARIOS, SEED_SCENARIOS
+
+TABLE_ROWS = ["Chattering interval of position", "Convergence time (s)",
+              "Chattering interval, faulty case", "Convergence time, faulty case (s)",
+              "Error dynamics"]
+METRIC_KEYS = {"convergence_time_s", "convergence_time_faulty_s", "chattering_interval",
+               "chattering_interval_faulty", "error_range", "iae", "ise", "max_violation"}
+
+
+@pytest.fixture(scope="module")
+def arm_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "arm"
+    res = CliRunner().invoke(app, ["run", str(SCENARIOS / "hybrid_arm.yaml"), "--steps", "25",
+                                   "--out", str(out), "--quiet"])
+    assert res.exit_code == 0, res.output
+    return out
+
+
+def test_run_directory_has_every_output(arm_run):
+    for name in ("manifest.json", "steps.parquet", "summary.json", "table.md", "report.html"):
+        assert (arm_run / name).is_file(), name
+    figs = {p.name for p in (arm_run / "figures").glob("*.png")}
+    assert {"outputs.png", "inputs.png", "errors.png", "mode.png", "faults.png",
+            "timing.png"} <= figs
+
+
+def test_summary_has_both_controllers_with_contract_keys(arm_run):
+    s = json.loads((arm_run / "summary.json").read_text())
+    assert set(s["controllers"]) == {"hftpc", "qp-mpc"}
+    for c in s["controllers"].values():
+        assert c["status"] in ("ok", "diverged", "failed")
+        assert METRIC_KEYS <= set(c["metrics"])
+        for key in ("solve_ms", "step_ms"):
+            assert {"median", "p95", "p99", "max"} <= set(c["timing"][key])
+        assert isinstance(c["timing"]["deadline_misses"], int)
+        assert isinstance(c["failed_steps"], int) and isinstance(c["uncertified_steps"], int)
+        assert c["steps_run"] == 25
+
+
+def test_table_has_table44_rows_and_timing_rows(arm_run):
+    table = (arm_run / "table.md").read_text()
+    for row in TABLE_ROWS:
+        assert row in table
+    assert "Step time median (ms)" in table and "Per-step time ratio hftpc / qp-mpc" in table
+    assert "Dissertation" in table  # the arm shows the dissertation's column beside ours
+
+
+def test_report_html_is_self_contained(arm_run):
+    html = (arm_run / "report.html").read_text()
+    assert "data:image/png;base64," in html
+    for bad in ('src="http', "src='http", 'href="http', "href='http", "<script src"):
+        assert bad not in html
+
+
+def test_steps_parquet_rows_and_columns(arm_run):
+    df = pd.read_parquet(arm_run / "steps.parquet")
+    assert len(df) == 50 and set(df.controller) == {"hftpc", "qp-mpc"}
+    for col in ("t", "mode", "r_0", "y_0", "x_0", "xhat_0", "u_0", "u_1", "fa_true_0",
+                "fa_hat_0", "status", "certified", "solve_ms", "step_ms", "iterations"):
+        assert col in df.columns
+    assert df.loc[df.controller == "hftpc", "warmup"].sum() == 1
+
+
+def test_report_rebuild_on_a_copy_is_byte_identical(arm_run, tmp_path):
+    copy = tmp_path / "copy"
+    shutil.copytree(arm_run, copy)
+    (copy / "table.md").unlink()
+    res = CliRunner().invoke(app, ["report", str(copy), "--no-plots"])
+    assert res.exit_code == 0, res.output
+    assert (copy / "table.md").read_bytes() == (arm_run / "table.md").read_bytes()
+
+
+def test_same_seed_gives_identical_trajectories(tmp_path):
+    sc = load_scenario(SCENARIOS / "fuzzy_pendulum.yaml")
+    a = run_scenario(sc, ["qp-mpc"], out=tmp_path / "a", steps=40, plots=False)
+    b = run_scenario(sc, ["qp-mpc"], out=tmp_path / "b", steps=40, plots=False)
+    da, db = (pd.read_parquet(r.run_dir / "steps.parquet") for r in (a, b))
+    cols = [c for c in da.columns if c.startswith(("x_", "u_", "y_", "xhat_", "fa_hat_"))]
+    np.testing.assert_array_equal(da[cols].to_numpy(), db[cols].to_numpy())
+    c = run_scenario(sc, ["qp-mpc"], out=tmp_path / "c", steps=40, seed=1, plots=False)
+    dc = pd.read_parquet(c.run_dir / "steps.parquet")
+    assert not np.array_equal(da["y_0"].to_numpy(), dc["y_0"].to_numpy())
+
+
+def test_controllers_see_the_same_plant_delays_and_noise(tmp_path):
+    sc = load_scenario(SCENARIOS / "fuzzy_pendulum.yaml")
+    out = run_scenario(sc, ["qp-mpc", "hftpc-offline"], out=tmp_path / "r", steps=30,
+                       plots=False)
+    df = pd.read_parquet(out.run_dir / "steps.parquet")
+    a, b = (df[df.controller == n] for n in ("qp-mpc", "hftpc-offline"))
+    np.testing.assert_array_equal(a["delay"].to_numpy(), b["delay"].to_numpy())
+    # the first measurement (same x0, same noise draw) is identical
+    assert a["y_0"].iloc[0] == b["y_0"].iloc[0]
+
+
+@pytest.mark.parametrize("name", SEED_SCENARIOS)
+def test_every_seed_scenario_runs_both_controllers(name, tmp_path):
+    sc = load_scenario(SCENARIOS / f"{name}.yaml")
+    out = run_scenario(sc, None, out=tmp_path / name, steps=12, plots=False)
+    assert out.status == "complete"
+    df = pd.read_parquet(out.run_dir / "steps.parquet")
+    for name, c in out.summary["controllers"].items():
+        assert c["steps_run"] == 12 and sum(c["status_counts"].values()) == 12
+        rows = df[df.controller == name]
+        if name == "hftpc":  # every step is certified or counted as uncertified
+            assert rows["certified"].isin([0.0, 1.0]).all()
+            assert c["uncertified_steps"] == int((rows["certified"] == 0.0).sum())
+        assert c["failed_steps"] == int(rows["failed"].sum())
+
+
+def test_compare_two_runs(arm_run, tmp_path):
+    res = CliRunner().invoke(app, ["compare", str(arm_run), str(arm_run)])
+    assert res.exit_code == 0 and "B/A" in res.output and "| 1 |" in res.output
