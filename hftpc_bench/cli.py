@@ -105,15 +105,26 @@ def validate(
             typer.echo(f"INVALID {exc}")
             worst = 2
             continue
-        d = diagnose(sc)
-        notes = list(d.warnings)
+        try:  # numerical trouble in a check is reported, never a traceback
+            d = diagnose(sc)
+            radius = d.radius_text()
+            notes = list(d.warnings)
+        except Exception as exc:  # noqa: BLE001
+            radius, notes = "spectral radius unknown", [
+                f"the structural checks could not be computed ({type(exc).__name__}: {exc})"]
         if design:
             from .design import design_notes
 
-            notes.extend(design_notes(sc))
+            try:
+                notes.extend(design_notes(sc))
+            except HftpcError as exc:
+                notes.append(f"design check: {exc}")
+            except Exception as exc:  # noqa: BLE001
+                notes.append(f"the design check could not be completed "
+                             f"({type(exc).__name__}: {exc})")
         m = sc.model
         head = (f"OK {f}: '{sc.name}', n={m.n} m={m.m} p={m.p}, {len(m.modes)} mode(s), "
-                f"{sc.steps} steps of {sc.Ts:g} s, {d.radius_text()}")
+                f"{sc.steps} steps of {sc.Ts:g} s, {radius}")
         typer.echo(head + ("; " + "; ".join(notes) if notes else ""))
     if worst:
         raise typer.Exit(worst)

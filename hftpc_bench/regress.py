@@ -481,7 +481,10 @@ def _dumps(obj: Any, indent: int = 0) -> str:
 
 
 def write_baseline(path: Path | str, doc: dict) -> Path:
-    return write_atomic(path, _dumps(doc) + "\n")
+    """Atomically; world-readable like any checked-in file (mkstemp creates 0600)."""
+    out = write_atomic(path, _dumps(doc) + "\n")
+    out.chmod(0o644)
+    return out
 
 
 def load_baseline(path: Path | str) -> dict:
@@ -593,10 +596,11 @@ def _metric_close(a: Any, b: Any) -> bool:
 
 def _compare_pair(name: str, ctrl: str, base: dict, cur: dict, env_same: bool,
                   env_note: str) -> list[Check]:
+    same_run = (base["run_status"] == cur["run_status"]
+                and base["steps_run"] == cur["steps_run"])
     checks = [Check(name, ctrl, "run status", f"{base['run_status']} ({base['steps_run']} steps)",
-                    f"{cur['run_status']} ({cur['steps_run']} steps)",
-                    base["run_status"] == cur["run_status"]
-                    and base["steps_run"] == cur["steps_run"]),
+                    f"{cur['run_status']} ({cur['steps_run']} steps)", same_run,
+                    "" if same_run else cur.get("message", "")),
               Check(name, ctrl, "status counts", _fmt_counts(base["status_counts"]),
                     _fmt_counts(cur["status_counts"]),
                     dict(base["status_counts"]) == dict(cur["status_counts"]))]
@@ -605,7 +609,12 @@ def _compare_pair(name: str, ctrl: str, base: dict, cur: dict, env_same: bool,
                             _fmt(cur[key]), base.get(key) == cur[key]))
     solver = cur["solver"]
     same_iters = list(base["iterations"]) == list(cur["iterations"])
-    if solver not in DETERMINISTIC_ITERATIONS:
+    unreported = all(v == -1 for v in base["iterations"]) and all(v == -1
+                                                                 for v in cur["iterations"])
+    if unreported:  # e.g. daqp through qpsolvers passes no count on
+        checks.append(Check(name, ctrl, "iterations", "not reported", "not reported", True,
+                            f"{solver}: the backend reports no iteration counts"))
+    elif solver not in DETERMINISTIC_ITERATIONS:
         note = f"{solver}: iteration counts not gated (not deterministic)"
         checks.append(Check(name, ctrl, "iterations", f"sum {sum(base['iterations'])}",
                             f"sum {sum(cur['iterations'])}", same_iters, note, warn_only=True))
@@ -689,11 +698,12 @@ def _timing_checks(name: str, base: dict, cur_runs: dict, cal: float, threshold:
             changes[ctrl] = change
             if abs(change) > threshold and p is not None and p < alpha:
                 verdict = "slower" if change > 0 else "faster"
-        if share_c < min_share or (share_b is not None and float(share_b) < min_share):
-            which = "this run" if share_c < min_share else "the baseline"
-            got = share_c if share_c < min_share else float(share_b)
-            verdict, note = "busy", f"{which}: best repeat got {got:.0%} of a CPU"
+        if share_c < min_share:  # starved now: the times measure the neighbours
+            verdict, note = "busy", f"best repeat got {share_c:.0%} of a CPU"
             busy.append(ctrl)
+        elif share_b is not None and float(share_b) < min_share:
+            # an inflated baseline can hide a slowdown but never invent one: judged, noted
+            note = f"baseline recorded busy ({float(share_b):.0%} CPU): may hide slowdowns"
         out.append(TimingCheck(name, ctrl, bm, cm, change, p, verdict, note))
     if busy and len(changes) == 2:
         rb = medians_base["hftpc"] / medians_base["qp-mpc"]
@@ -747,9 +757,9 @@ def render_report(rep: RegressReport) -> str:
                  f"calibration "
                  f"median ({CALIB_DESCRIPTION}): {rep.calibration_ms:.4g} ms this run{base_cal}; "
                  f"flagged when the normalized time moves > {t['threshold']:.0%} (median of "
-                 f"per-step ratios) and Mann-Whitney U p < {t['alpha']:g}; not judged when a "
-                 f"closed loop's best repeat got < {t['min_cpu_share']:.0%} of a CPU (busy "
-                 f"machine); fails the gate only with --fail-on-timing"
+                 f"per-step ratios) and Mann-Whitney U p < {t['alpha']:g}; not judged when this "
+                 f"run's closed loop got < {t['min_cpu_share']:.0%} of a CPU in its best repeat "
+                 f"(busy machine); fails the gate only with --fail-on-timing"
                  + (" (on)" if s.get("fail_on_timing") else " (off)"))
     if rep.updated:
         lines.append("")
@@ -779,7 +789,8 @@ def render_report(rep: RegressReport) -> str:
                                                    "uncertified steps", "failed steps"))
             rows.append([name, ctrl, by["run status"].current,
                          "same" if counts_ok else "CHANGED",
-                         "same" if by["iterations"].passed else
+                         ("n/a" if by["iterations"].current == "not reported" else "same")
+                         if by["iterations"].passed else
                          ("differs (not gated)" if by["iterations"].warn_only else "CHANGED"),
                          by["x trajectory"].current, by["u trajectory"].current,
                          "same" if metrics_ok else "CHANGED",
@@ -925,8 +936,9 @@ def run_regress(baseline: Path | str = DEFAULT_BASELINE, *,
         if starved:
             report.warnings.append(
                 "the machine was busy while recording (best-repeat CPU share below "
-                f"{min_cpu_share:.0%}: {', '.join(starved)}); the timing gate will not judge "
-                "these pairs; re-record on a quiet machine")
+                f"{min_cpu_share:.0%}: {', '.join(starved)}); their baseline times are "
+                "inflated, so the timing gate may miss slowdowns there; re-record on a quiet "
+                "machine")
         write_baseline(baseline, cur_doc)
         report.elapsed_s = time.perf_counter() - t_start
         return report

@@ -79,10 +79,16 @@ def new_run_dir(base: Path | str, scenario_name: str, *, out: Path | str | None 
         while run_dir.exists():
             run_dir = Path(base) / f"{scenario_name}-{stamp}-{i}"
             i += 1
+    if run_dir.exists() and not run_dir.is_dir():
+        raise InputError("the run directory path exists and is not a directory; choose another "
+                         "--out", file=str(run_dir))
     if run_dir.exists() and (run_dir / "manifest.json").exists() and not force:
         raise InputError("the run directory already holds a run; choose another --out or pass "
                          "--force to overwrite it", file=str(run_dir))
-    run_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except (OSError, ValueError) as exc:  # permissions, a file in the way, a NUL in the path
+        raise InputError(f"cannot create the run directory ({exc})", file=str(run_dir)) from None
     return run_dir
 
 

@@ -15,7 +15,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from .errors import RunFailedError
+from .errors import InputError, RunFailedError, UnknownNameError
 from .faults import FaultInjector
 from .metrics import json_safe, summarize_controller
 from .models import Scenario
@@ -67,6 +67,9 @@ def summarize_run(sc: Scenario, run: ControllerRun, meta: dict, steps_total: int
     if run.status in ("diverged", "failed", "design_failed"):
         out["status"] = "diverged" if run.status == "diverged" else "failed"
     out["run_status"] = run.status
+    if run.steps_run and "solver_status" in df.columns:  # the backends' own words, counted
+        words = df["solver_status"].dropna().astype(str)
+        out["solver_status_counts"] = {k: int(v) for k, v in sorted(words.value_counts().items())}
     out["message"] = run.message
     out["events"] = run.events
     out["design"] = run.describe
@@ -126,6 +129,18 @@ def run_scenario(sc: Scenario, controllers: list[str] | None = None, *,
                  max_wall_s: float | None = None, argv: list[str] | None = None) -> RunOutcome:
     """Run the controllers in turn on the same scenario and write the run directory."""
     names = list(controllers or sc.controllers)
+    if seed is not None and not 0 <= int(seed) < 2**63:
+        raise InputError(f"--seed must be an integer >= 0; got {seed}", key="--seed")
+    if max_wall_s is not None and not max_wall_s > 0:
+        raise InputError(f"--max-wall must be > 0 seconds; got {max_wall_s}", key="--max-wall")
+    if steps is not None and int(steps) < 1:
+        raise InputError(f"--steps must be >= 1; got {steps}", key="--steps")
+    from .models import CONTROLLER_NAMES
+
+    for name in names:  # before anything is written
+        if name not in CONTROLLER_NAMES:
+            raise UnknownNameError(f"unknown controller '{name}'; known: "
+                                   f"{', '.join(CONTROLLER_NAMES)}", key="--controller")
     if steps is not None:
         sc = replace(sc, steps=int(steps))
     if seed is not None:
@@ -141,23 +156,60 @@ def run_scenario(sc: Scenario, controllers: list[str] | None = None, *,
                                "observer": vars_of(sc.observer)}),
         **environment(),
     }
-    write_json(run_dir / "manifest.json", manifest)
     stop = StopFlag()
     runs: list[ControllerRun] = []
-    with stop_on_signals(stop), single_threaded_blas():
-        for name in names:
-            if stop.stopped:
-                break
-            bar = progress_factory(name, sc.steps) if progress_factory else None
-            try:
-                runs.append(simulate_controller(sc, name, stop=stop, max_wall_s=max_wall_s,
-                                                progress=bar.advance if bar else None))
-            finally:
-                if bar:
-                    bar.close()
-    status = "interrupted" if stop.stopped else "complete"
-    if not runs:
-        raise RunFailedError("the run was stopped before any controller ran")
+    # the handlers stay installed while the results are written: a late Ctrl-C or SIGTERM
+    # cannot cut a write short (each file is also written atomically)
+    with stop_on_signals(stop):
+        write_json(run_dir / "manifest.json", manifest)
+        try:
+            with single_threaded_blas():
+                for name in names:
+                    if stop.stopped:
+                        break
+                    bar = progress_factory(name, sc.steps) if progress_factory else None
+                    try:
+                        runs.append(simulate_controller(sc, name, stop=stop,
+                                                        max_wall_s=max_wall_s,
+                                                        progress=bar.advance if bar else None))
+                    finally:
+                        if bar:
+                            bar.close()
+            status = "interrupted" if stop.stopped else "complete"
+            if not runs:
+                manifest.update({"finished": utc_now(), "status": "interrupted",
+                                 "stop_reason": stop.reason or None})
+                write_json(run_dir / "manifest.json", manifest)
+                raise RunFailedError("the run was stopped before any controller ran")
+            outcome = _write_results(sc, run_dir, runs, status, plots)
+            manifest.update({"finished": utc_now(), "status": status,
+                             "stop_reason": stop.reason or None,
+                             "solvers_used": json_safe({r.controller: _solver_of(r)
+                                                        for r in runs})})
+            write_json(run_dir / "manifest.json", manifest)
+        except BaseException as exc:
+            if manifest["status"] == "running":  # say so rather than leave "running" behind
+                manifest.update({"finished": utc_now(), "status": "failed",
+                                 "error": f"{type(exc).__name__}: {exc}"})
+                try:
+                    write_json(run_dir / "manifest.json", manifest)
+                except Exception:  # noqa: BLE001 - the original error matters more
+                    pass
+            raise
+    if all(r.steps_run == 0 for r in runs):
+        raise RunFailedError("no controller could run: " + "; ".join(
+            f"{r.controller}: {r.message}" for r in runs))
+    return outcome
+
+
+def _solver_of(run: ControllerRun) -> str | None:
+    d = run.describe or {}
+    return d.get("solver") or d.get("backend") or d.get("sdp_solver")
+
+
+def _write_results(sc: Scenario, run_dir: Path, runs: list[ControllerRun], status: str,
+                   plots: bool) -> RunOutcome:
+    """steps.parquet, summary.json and the report of the completed steps."""
     meta = scenario_meta(sc, [r.controller for r in runs])
     summary = {"scenario": sc.name, "scenario_hash": sc.content_hash, "seed": sc.seed,
                "status": status, "meta": meta,
@@ -172,14 +224,6 @@ def run_scenario(sc: Scenario, controllers: list[str] | None = None, *,
     from .report import write_report
 
     write_report(run_dir, summary, df, plots=plots)
-    manifest.update({"finished": utc_now(), "status": status,
-                     "stop_reason": stop.reason or None,
-                     "solvers_used": json_safe({r.controller: r.describe.get("solver")
-                                                for r in runs})})
-    write_json(run_dir / "manifest.json", manifest)
-    if all(r.steps_run == 0 for r in runs):
-        raise RunFailedError("no controller could run: " + "; ".join(
-            f"{r.controller}: {r.message}" for r in runs))
     return RunOutcome(run_dir, summary, runs, status)
 
 

@@ -8,10 +8,18 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
-from typing import Any, Literal, Union
+from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    FiniteFloat,
+    ValidationError,
+    field_validator,
+)
 
 from .errors import DimensionError, InputError, ScenarioError
 from .models import (
@@ -41,9 +49,50 @@ from .models import (
 from .systems import zoh
 from .yaml_source import SourceDoc, format_path
 
-Number = Union[float, int]
-MatrixIn = Union[Number, list[Number], list[list[Number]]]
 NAMED_PLANTS = ("cart_pendulum", "hybrid_actuator_arm")
+MATRIX_HINT = "a number, a list of numbers or a list of rows of numbers"
+MAX_ENTRY = 1e12  # model matrices and weights: larger entries overflow ctrb/obsv/Riccati work
+
+
+def _number(x: Any) -> float | None:
+    """x as a float if it is a number (or a numeric string such as YAML's `1e-3`), else None."""
+    if isinstance(x, bool):
+        return None
+    if isinstance(x, (int, float)):
+        try:
+            return float(x)
+        except OverflowError:
+            return None
+    if isinstance(x, str):
+        try:
+            return float(x)
+        except ValueError:
+            return None
+    return None
+
+
+def _check_matrix(v: Any) -> Any:
+    """A number, a list of numbers or a list of equally long rows of numbers (floats out);
+    .inf/.nan pass here and are judged where the entry's meaning is known."""
+    if _number(v) is not None:
+        return _number(v)
+    if isinstance(v, list):
+        flat = [_number(x) for x in v]
+        if all(f is not None for f in flat):
+            return flat
+        if all(isinstance(r, list) for r in v):
+            rows = [[_number(x) for x in r] for r in v]
+            if all(f is not None for r in rows for f in r):
+                if len({len(r) for r in rows}) > 1:
+                    raise ValueError("the rows have different lengths "
+                                     f"({', '.join(str(len(r)) for r in rows)})")
+                return rows
+    raise ValueError(f"expected {MATRIX_HINT}")
+
+
+# numbers where nan/inf make no sense are finite; matrices are checked entry by entry later
+Number = FiniteFloat
+MatrixIn = Annotated[Any, AfterValidator(_check_matrix)]
 
 
 class _Strict(BaseModel):
@@ -99,7 +148,7 @@ class RegionIn(_Strict):
 
 class PhaseIn(_Strict):
     mode: int = Field(ge=0)
-    duration: float = Field(gt=0)
+    duration: FiniteFloat = Field(gt=0)
 
 
 class MembershipIn(_Strict):
@@ -129,7 +178,7 @@ class ModelIn(_Strict):
     faults: FaultBoundsIn = FaultBoundsIn()
     weights: WeightsIn
     bounds: BoundsIn = BoundsIn()
-    tracked: list[int] = [0]
+    tracked: list[int] = Field([0], min_length=1)
     switching: SwitchingIn = SwitchingIn()
 
 
@@ -161,12 +210,12 @@ class FaultIn(_Strict):
     target: Literal["actuator", "sensor"]
     index: int = Field(0, ge=0)
     kind: Literal["loe", "bias", "drift", "loss_of_accuracy", "freeze", "intermittent"]
-    onset: float = Field(ge=0)
-    magnitude: float = 0.0
-    end: float | None = None
-    period: float = Field(1.0, gt=0)
-    duty: float = Field(0.5, gt=0, le=1)
-    overshoot: float = 0.0
+    onset: FiniteFloat = Field(ge=0)
+    magnitude: FiniteFloat = 0.0
+    end: FiniteFloat | None = None
+    period: FiniteFloat = Field(1.0, gt=0)
+    duty: FiniteFloat = Field(0.5, gt=0, le=1)
+    overshoot: FiniteFloat = 0.0
 
 
 class ReferenceIn(_Strict):
@@ -194,21 +243,21 @@ class ObserverIn(_Strict):
     design: Literal["kalman", "poles", "lmi", "measured_state"] = "kalman"
     estimate: Literal["actuator", "sensor", "none"] = "actuator"
     poles: list[Number] = []
-    process_cov_state: float = Field(1e-4, gt=0)
-    process_cov_fault: float = Field(1e-2, gt=0)
-    measurement_cov: float = Field(1e-4, gt=0)
-    decay_rate: float = Field(0.7, gt=0, lt=1)
-    detection_threshold: float = Field(0.05, gt=0)
+    process_cov_state: FiniteFloat = Field(1e-4, gt=0)
+    process_cov_fault: FiniteFloat = Field(1e-2, gt=0)
+    measurement_cov: FiniteFloat = Field(1e-4, gt=0)
+    decay_rate: FiniteFloat = Field(0.7, gt=0, lt=1)
+    detection_threshold: FiniteFloat = Field(0.05, gt=0)
     detection_hold: int = Field(3, ge=1)
 
 
 class QPMPCIn(_Strict):
     horizon: int = Field(20, ge=1, le=500)
     qp_solver: str = "daqp"
-    du_weight: float = Field(0.0, ge=0)
+    du_weight: FiniteFloat = Field(0.0, ge=0)
     terminal: Literal["dare", "none"] = "dare"
     warm_start: bool = True
-    time_limit_s: float | None = Field(None, gt=0)
+    time_limit_s: FiniteFloat | None = Field(None, gt=0)
 
 
 class HFTPCIn(_Strict):
@@ -219,9 +268,9 @@ class HFTPCIn(_Strict):
     accept_certified_inaccurate: bool = False
     fault_corners: bool = True
     compensate: bool = True
-    certificate_tol: float = Field(1e-6, gt=0)
+    certificate_tol: FiniteFloat = Field(1e-6, gt=0)
     per_mode_remedy: bool = True
-    time_limit_s: float | None = Field(None, gt=0)
+    time_limit_s: FiniteFloat | None = Field(None, gt=0)
 
 
 class OfflineIn(_Strict):
@@ -238,15 +287,15 @@ class ControllersIn(_Strict):
 
 
 class MetricsIn(_Strict):
-    band_abs: float = Field(0.02, ge=0)
-    band_rel: float = Field(0.02, ge=0)
+    band_abs: FiniteFloat = Field(0.02, ge=0)
+    band_rel: FiniteFloat = Field(0.02, ge=0)
     tracked_output: int = Field(0, ge=0)
 
 
 class ScenarioIn(_Strict):
     name: str
     description: str = ""
-    Ts: float
+    Ts: FiniteFloat
     steps: int = Field(ge=1, le=10_000_000)
     seed: int = Field(0, ge=0)
     model: ModelIn
@@ -269,25 +318,95 @@ class ScenarioIn(_Strict):
             raise ValueError("sample time Ts must be > 0")
         return v
 
+    @field_validator("name")
+    @classmethod
+    def _usable_name(cls, v: str) -> str:
+        # the name becomes a directory name (results/<name>-<time>)
+        if not v.strip() or v.strip() in (".", "..") or any(
+                c in v for c in "/\\:") or any(ord(c) < 32 for c in v):
+            raise ValueError("the name must be non-empty, without '/', '\\', ':' or control "
+                             "characters (it names the run directory)")
+        return v
+
 
 # ----------------------------------------------------------------------------------------
 
 
+_TYPE_WORDS = {"float": "a number", "int": "an integer", "str": "a string", "bool": "true/false"}
+_ALIASES = {"qp_mpc": "qp-mpc", "hftpc_offline": "hftpc-offline"}
+_TYPE_MESSAGES = {"model_type": "expected a mapping", "dict_type": "expected a mapping",
+                  "list_type": "expected a list", "string_type": "expected a string",
+                  "finite_number": "expected a finite number (not .nan or .inf)"}
+
+
+def _is_branch_tag(part: Any) -> bool:
+    """A union branch or validator name that pydantic puts into `loc` (not a key of the file)."""
+    return isinstance(part, str) and ("[" in part or part in _TYPE_WORDS
+                                      or (part[:1].isupper() and part.endswith("In")))
+
+
+def _clean_loc(data: Any, loc: tuple) -> tuple[tuple, int | None, str | None]:
+    """The key path of `loc` in the document; where (and which) the first branch tag was."""
+    path: list = []
+    node, present = data, True
+    tag_at, tag = None, None
+    for part in loc:
+        key = _ALIASES.get(part, part) if isinstance(part, str) else part
+        if present and isinstance(node, dict) and key in node:
+            node = node[key]
+            path.append(key if isinstance(key, str) else str(key))  # as the YAML text has it
+        elif (present and isinstance(node, list) and isinstance(key, int)
+              and 0 <= key < len(node)):
+            node = node[key]
+            path.append(key)
+        elif _is_branch_tag(part):
+            if tag_at is None:
+                tag_at, tag = len(path), part
+        else:
+            path.append(key)
+            present = False
+    return tuple(path), tag_at, tag
+
+
+def _branch_word(tag: str | None) -> str:
+    if tag is None:
+        return "a value"
+    if tag.startswith("list["):
+        return "a list"
+    return _TYPE_WORDS.get(tag, "a mapping")
+
+
+def _got(value: Any) -> str:
+    if isinstance(value, dict):
+        return " (got a mapping)"
+    if isinstance(value, list):
+        return " (got a list)"
+    return "" if value is None else f" (got {value!r})"
+
+
 def _pydantic_error(doc: SourceDoc, exc: ValidationError) -> ScenarioError:
-    err = exc.errors()[0]
-    loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and "[" in p and "]" in p))
-    # pydantic reports union branches as extra loc parts (e.g. 'list[float]'); drop those
-    loc = tuple(p for p in loc if p not in ("function-after[_positive_ts(), float]",))
-    path = tuple(_yaml_key(doc, loc))
-    msg = err["msg"]
+    """The first validation error as one sentence at its key path (union branches folded)."""
+    errors = exc.errors()
+    cleaned = [_clean_loc(doc.data, tuple(e["loc"])) for e in errors]
+    err, (path, tag_at, _) = errors[0], cleaned[0]
+    if tag_at is not None:  # a union: report the branch that got furthest, or all branches
+        root = path[:tag_at]
+        group = [(e, c) for e, c in zip(errors, cleaned, strict=True)
+                 if c[1] == tag_at and c[0][:tag_at] == root]
+        err, (path, _, _) = max(group, key=lambda ec: len(ec[1][0]))
+        if len(path) == len(root):
+            words = list(dict.fromkeys(_branch_word(c[2]) for _, c in group))
+            return doc.error("expected " + " or ".join(words) + _got(err.get("input")), path)
+    msg = str(err["msg"])
     if err["type"] == "extra_forbidden":
         msg = f"unknown key '{path[-1]}'" + _did_you_mean(path)
     elif err["type"] == "missing":
         msg = f"missing required key '{path[-1]}'"
     else:
+        msg = _TYPE_MESSAGES.get(err["type"], msg.removeprefix("Value error, "))
         got = err.get("input")
-        if got is not None and not isinstance(got, (dict, list)):
-            msg = f"{msg} (got {got!r})"
+        if not isinstance(got, (dict, list)) or err["type"].endswith(("_type", "_parsing")):
+            msg += _got(got)
     return doc.error(msg, path)
 
 
@@ -305,19 +424,23 @@ def _did_you_mean(path: tuple) -> str:
     return f" (did you mean '{close[0]}'?)" if close else ""
 
 
-def _yaml_key(doc: SourceDoc, loc: tuple):
-    for part in loc:
-        if part == "qp_mpc":
-            yield "qp-mpc"
-        elif part == "hftpc_offline":
-            yield "hftpc-offline"
-        else:
-            yield part
+def _norm(x: np.ndarray) -> float:
+    """Euclidean norm without overflow warnings for huge entries."""
+    big = float(np.abs(x).max()) if x.size else 0.0
+    return 0.0 if big == 0.0 else big * float(np.linalg.norm(x / big))
+
+
+def _as_array(doc: SourceDoc, value: Any, path: tuple, what: str) -> np.ndarray:
+    try:
+        return np.array(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise doc.error(f"{what}: expected {MATRIX_HINT} (rows of equal length)", path,
+                        DimensionError) from None
 
 
 def _finite_matrix(doc: SourceDoc, value: Any, path: tuple, shape: tuple[int, int] | None = None,
                    what: str = "matrix") -> np.ndarray:
-    arr = np.array(value, dtype=float)
+    arr = _as_array(doc, value, path, what)
     if arr.ndim == 0:
         arr = arr.reshape(1, 1)
     elif arr.ndim == 1:
@@ -326,6 +449,10 @@ def _finite_matrix(doc: SourceDoc, value: Any, path: tuple, shape: tuple[int, in
         raise doc.error(f"{what} must be a list of rows", path, DimensionError)
     if not np.all(np.isfinite(arr)):
         raise doc.error(f"{what} has non-finite entries (nan/inf)", path)
+    if arr.size and float(np.abs(arr).max()) > MAX_ENTRY:
+        raise doc.error(f"{what} has an entry of magnitude {float(np.abs(arr).max()):.3g}; "
+                        f"entries beyond {MAX_ENTRY:.0e} overflow the design computations "
+                        "(rescale the units)", path)
     if shape is not None and arr.shape != shape:
         raise doc.error(f"incompatible dimensions of {what}; expected {shape} but found "
                         f"{arr.shape}", path, DimensionError)
@@ -334,7 +461,7 @@ def _finite_matrix(doc: SourceDoc, value: Any, path: tuple, shape: tuple[int, in
 
 def _vector(doc: SourceDoc, value: Any, path: tuple, size: int, what: str,
             allow_inf: bool = False) -> np.ndarray:
-    arr = np.array(value, dtype=float).ravel()
+    arr = _as_array(doc, value, path, what).ravel()
     if arr.size == 1 and size != 1:
         arr = np.full(size, arr[0])
     if arr.size != size:
@@ -347,7 +474,7 @@ def _vector(doc: SourceDoc, value: Any, path: tuple, size: int, what: str,
 
 def _square_weight(doc: SourceDoc, value: Any, path: tuple, size: int, name: str,
                    definite: bool) -> np.ndarray:
-    arr = np.array(value, dtype=float)
+    arr = _as_array(doc, value, path, name)
     if arr.ndim == 0 or (arr.ndim == 1 and arr.size == 1):
         arr = float(arr.ravel()[0]) * np.eye(size)
     elif arr.ndim == 1 and arr.size == size:
@@ -419,6 +546,10 @@ def _build_mode(doc: SourceDoc, spec: ModeIn, path: tuple, i: int, time: str, Ts
             _, Advd, _ = zoh(Av, Adv, Ts)
             verts.append(Vertex(frozen_array(Avd), frozen_array(Bvd), frozen_array(Advd)))
         A, B, E, c, Ad = A_d, B_d, E_d, c_d, Ad_d
+        mats = [A, B, E, c, Ad] + [np.asarray(x) for v in verts for x in (v.A, v.B, v.Ad)]
+        if not all(np.all(np.isfinite(x)) for x in mats):
+            raise doc.error(f"the zero-order-hold discretisation at Ts = {Ts:g} s overflows "
+                            "(entries too large for this sample time)", path + ("A",))
     else:
         verts = [Vertex(frozen_array(a), frozen_array(b), frozen_array(d))
                  for a, b, d in raw_vertices]
@@ -540,10 +671,10 @@ def _plant(doc, sc: ScenarioIn, model: ControllerModel) -> PlantSpec:
         if pl.parameter is not None:
             pp = pl.parameter
             pb = base + ("parameter",)
-            lo, hi = (float(pp.value), float(pp.value)) if pp.range is None else map(float,
-                                                                                   pp.range)
             if pp.range is not None and len(pp.range) != 2:
                 raise doc.error("range must be [low, high]", pb + ("range",))
+            lo, hi = (float(pp.value), float(pp.value)) if pp.range is None else map(float,
+                                                                                   pp.range)
             if lo > hi:
                 raise doc.error("range with low > high", pb + ("range",))
             if pp.draw == "per_step" and pp.range is None:
@@ -677,6 +808,9 @@ def scenario_from_doc(doc: SourceDoc) -> Scenario:
     except ValidationError as exc:
         raise _pydantic_error(doc, exc) from None
     mi = sc.model
+    if not np.isfinite(sc.steps * sc.Ts):
+        raise doc.error(f"steps x Ts = {sc.steps} x {sc.Ts:g} s is not a finite duration",
+                        ("Ts",))
     modes = _build_modes(doc, mi.modes, ("model", "modes"), mi.time, sc.Ts)
     n, m, p = modes[0].n, modes[0].m, modes[0].p
     if mi.delay.min > mi.delay.max:
@@ -710,8 +844,15 @@ def scenario_from_doc(doc: SourceDoc) -> Scenario:
                                                            ("initial", "x0"), n, "x0")
     if plant.kind == "linear" and plant.modes and len(x0) != plant.modes[0].n:
         raise doc.error("x0 dimension differs from the plant's", ("initial", "x0"))
+    if _norm(x0) > plant.x_max:
+        raise doc.error(f"the initial state has norm {_norm(x0):.3g}, beyond the "
+                        f"divergence bound plant.x_max = {plant.x_max:g}", ("initial", "x0"))
     x0_hat = np.zeros(n) if sc.initial.x0_hat is None else _vector(
         doc, sc.initial.x0_hat, ("initial", "x0_hat"), n, "x0_hat")
+    if _norm(x0_hat) > plant.x_max:
+        raise doc.error(f"the initial estimate has norm {_norm(x0_hat):.3g}, "
+                        f"beyond the divergence bound plant.x_max = {plant.x_max:g}",
+                        ("initial", "x0_hat"))
     noise = NoiseSpec(
         frozen_array(_vector(doc, sc.noise.measurement_std, ("noise", "measurement_std"), p,
                              "measurement_std")),
@@ -720,8 +861,25 @@ def scenario_from_doc(doc: SourceDoc) -> Scenario:
     if np.any(noise.measurement_std < 0) or np.any(noise.process_std < 0):
         raise doc.error("noise standard deviations must be >= 0", ("noise",))
     ob = sc.observer
-    if ob.design == "poles" and len(ob.poles) not in (0,):
-        pass
+    if ob.design == "poles" and ob.poles:
+        n_aug = n + {"actuator": m, "sensor": p}.get(ob.estimate, 0)
+        if len(ob.poles) != n_aug:
+            raise doc.error(f"observer design 'poles' needs {n_aug} poles (the augmented state "
+                            f"with estimate '{ob.estimate}'), found {len(ob.poles)}",
+                            ("observer", "poles"), DimensionError)
+        worst = max(ob.poles.count(v) for v in ob.poles)
+        if worst > p:
+            raise doc.error(f"a pole repeated {worst} times cannot be placed with {p} "
+                            "output(s)", ("observer", "poles"))
+    if ob.design == "measured_state":
+        if ob.estimate != "none":
+            raise doc.error("observer design 'measured_state' estimates no faults; set "
+                            "observer.estimate: none", ("observer", "estimate"))
+        for i, md in enumerate(model.modes):
+            if np.linalg.matrix_rank(md.C) < n:
+                raise doc.error(f"observer design 'measured_state' needs the whole state "
+                                f"measured, but C has rank {np.linalg.matrix_rank(md.C)} < {n}",
+                                ("model", "modes", i, "C"))
     if not 0 <= sc.metrics.tracked_output < len(model.tracked):
         raise doc.error(f"metrics.tracked_output indexes the tracked outputs (0..."
                         f"{len(model.tracked) - 1})", ("metrics", "tracked_output"))

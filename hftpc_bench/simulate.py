@@ -93,6 +93,7 @@ def _allocate(sc: Scenario, steps: int) -> dict[str, np.ndarray]:
     cols["fault_detected"] = np.zeros(steps, dtype=bool)
     cols["warmup"] = np.zeros(steps, dtype=bool)
     cols["status"] = np.empty(steps, dtype=object)
+    cols["solver_status"] = np.empty(steps, dtype=object)  # the backend's own word, if any
     cols["vertex_set"] = np.empty(steps, dtype=object)
     return cols
 
@@ -117,6 +118,11 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
         observer = AugmentedFaultObserver(model, sc.observer, np.asarray(sc.x0_hat))
     except DesignError as exc:
         return ControllerRun(name, cols, 0, "design_failed", {}, [], str(exc))
+    except HftpcError:
+        raise  # an unknown name or an invalid setting: the caller's input error
+    except Exception as exc:  # noqa: BLE001 - a numerical failure at design time is a result
+        return ControllerRun(name, cols, 0, "design_failed", {}, [],
+                             f"design raised {type(exc).__name__}: {exc}")
     describe = controller.describe() if hasattr(controller, "describe") else {}
     plant = make_plant(sc, plant_rng)
     plant.reset(np.asarray(sc.x0))
@@ -166,11 +172,16 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
             res = controller.step(ctx)
             if sleep_s:
                 time.sleep(sleep_s)
+            u = np.asarray(res.u, float).reshape(m)
         except HftpcError as exc:  # a controller's own documented failure: recorded
             status, message = "failed", str(exc)
+            events.append({"k": k, "t": t, "event": "controller_error"})
+            break
+        except Exception as exc:  # noqa: BLE001 - an unexpected one is recorded too, not lost
+            status, message = "failed", f"controller step {k} raised {type(exc).__name__}: {exc}"
+            events.append({"k": k, "t": t, "event": "controller_error"})
             break
         t1 = time.perf_counter()
-        u = np.asarray(res.u, float).reshape(m)
         if res.info.get("event"):
             events.append({"k": k, "t": t, "event": res.info["event"]})
         u_eff = injector.actuate(u, t)
@@ -209,6 +220,9 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
         cols["fault_detected"][k] = detected
         cols["warmup"][k] = k == 0
         cols["status"][k] = res.status
+        info = res.info if isinstance(res.info, dict) else {}
+        word = info.get("solver_status") or info.get("backend_status")
+        cols["solver_status"][k] = None if word is None else str(word)
         cols["vertex_set"][k] = res.vertex_set
         if progress is not None:
             progress(1)

@@ -141,6 +141,16 @@ class Axis:
     def column(self) -> str:
         return f"axis.{self.key}"
 
+    def cell(self, v: Any) -> Scalar:
+        """A value as a table cell of one type per axis (parquet needs a column type):
+        numbers (float if any is), strings, booleans, else JSON text."""
+        vals = self.values
+        if all(_is_number(x) for x in vals):
+            return float(v) if any(isinstance(x, float) for x in vals) else int(v)
+        if all(isinstance(x, str) for x in vals) or all(isinstance(x, bool) for x in vals):
+            return v
+        return json.dumps(v, sort_keys=True)
+
 
 @dataclass(frozen=True)
 class Point:
@@ -184,14 +194,11 @@ class Sweep:
                                    for ax, v in zip(self.axes, point.values, strict=True)]
 
     def axis_row(self, point: Point) -> dict[str, Scalar]:
-        return {ax.column: _cell(v) for ax, v in zip(self.axes, point.values, strict=True)}
+        return {ax.column: ax.cell(v) for ax, v in zip(self.axes, point.values, strict=True)}
 
 
-def _cell(v: Any) -> Scalar:
-    """An axis value as a table cell: scalars as they are, lists/mappings as JSON text."""
-    if isinstance(v, (bool, int, float, str)):
-        return v
-    return json.dumps(v, sort_keys=True)
+def _is_number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
 _SEGMENT = re.compile(r"^([^.\[\]\s]+)((?:\[\d+\])*)$")
@@ -459,10 +466,7 @@ def load_sweep(path: str | Path, *, steps: int | None = None) -> Sweep:
 
 def _same(a: Any, b: Any) -> bool:
     """Equal values of one kind (1 and 1.0 are the same number; True is not 1)."""
-    def number(x: Any) -> bool:
-        return isinstance(x, (int, float)) and not isinstance(x, bool)
-
-    if number(a) and number(b):
+    if _is_number(a) and _is_number(b):
         return a == b
     return type(a) is type(b) and a == b
 
@@ -1147,6 +1151,11 @@ def _markdown(agg: dict, tasks: pd.DataFrame | None, plan: dict) -> str:
 _COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b")
 
 
+def _plan_cell(values: list, v: Any) -> Scalar:
+    """Axis.cell for the values stored in plan.json."""
+    return Axis("", (), "grid", tuple(values), 0).cell(v)
+
+
 def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9]+", "_", text).strip("_") or "axis"
 
@@ -1179,7 +1188,8 @@ def _figures(tasks: pd.DataFrame, plan: dict, fig_dir: Path) -> list[Path]:
                       and not isinstance(v, bool) for v in xs_all)
         cats: list[str] = []
         if not numeric:  # categories in the sweep file's order
-            for v in [str(_cell(v)) for v in ax_spec["values"]] + [str(v) for v in xs_all]:
+            for v in [str(_plan_cell(ax_spec["values"], v)) for v in ax_spec["values"]] + [
+                    str(v) for v in xs_all]:
                 if v not in cats:
                     cats.append(v)
         many = numeric and len(set(xs_all)) > 12

@@ -16,22 +16,58 @@ class _UniqueKeyLoader(yaml.SafeLoader):
     """SafeLoader that rejects duplicate keys (PyYAML silently keeps the last one)."""
 
 
-def _walk(node: yaml.Node, path: KeyPath, lines: dict[KeyPath, int]) -> None:
+#: more values than this (after expanding aliases) is not a scenario but an alias bomb
+MAX_NODES = 200_000
+
+
+def _walk(node: yaml.Node, path: KeyPath, lines: dict[KeyPath, int],
+          state: dict | None = None) -> None:
+    """Record the line of every key path; reject duplicate and non-scalar keys, recursive
+    aliases and documents that expand to more than MAX_NODES values."""
+    state = {"count": 0, "active": set()} if state is None else state
+    state["count"] += 1
+    if state["count"] > MAX_NODES:
+        raise ScenarioError(f"the document expands to more than {MAX_NODES} values (YAML "
+                            "aliases?); a scenario is far smaller", key=format_path(path),
+                            line=node.start_mark.line + 1)
+    if id(node) in state["active"]:
+        raise ScenarioError("a YAML alias refers to the value that contains it (recursive "
+                            "anchor)", key=format_path(path), line=node.start_mark.line + 1)
     lines[path] = node.start_mark.line + 1
+    if isinstance(node, (yaml.MappingNode, yaml.SequenceNode)):
+        state["active"].add(id(node))
     if isinstance(node, yaml.MappingNode):
         seen: set = set()
         for key_node, value_node in node.value:
+            if not isinstance(key_node, yaml.ScalarNode):
+                raise ScenarioError("a key must be a plain name, not a list or a mapping",
+                                    key=format_path(path), line=key_node.start_mark.line + 1)
             key = key_node.value
+            if key_node.tag != "tag:yaml.org,2002:str":
+                raise ScenarioError(f"a key must be a name (text), but YAML reads {key!r} as "
+                                    f"type {key_node.tag.rsplit(':', 1)[-1]}; quote it",
+                                    key=format_path(path + (key,)),
+                                    line=key_node.start_mark.line + 1)
             if key in seen:
                 raise ScenarioError("duplicate key", key=format_path(path + (key,)),
                                     line=key_node.start_mark.line + 1)
             seen.add(key)
             lines[path + (key,)] = key_node.start_mark.line + 1
-            _walk(value_node, path + (key,), lines)
+            _walk(value_node, path + (key,), lines, state)
             lines[path + (key,)] = key_node.start_mark.line + 1
     elif isinstance(node, yaml.SequenceNode):
         for i, item in enumerate(node.value):
-            _walk(item, path + (i,), lines)
+            _walk(item, path + (i,), lines, state)
+    state["active"].discard(id(node))
+
+
+def _yaml_problem(exc: yaml.YAMLError) -> tuple[str, int | None]:
+    """One line of text and the line number of a PyYAML error."""
+    if isinstance(exc, yaml.MarkedYAMLError):
+        mark = exc.problem_mark or exc.context_mark
+        parts = [p for p in (exc.context, exc.problem) if p]
+        return "; ".join(parts) or str(exc).splitlines()[0], (mark.line + 1 if mark else None)
+    return " ".join(str(exc).split()), None
 
 
 def format_path(path: KeyPath) -> str:
@@ -57,16 +93,30 @@ class SourceDoc:
             line = mark.line + 1 if mark else None
             problem = exc.problem or str(exc)
             raise ScenarioError(f"YAML syntax error: {problem}", file=file, line=line) from None
-        except yaml.YAMLError as exc:
-            raise ScenarioError(f"YAML syntax error: {exc}", file=file) from None
+        except yaml.YAMLError as exc:  # e.g. a character YAML does not accept (binary data)
+            raise ScenarioError(f"YAML syntax error: {_yaml_problem(exc)[0]}",
+                                file=file) from None
+        except RecursionError:
+            raise ScenarioError("the document is nested too deeply", file=file) from None
         self.lines: dict[KeyPath, int] = {}
         if node is None:
             raise ScenarioError("the file is empty", file=file)
-        _walk(node, (), self.lines)
+        try:
+            _walk(node, (), self.lines)
+        except RecursionError:
+            raise ScenarioError("the document is nested too deeply", file=file) from None
+        except ScenarioError as exc:  # _walk does not know the file
+            raise ScenarioError(exc.detail, file=file, key=exc.key, line=exc.line) from None
         try:
             self.data: Any = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 (SafeLoader)
-        except yaml.YAMLError as exc:  # pragma: no cover - compose already parsed it
-            raise ScenarioError(f"YAML error: {exc}", file=file) from None
+        except yaml.YAMLError as exc:  # a tag SafeLoader does not construct (e.g. !!python/…)
+            problem, line = _yaml_problem(exc)
+            raise ScenarioError(f"YAML error: {problem}", file=file, line=line) from None
+        except (ValueError, TypeError, OverflowError) as exc:  # e.g. `!!int abc`
+            raise ScenarioError(f"YAML error: a tagged value cannot be read ({exc})",
+                                file=file) from None
+        except RecursionError:  # pragma: no cover - _walk has the same depth
+            raise ScenarioError("the document is nested too deeply", file=file) from None
 
     @classmethod
     def from_path(cls, path: str | Path) -> SourceDoc:

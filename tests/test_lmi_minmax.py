@@ -134,8 +134,9 @@ def test_singular_weight_factor_drops_zero_rows() -> None:
 
 
 def test_target_deviation_and_at_target() -> None:
-    ctrl = build(load_scenario_text(LQR_CASE.replace("C: [[1.0, 0.0], [0.0, 1.0]]",
-                                                     "C: [[1.0, 0.0]]")))
+    text = LQR_CASE.replace("C: [[1.0, 0.0], [0.0, 1.0]]", "C: [[1.0, 0.0]]")
+    text = text.replace("design: measured_state", "design: kalman")
+    ctrl = build(load_scenario_text(text))
     at = ctrl.step(ctx([0.0, 0.0], p=1))
     assert at.status == "at_target" and np.allclose(at.u, 0.0)
     # a reference of 0.5 on y = x1: u = u_ss + F (x - x_ss)
@@ -165,7 +166,7 @@ model:
 reference: {kind: constant, value: 0.0}
 delay: {kind: random, range: [1, 3]}
 initial: {x0: [1.0, 0.0], x0_hat: [1.0, 0.0]}
-observer: {design: measured_state, estimate: none}
+observer: {design: kalman, estimate: none}
 controllers: {run: [hftpc], hftpc: {fault_corners: false, compensate: false, delay_method: METHOD}}
 """
 
@@ -214,7 +215,7 @@ model:
   bounds: {u_max: [50.0]}
 reference: {kind: constant, value: 0.0}
 initial: {x0: [0.73, 0.0, 0.0, 0.0], x0_hat: [0.73, 0.0, 0.0, 0.0]}
-observer: {design: measured_state, estimate: none}
+observer: {design: kalman, estimate: none}
 controllers: {run: [hftpc], hftpc: {compensate: false}}
 """
 
@@ -314,7 +315,7 @@ model:
   weights: {Q0: [[1.0, 0.0], [0.0, 0.0]], R0: 2.0e-5}
 reference: {kind: constant, value: 0.0}
 initial: {x0: [0.05, 0.0], x0_hat: [0.05, 0.0]}
-observer: {design: measured_state, estimate: actuator}
+observer: {design: kalman, estimate: actuator}
 controllers: {run: [hftpc]}
 """
 
@@ -363,7 +364,7 @@ model:
     default_mode: 1
 reference: {kind: constant, value: 0.0}
 initial: {x0: [1.0, -0.5, 0.5], x0_hat: [1.0, -0.5, 0.5]}
-observer: {design: measured_state, estimate: none}
+observer: {design: kalman, estimate: none}
 controllers: {run: [hftpc], hftpc: {per_mode_remedy: REMEDY}}
 """
 

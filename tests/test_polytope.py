@@ -49,7 +49,7 @@ model:
     default_mode: 1
 reference: {kind: constant, value: 0.0}
 delay: {kind: constant, value: DMIN}
-observer: {design: measured_state, estimate: none}
+observer: {design: kalman, estimate: none}
 """
 
 

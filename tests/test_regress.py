@@ -245,7 +245,11 @@ def test_timing_gate_needs_both_threshold_and_significance() -> None:
     assert "slower" not in {t.verdict for t in few}
     busy = rg._timing_checks("s", _timing_doc(base), _current(base * 2.0, share=0.3), 1.0,
                              0.25, 0.01, 0.8)
-    assert {t.verdict for t in busy} == {"busy"}
+    assert {t.verdict for t in busy} == {"busy"}  # this run was starved: not judged
+    noted = rg._timing_checks("s", _timing_doc(base, share=0.3), _current(base * 2.0), 1.0,
+                              0.25, 0.01, 0.8)
+    assert "slower" in {t.verdict for t in noted}  # a busy baseline is judged, with a note
+    assert all("may hide slowdowns" in t.note for t in noted if t.subject in rg.CONTROLLERS)
 
 
 def test_trajectory_tolerance_is_relative_to_the_state_scale() -> None:

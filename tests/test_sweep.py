@@ -23,6 +23,7 @@ from hftpc_bench.cli import app
 from hftpc_bench.errors import InputError
 from hftpc_bench.sweep import (
     TIMING_PREFIXES,
+    Axis,
     apply_override,
     build_report,
     load_sweep,
@@ -81,6 +82,14 @@ def test_key_paths_parse_and_apply():
         apply_override(doc, ("faults", 3, "onset"), 1.0)
     with pytest.raises(ValueError, match="'plantz' is not in the base scenario"):
         apply_override(doc, ("plantz", "x"), 1.0)
+
+
+def test_axis_cells_have_one_type_per_column():
+    assert [Axis("k", ("k",), "grid", (1, 2.5), 0).cell(v) for v in (1, 2.5)] == [1.0, 2.5]
+    assert Axis("k", ("k",), "grid", (1, 2), 0).cell(2) == 2
+    assert Axis("k", ("k",), "grid", ("a", "b"), 0).cell("a") == "a"
+    mixed = Axis("k", ("k",), "random", ("a", 1, [1, 2]), 0)
+    assert [mixed.cell(v) for v in mixed.values] == ['"a"', "1", "[1, 2]"]
 
 
 def test_points_seeds_and_task_ids(tmp_path):

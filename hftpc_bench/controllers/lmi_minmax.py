@@ -15,6 +15,7 @@ target (the LMIs are homogeneous: F is unchanged and gamma = s^2 gamma_scaled).
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -215,7 +216,9 @@ class KothareProblem:
             opts[key] = float(time_limit_s)
         t0 = time.perf_counter()
         try:
-            self.problem.solve(solver=solver.upper(), warm_start=warm_start, **opts)
+            with warnings.catch_warnings():  # the status is recorded; no console noise
+                warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+                self.problem.solve(solver=solver.upper(), warm_start=warm_start, **opts)
             status, err = str(self.problem.status), ""
         except Exception as exc:  # cvxpy.SolverError, numerical errors inside a backend
             status, err = "solver_error", f"{type(exc).__name__}: {exc}"
