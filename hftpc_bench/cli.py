@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -29,8 +28,14 @@ class _Progress:
     def __call__(self, name: str, total: int):
         if not self.enabled:
             return None
-        from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
-                                   TimeElapsedColumn, TimeRemainingColumn)
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
 
         prog = Progress(TextColumn(f"[bold]{name}[/bold]"), BarColumn(), MofNCompleteColumn(),
                         TimeElapsedColumn(), TimeRemainingColumn(), transient=False)
@@ -50,19 +55,19 @@ class _Progress:
 @app.command()
 def run(
     scenario: Path = typer.Argument(..., help="Scenario YAML file"),
-    controller: Optional[list[str]] = typer.Option(None, "--controller", "-c",
+    controller: list[str] | None = typer.Option(None, "--controller", "-c",
                                                    help="hftpc, hftpc-offline, qp-mpc "
                                                         "(repeatable; default: the scenario's)"),
-    qp_solver: Optional[str] = typer.Option(None, help="QP backend for qp-mpc (default daqp)"),
-    sdp_solver: Optional[str] = typer.Option(None, help="SDP solver for hftpc (default clarabel)"),
-    horizon: Optional[int] = typer.Option(None, help="qp-mpc horizon N"),
-    steps: Optional[int] = typer.Option(None, help="number of steps (default: the scenario's)"),
-    seed: Optional[int] = typer.Option(None, help="random seed (default: the scenario's)"),
-    out: Optional[Path] = typer.Option(None, help="run directory (default results/<name>-<time>)"),
+    qp_solver: str | None = typer.Option(None, help="QP backend for qp-mpc (default daqp)"),
+    sdp_solver: str | None = typer.Option(None, help="SDP solver for hftpc (default clarabel)"),
+    horizon: int | None = typer.Option(None, help="qp-mpc horizon N"),
+    steps: int | None = typer.Option(None, help="number of steps (default: the scenario's)"),
+    seed: int | None = typer.Option(None, help="random seed (default: the scenario's)"),
+    out: Path | None = typer.Option(None, help="run directory (default results/<name>-<time>)"),
     force: bool = typer.Option(False, help="overwrite an existing run directory"),
     no_plots: bool = typer.Option(False, "--no-plots", help="skip the figures"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar, no table"),
-    max_wall: Optional[float] = typer.Option(None, help="wall-clock limit per controller (s)"),
+    max_wall: float | None = typer.Option(None, help="wall-clock limit per controller (s)"),
 ) -> None:
     """Run the controllers side by side on one scenario and write a run directory."""
     from .runner import run_scenario
@@ -148,10 +153,17 @@ def list_cmd() -> None:
 @app.command()
 def report(run_dir: Path = typer.Argument(..., help="A run directory"),
            no_plots: bool = typer.Option(False, "--no-plots")) -> None:
-    """Rebuild table.md, figures/ and report.html from a run directory's stored data."""
+    """Rebuild table.md, figures/ and report.html from a run directory's stored data
+    (or a sweep directory's aggregate report from its finished tasks)."""
     from .report import rebuild
 
     try:
+        if (run_dir / "plan.json").is_file():  # a sweep directory
+            from .sweep import build_report
+
+            agg = build_report(run_dir, figures=not no_plots)
+            typer.echo(f"rebuilt the sweep report in {run_dir} ({len(agg)} sections)")
+            return
         out = rebuild(run_dir, plots=not no_plots)
     except HftpcError as exc:
         _fail(exc)
@@ -179,7 +191,8 @@ def sweep(
                                                     "--workers"),
     out: Path | None = typer.Option(None, help="output directory (default "
                                                "results/sweep-<name>)"),
-    resume: bool = typer.Option(False, help="skip tasks whose part file already exists"),
+    resume: bool = typer.Option(False, "--resume", help="skip tasks whose part file already "
+                                                        "exists"),
     steps: int | None = typer.Option(None, help="steps per task (overrides the sweep's)"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar, no summary"),
 ) -> None:

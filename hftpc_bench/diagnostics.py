@@ -27,7 +27,7 @@ class Diagnosis:
 def diagnose(sc: Scenario) -> Diagnosis:
     d = Diagnosis()
     model = sc.model
-    for i, md in enumerate(model.modes):
+    for md in model.modes:
         rho = spectral_radius(md.A + md.Ad)
         label = f"mode '{md.name}'"
         d.radii.append(rho)

@@ -48,7 +48,7 @@ def augmented_pair(mode: Mode, estimate: str) -> tuple[np.ndarray, np.ndarray, n
 def detectability_report(model: ControllerModel, estimate: str) -> list[str]:
     """Plain-words problems: modes whose augmented pair (A_bar, C_bar) is not detectable."""
     problems = []
-    for i, md in enumerate(model.modes):
+    for md in model.modes:
         Abar, _, Cbar = augmented_pair(md, estimate)
         bad = [lam for lam in unobservable_modes(Abar, Cbar) if abs(lam) >= 1 - 1e-9]
         if bad:
@@ -134,7 +134,7 @@ class AugmentedFaultObserver:
                               "different fault to estimate) or measure more outputs.")
         self.pairs = [augmented_pair(md, settings.estimate) for md in model.modes]
         self.gains = [_filter_gain(Ab, Cb, settings, self.n, md.name)
-                      for (Ab, _, Cb), md in zip(self.pairs, model.modes)]
+                      for (Ab, _, Cb), md in zip(self.pairs, model.modes, strict=True)]
         self.N = self.pairs[0][0].shape[0]
         self.z = np.zeros(self.N)
         self.z[: self.n] = x0_hat

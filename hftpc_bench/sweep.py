@@ -26,6 +26,16 @@ Why it is built this way:
 * each finished task is written at once as its own small parquet part (atomic rename), so a
   killed sweep keeps what finished and ``--resume`` skips it; task ids are hashes of what
   determines the result, so a changed sweep never reuses a stale part.
+
+The output directory (default ``results/sweep-<name>/``)::
+
+    manifest.json     environment(), sweep and base hashes, every session's command line,
+                      executor, workers, counts and status (complete | interrupted)
+    plan.json         every task: id, point, controller, seed, axis values
+    parts/<id>.parquet        one row per finished task, written atomically as it finishes
+    parts/<id>.error.parquet  a task whose worker raised (run again by --resume)
+    tasks.parquet     the parts of this plan, consolidated (rebuilt by every report)
+    aggregate.json, aggregate.md, figures/vs_<axis>.png
 """
 
 from __future__ import annotations
@@ -77,7 +87,7 @@ __all__ = [
 THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
               "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
 #: columns that measure time (differ between otherwise identical runs)
-TIMING_PREFIXES = ("timing.", "wall.", "task_wall_s", "worker", "overhead")
+TIMING_PREFIXES = ("timing.", "wall.", "task_wall_s", "worker")
 #: metrics plotted against every axis (one line per controller)
 PLOT_METRICS = ("metrics.iae", "metrics.convergence_time_faulty_s", "timing.step_ms.median")
 #: metrics listed in aggregate.md (aggregate.json holds every numeric metric)

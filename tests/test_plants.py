@@ -79,7 +79,7 @@ def test_delayed_linear_plant_matches_augmented_model():
     Abar, Bbar = delay_augment(A, Ad, B, d, 2)
     xs = [np.array([0.1, 0.0, 2.0])] * 3
     z = np.concatenate(xs)
-    for k in range(10):
+    for _ in range(10):
         u = np.array([0.5, -0.1])
         hist = xs[::-1]  # hist[0] = x(k)
         x_next = A @ hist[0] + Ad @ hist[d] + B @ u

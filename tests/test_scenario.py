@@ -102,7 +102,8 @@ def test_fault_on_missing_actuator():
 
 
 def test_fault_onset_past_end():
-    text = MINIMAL + "faults:\n  - {target: actuator, index: 0, kind: loe, onset: 50, magnitude: 0.3}\n"
+    text = MINIMAL + ("faults:\n"
+                      "  - {target: actuator, index: 0, kind: loe, onset: 50, magnitude: 0.3}\n")
     e = _err(text)
     assert e.key == "faults[0].onset" and "past the end" in str(e)
 
@@ -145,7 +146,8 @@ def test_memberships_must_sum_to_one():
 
 
 def test_reference_dimension():
-    e = _err(MINIMAL + "reference:\n  - {kind: constant, value: 1}\n  - {kind: constant, value: 2}\n")
+    e = _err(MINIMAL + "reference:\n  - {kind: constant, value: 1}\n"
+             "  - {kind: constant, value: 2}\n")
     assert e.key == "reference" and "1 reference" in str(e)
 
 

@@ -338,3 +338,36 @@ axes:
     assert [s["status"] for s in sessions] == ["interrupted", "complete"]
     assert sessions[1]["tasks_skipped"] == len(before)
     assert sessions[1]["tasks_run"] == 5 - len(before)
+
+
+def test_resume_reruns_failed_tasks_only(tmp_path):
+    """A task whose worker raised is stored as <id>.error.parquet and run again on resume."""
+    f = _write(tmp_path / "two.yaml", f"""\
+name: two
+base: {KOTHARE}
+controllers: [qp-mpc]
+steps: 10
+axes:
+  - key: seed
+    values: [1, 2]
+""")
+    out = tmp_path / "out"
+    args = ["sweep", str(f), "--workers", "1", "--out", str(out), "--quiet"]
+    assert CliRunner().invoke(app, args).exit_code == 0
+    good, bad = sorted((out / "parts").glob("*.parquet"))
+    row = pd.read_parquet(bad).assign(status="error", success=False, message="RuntimeError: x")
+    row.to_parquet(bad.with_name(bad.name.replace(".parquet", ".error.parquet")), index=False)
+    bad.unlink()
+    agg = build_report(out, figures=False)  # consolidates the parts, error parts included
+    assert agg["tasks_done"] == 2 and agg["controllers"]["qp-mpc"]["success"] == 1
+    assert sorted(pd.read_parquet(out / "tasks.parquet")["status"]) == ["error", "ok"]
+    stamp = good.stat().st_mtime_ns
+    res = CliRunner().invoke(app, args + ["--resume"])
+    assert res.exit_code == 0, res.output
+    assert bad.exists() and not list((out / "parts").glob("*.error.parquet"))
+    assert good.stat().st_mtime_ns == stamp
+    assert pd.read_parquet(out / "tasks.parquet")["success"].all()
+    # resuming a complete sweep runs nothing and only rebuilds the report
+    res = CliRunner().invoke(app, args + ["--resume"])
+    assert res.exit_code == 0
+    assert json.loads((out / "manifest.json").read_text())["sessions"][-1]["tasks_run"] == 0
