@@ -75,6 +75,8 @@ METRIC_DEFINITIONS: dict[str, str] = {
     "actuator and sensor fault channels and all samples where both are finite.",
     "detection_delay_s": "First time at or after the first fault onset at which the fault "
     "detector is raised, minus that onset; — if never raised.",
+    "false_alarm_time_s": "Time at which the fault detector was raised before any fault "
+    "existed (a false alarm; the detector then stays raised); — if it was not.",
     "timing": "solve_ms: the solver's own time per step; step_ms: the whole controller step "
     "(model update, problem build, solve, gain recovery). The first (compiling, warm-up) "
     "solve is excluded. Percentiles by linear interpolation.",
@@ -491,6 +493,7 @@ def summarize_controller(
             "max_output_violation": NAN,
             "fault_estimation_rms": NAN,
             "detection_delay_s": NAN,
+            "false_alarm_time_s": NAN,
             "band": NAN,
         }
     else:
@@ -541,11 +544,16 @@ def summarize_controller(
             fe_rms = NAN
 
         all_onsets = sorted(float(o) for o in fault_onsets if o is not None)
-        if all_onsets and "fault_detected" in cols:
-            det = _bool_array(df["fault_detected"])
+        det = _bool_array(df["fault_detected"]) if "fault_detected" in cols else None
+        if all_onsets and det is not None:
             dd = detection_delay(t, det, max(all_onsets[0], t0))
         else:
             dd = NAN
+        # a detector raised before any fault exists is a false alarm, not a fast detection
+        first_fault = all_onsets[0] if all_onsets else math.inf
+        early = (np.flatnonzero(det & (t < first_fault - 1e-12)) if det is not None
+                 else np.zeros(0, dtype=int))
+        false_alarm = float(t[early[0]]) if early.size else NAN
 
         metrics = {
             "convergence_time_s": ct,
@@ -562,6 +570,7 @@ def summarize_controller(
             "max_output_violation": v_out,
             "fault_estimation_rms": fe_rms,
             "detection_delay_s": dd,
+            "false_alarm_time_s": false_alarm,
             "band": eps,
         }
 

@@ -57,6 +57,10 @@ TIMING_ROWS = (
     "Uncertified steps",
     "IAE",
     "Chattering index (input TV / s)",
+    "Max constraint violation",
+    "Fault detection delay (s)",
+    "False alarm at (s)",
+    "Fault estimation RMS",
 )
 
 RATIO_ROW = "Per-step time ratio hftpc / qp-mpc"
@@ -77,6 +81,8 @@ _DEFINITION_KEYS = (
     "deadline_misses",
     "failed_steps",
     "uncertified_steps",
+    "detection_delay_s",
+    "false_alarm_time_s",
 )
 
 
@@ -266,6 +272,10 @@ def table_markdown(summary: Mapping, meta: Mapping) -> str:
         (TIMING_ROWS[6], per(lambda c: _count(c.get("uncertified_steps")))),
         (TIMING_ROWS[7], per(lambda c: _general(_get(c, "metrics", "iae")))),
         (TIMING_ROWS[8], per(lambda c: _general(_get(c, "metrics", "chattering_index")))),
+        (TIMING_ROWS[9], per(lambda c: _general(_get(c, "metrics", "max_violation")))),
+        (TIMING_ROWS[10], per(lambda c: _fixed(_get(c, "metrics", "detection_delay_s")))),
+        (TIMING_ROWS[11], per(lambda c: _fixed(_get(c, "metrics", "false_alarm_time_s")))),
+        (TIMING_ROWS[12], per(lambda c: _general(_get(c, "metrics", "fault_estimation_rms")))),
     ]
     if "hftpc" in ctrls and "qp-mpc" in ctrls:
         th, tq = _median_step(ctrls["hftpc"]), _median_step(ctrls["qp-mpc"])

@@ -944,9 +944,16 @@ def override_settings(sc: Scenario, *, qp_solver: str | None = None,
             raise UnknownNameError(f"unknown controller '{name}'; known: "
                                    f"{', '.join(CONTROLLER_NAMES)}", key="--controller")
     if qp_solver is not None:
-        sc = replace(sc, qp_mpc=replace(sc.qp_mpc, qp_solver=check_qp_solver(qp_solver)))
+        try:
+            name = check_qp_solver(qp_solver)
+        except InputError as exc:  # name the option the user typed
+            raise UnknownNameError(exc.detail, key="--qp-solver") from None
+        sc = replace(sc, qp_mpc=replace(sc.qp_mpc, qp_solver=name))
     if sdp_solver is not None:
-        name = check_sdp_solver(sdp_solver)
+        try:
+            name = check_sdp_solver(sdp_solver)
+        except InputError as exc:
+            raise UnknownNameError(exc.detail, key="--sdp-solver") from None
         sc = replace(sc, hftpc=replace(sc.hftpc, sdp_solver=name),
                      offline=replace(sc.offline, sdp_solver=name))
     if horizon is not None:

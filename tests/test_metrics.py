@@ -266,6 +266,7 @@ def test_summarize_controller_keys_and_values() -> None:
         "max_output_violation",
         "fault_estimation_rms",
         "detection_delay_s",
+        "false_alarm_time_s",
         "band",
     }
     m = s["metrics"]
@@ -336,3 +337,14 @@ def test_json_safe() -> None:
 def test_definitions_cover_the_summary_metrics() -> None:
     for key in ("convergence_time_s", "chattering_interval", "error_range", "iae", "band"):
         assert M.METRIC_DEFINITIONS[key]
+
+
+def test_detector_raised_before_any_fault_is_a_false_alarm() -> None:
+    df = _steps()
+    df["fault_detected"] = df["t"] >= 0.2  # raised at 0.2 s, the fault comes at 0.5 s
+    s = M.summarize_controller(df, **KW)
+    assert s["metrics"]["false_alarm_time_s"] == pytest.approx(0.2)
+    df["fault_detected"] = df["t"] >= 0.55
+    s = M.summarize_controller(df, **KW)
+    assert s["metrics"]["false_alarm_time_s"] is None
+    assert s["metrics"]["detection_delay_s"] == pytest.approx(0.05)
