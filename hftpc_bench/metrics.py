@@ -52,13 +52,13 @@ METRIC_DEFINITIONS: dict[str, str] = {
     "possibly faulty measurement).",
     "band": "eps = max(eps_abs, eps_rel * A), where A = max(peak-to-peak of the reference "
     "over the run, |e(0)|).",
-    "convergence_time_s": "Initial phase (start of the run up to the first fault onset after "
-    "the start, or the end): the first time t_c after which |e| <= eps at every sample until "
+    "convergence_time_s": "Initial phase (start of the run up to the first fault onset or "
+    "set-point step after the start, or the end): the first time t_c after which |e| <= eps at every sample until "
     "the end of the phase, minus the phase start. 0 if |e| <= eps throughout; not converged "
     "(—) if |e| > eps at the last sample of the phase. A fault present from start-up belongs "
     "to this phase.",
     "convergence_time_faulty_s": "For each fault onset after the start: the convergence time "
-    "measured from the onset within [onset, next onset or end); the figure reported is the "
+    "measured from the onset within [onset, next onset or set-point step, or end); the figure reported is the "
     "largest over the fault phases (not converged if any phase did not converge).",
     "chattering_interval": "[min e, max e] over the initial phase after its convergence instant.",
     "chattering_interval_faulty": "[min e, max e] over the union of the fault phases, each "
@@ -429,6 +429,20 @@ def _phases(t0: float, t_end: float, onsets: Sequence[float]) -> tuple[list[floa
     return inside, first
 
 
+def setpoint_steps(t: np.ndarray, r: np.ndarray, eps: float) -> list[float]:
+    """Instants where the reference jumps by more than the band in one sample (batch phases):
+    convergence is judged within the set-point it is converging to, not across a step."""
+    if r.size < 2:
+        return []
+    jumps = np.flatnonzero(np.abs(np.diff(r)) > eps) + 1
+    return [float(t[j]) for j in jumps]
+
+
+def _next_boundary(after: float, boundaries: Sequence[float], t_end: float) -> float:
+    later = [b for b in boundaries if b > after + 1e-12]
+    return min(later) if later else t_end
+
+
 def summarize_controller(
     df: pd.DataFrame,
     *,
@@ -500,15 +514,17 @@ def summarize_controller(
         eps = band(reference_amplitude(r, e), band_abs, band_rel)
         t0 = float(t[0])
         t_end = float(t[-1]) + Ts  # exclusive end: the last sample belongs to the last phase
-        onsets_in, first_onset = _phases(t0, t_end, fault_onsets)
+        onsets_in, _ = _phases(t0, t_end, fault_onsets)
+        boundaries = sorted(set(onsets_in) | set(setpoint_steps(t, r, eps)))
+        first_end = _next_boundary(t0, boundaries, t_end)
 
-        ct = convergence_time(t, e, eps, t0, first_onset)
-        ci = chattering_interval(t, e, eps, t0, first_onset)
+        ct = convergence_time(t, e, eps, t0, first_end)
+        ci = chattering_interval(t, e, eps, t0, first_end)
 
         per_phase: list[float] = []
         lo_f, hi_f = math.inf, -math.inf
-        for i, on in enumerate(onsets_in):
-            nxt = onsets_in[i + 1] if i + 1 < len(onsets_in) else t_end
+        for on in onsets_in:
+            nxt = _next_boundary(on, boundaries, t_end)
             per_phase.append(convergence_time(t, e, eps, on, nxt))
             lo, hi = chattering_interval(t, e, eps, on, nxt)
             if not math.isnan(lo):

@@ -348,3 +348,16 @@ def test_detector_raised_before_any_fault_is_a_false_alarm() -> None:
     s = M.summarize_controller(df, **KW)
     assert s["metrics"]["false_alarm_time_s"] is None
     assert s["metrics"]["detection_delay_s"] == pytest.approx(0.05)
+
+
+def test_setpoint_steps_end_the_initial_phase() -> None:
+    Ts = 0.1
+    t = np.arange(60) * Ts
+    r = np.where(t < 3.0, 1.0, 0.6)
+    y = np.where(t < 1.0, 0.0, r)  # reaches each set-point at once (at 1.0 s, then at 3.0 s)
+    assert M.setpoint_steps(t, r, 0.02) == [pytest.approx(3.0)]
+    df = pd.DataFrame({"k": np.arange(60), "t": t, "r_0": r, "ytrue_0": y, "u_0": 0.0})
+    s = M.summarize_controller(df, Ts=Ts, band_abs=0.02, band_rel=0.0, fault_onsets=[],
+                               steps_total=60)
+    # converged 1.0 s after the start, judged before the set-point step at 3.0 s
+    assert s["metrics"]["convergence_time_s"] == pytest.approx(1.0)
