@@ -127,3 +127,31 @@ def test_every_seed_scenario_runs_both_controllers(name, tmp_path):
 def test_compare_two_runs(arm_run, tmp_path):
     res = CliRunner().invoke(app, ["compare", str(arm_run), str(arm_run)])
     assert res.exit_code == 0 and "B/A" in res.output and "| 1 |" in res.output
+
+
+def test_run_hftpc_reproduces_kothare_1996_example_1(tmp_path):
+    """Through the command line: gamma(0) and F(0) of the robust unconstrained case."""
+    out = tmp_path / "angular"
+    res = CliRunner().invoke(app, ["run", str(SCENARIOS / "validation" / "kothare1996_angular.yaml"),
+                                   "--controller", "hftpc", "--out", str(out), "--quiet",
+                                   "--no-plots"])
+    assert res.exit_code == 0, res.output
+    df = pd.read_parquet(out / "steps.parquet")
+    first = df.iloc[0]
+    assert first["gamma"] == pytest.approx(0.006456, rel=1e-3)
+    np.testing.assert_allclose(np.asarray(first["gain"], float), [-86.34, -14.92], rtol=1e-3)
+    assert first["certified"] == 1.0 and first["vertex_set"]
+
+
+def test_run_hftpc_constrained_kothare_case_settles_within_bounds(tmp_path):
+    out = tmp_path / "constrained"
+    res = CliRunner().invoke(app, ["run", str(SCENARIOS / "validation" /
+                                              "kothare1996_constrained.yaml"),
+                                   "--controller", "hftpc", "--out", str(out), "--quiet",
+                                   "--no-plots"])
+    assert res.exit_code == 0, res.output
+    df = pd.read_parquet(out / "steps.parquet")
+    assert df["u_0"].abs().max() <= 2.0 + 1e-9
+    assert df["gamma"].iloc[0] == pytest.approx(33.887, rel=1e-3)
+    outside = df.loc[df["x_0"].abs() >= 0.05, "t"]
+    assert outside.max() == pytest.approx(3.7, abs=0.1 + 1e-9)  # |theta| < 0.05 from 3.8 s
