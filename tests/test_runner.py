@@ -132,7 +132,8 @@ def test_compare_two_runs(arm_run, tmp_path):
 def test_run_hftpc_reproduces_kothare_1996_example_1(tmp_path):
     """Through the command line: gamma(0) and F(0) of the robust unconstrained case."""
     out = tmp_path / "angular"
-    res = CliRunner().invoke(app, ["run", str(SCENARIOS / "validation" / "kothare1996_angular.yaml"),
+    path = SCENARIOS / "validation" / "kothare1996_angular.yaml"
+    res = CliRunner().invoke(app, ["run", str(path),
                                    "--controller", "hftpc", "--out", str(out), "--quiet",
                                    "--no-plots"])
     assert res.exit_code == 0, res.output
