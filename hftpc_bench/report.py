@@ -165,9 +165,12 @@ def _faulty_interval(c: Mapping) -> str:
 
 
 def _status(c: Mapping) -> str:
-    return (
-        f"{c.get('status', DASH)} ({_count(c.get('steps_run'))} / {_count(c.get('steps_total'))})"
-    )
+    # the loop's own ending (interrupted, timeout, design_failed, ...) when it says more
+    status = c.get("status", DASH)
+    run_status = c.get("run_status")
+    if run_status and run_status not in ("ok", status):
+        status = f"{status}, {run_status}"
+    return f"{status} ({_count(c.get('steps_run'))} / {_count(c.get('steps_total'))})"
 
 
 def _cell(text: str) -> str:
