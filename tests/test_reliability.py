@@ -489,7 +489,7 @@ def test_run_level_wall_clock_limit(tmp_path, monkeypatch):
     df = pd.read_parquet(tmp_path / "run" / "steps.parquet")
     assert len(df) == c["steps_run"]
     assert _table(tmp_path / "run")["Run status (steps run / total)"]["qp-mpc"] == (
-        f"ok ({c['steps_run']} / 400)")
+        f"ok, timeout ({c['steps_run']} / 400)")
 
 
 # ================================================================== no lost results
