@@ -298,12 +298,15 @@ class HFTPCSettings:
     fallback_solver: str | None = None
     delay_method: Literal["augmented", "lk"] = "augmented"
     delay_reduce: bool = True  # augmented: store only the delayed components Ad reads (exact)
-    accept_certified_inaccurate: bool = False  # apply "optimal_inaccurate" if the certificate holds
+    # apply an "optimal_inaccurate" solution when the numpy certificate holds (the certificate,
+    # not the solver's word, is the guarantee; Kothare's proof needs feasibility only)
+    accept_certified_inaccurate: bool = True
     fault_corners: bool = True  # add LOE corners once a fault is detected (Algorithm 3.2)
     compensate: bool = True  # add u_comp from the fault estimate
     certificate_tol: float = 1e-6  # relative smallest eigenvalue accepted
     per_mode_remedy: bool = True  # if the all-modes set is infeasible, solve per active mode
     time_limit_s: float | None = None
+    backend: Literal["auto", "direct", "cvxpy"] = "auto"  # auto: direct for clarabel, else cvxpy
 
 
 @dataclass(frozen=True)

@@ -265,12 +265,13 @@ class HFTPCIn(_Strict):
     fallback_solver: str | None = None
     delay_method: Literal["augmented", "lk"] = "augmented"
     delay_reduce: bool = True
-    accept_certified_inaccurate: bool = False
+    accept_certified_inaccurate: bool = True
     fault_corners: bool = True
     compensate: bool = True
     certificate_tol: FiniteFloat = Field(1e-6, gt=0)
     per_mode_remedy: bool = True
     time_limit_s: FiniteFloat | None = Field(None, gt=0)
+    backend: Literal["auto", "direct", "cvxpy"] = "auto"
 
 
 class OfflineIn(_Strict):
@@ -351,7 +352,9 @@ def _clean_loc(data: Any, loc: tuple) -> tuple[tuple, int | None, str | None]:
     node, present = data, True
     tag_at, tag = None, None
     for part in loc:
-        key = _ALIASES.get(part, part) if isinstance(part, str) else part
+        key = part
+        if isinstance(part, str) and isinstance(node, dict) and part not in node:
+            key = _ALIASES.get(part, part)  # the file may use either spelling
         if present and isinstance(node, dict) and key in node:
             node = node[key]
             path.append(key if isinstance(key, str) else str(key))  # as the YAML text has it
@@ -537,14 +540,15 @@ def _build_mode(doc: SourceDoc, spec: ModeIn, path: tuple, i: int, time: str, Ts
     if time == "continuous":
         # the delayed state x(t - d Ts) is held over a sample like an input (that is what the
         # plants do), so Ad is discretised exactly as an input matrix
-        A_d, B_d, c_d = zoh(A, B, Ts, c)
-        _, E_d, _ = zoh(A, E, Ts)
-        _, Ad_d, _ = zoh(A, Ad, Ts)
-        verts = []
-        for Av, Bv, Adv in raw_vertices:
-            Avd, Bvd, _ = zoh(Av, Bv, Ts)
-            _, Advd, _ = zoh(Av, Adv, Ts)
-            verts.append(Vertex(frozen_array(Avd), frozen_array(Bvd), frozen_array(Advd)))
+        with np.errstate(over="ignore", invalid="ignore"):  # overflow is checked below
+            A_d, B_d, c_d = zoh(A, B, Ts, c)
+            _, E_d, _ = zoh(A, E, Ts)
+            _, Ad_d, _ = zoh(A, Ad, Ts)
+            verts = []
+            for Av, Bv, Adv in raw_vertices:
+                Avd, Bvd, _ = zoh(Av, Bv, Ts)
+                _, Advd, _ = zoh(Av, Adv, Ts)
+                verts.append(Vertex(frozen_array(Avd), frozen_array(Bvd), frozen_array(Advd)))
         A, B, E, c, Ad = A_d, B_d, E_d, c_d, Ad_d
         mats = [A, B, E, c, Ad] + [np.asarray(x) for v in verts for x in (v.A, v.B, v.Ad)]
         if not all(np.all(np.isfinite(x)) for x in mats):

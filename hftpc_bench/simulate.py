@@ -94,6 +94,7 @@ def _allocate(sc: Scenario, steps: int) -> dict[str, np.ndarray]:
     cols["warmup"] = np.zeros(steps, dtype=bool)
     cols["status"] = np.empty(steps, dtype=object)
     cols["solver_status"] = np.empty(steps, dtype=object)  # the backend's own word, if any
+    cols["error"] = np.empty(steps, dtype=object)  # why a step failed (exception text etc.)
     cols["vertex_set"] = np.empty(steps, dtype=object)
     cols["gain"] = np.empty(steps, dtype=object)  # the applied feedback gain F, row-major
     return cols
@@ -224,6 +225,7 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
         info = res.info if isinstance(res.info, dict) else {}
         word = info.get("solver_status") or info.get("backend_status")
         cols["solver_status"][k] = None if word is None else str(word)
+        cols["error"][k] = str(info["error"])[:500] if info.get("error") else None
         cols["vertex_set"][k] = res.vertex_set
         gain = res.info.get("F")
         cols["gain"][k] = None if gain is None else [float(v) for v in np.ravel(gain)]

@@ -93,7 +93,14 @@ class SourceDoc:
             line = mark.line + 1 if mark else None
             problem = exc.problem or str(exc)
             raise ScenarioError(f"YAML syntax error: {problem}", file=file, line=line) from None
-        except yaml.YAMLError as exc:  # e.g. a character YAML does not accept (binary data)
+        except yaml.reader.ReaderError as exc:  # a character YAML does not accept (binary)
+            line = text.count("\n", 0, exc.position) + 1 if isinstance(exc.position, int) \
+                else None
+            raise ScenarioError(f"YAML syntax error: unacceptable character #x{exc.character:04x}"
+                                f" ({exc.reason})" if isinstance(exc.character, int) else
+                                f"YAML syntax error: {_yaml_problem(exc)[0]}",
+                                file=file, line=line) from None
+        except yaml.YAMLError as exc:
             raise ScenarioError(f"YAML syntax error: {_yaml_problem(exc)[0]}",
                                 file=file) from None
         except RecursionError:

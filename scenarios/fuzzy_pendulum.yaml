@@ -92,6 +92,13 @@ observer:
   detection_hold: 5
 controllers:
   run: [hftpc, qp-mpc]
-  hftpc: {sdp_solver: clarabel, delay_method: augmented}
+  # Controller-design choice, not plant tuning: the delay d_k in 1..3 enters through the
+  # Lyapunov-Krasovskii LMI (formulations.md 4(b)) rather than the exact augmented state
+  # (4(a)). Measured here (clarabel 0.11, 1 thread, full run): step median 19.7 ms (L-K) vs
+  # 211 ms (augmented: 12 vertex cones of order 14 with the LOE corners) at Ts = 30 ms; the
+  # bound is more conservative (gamma at x(0) 5901 vs 4052, healthy set) but the closed loop
+  # is not worse: convergence 12.8 s vs 19.1 s, IAE 0.84 vs 1.01 rad s.
+  # `delay_method: augmented` is still available and exact.
+  hftpc: {sdp_solver: clarabel, delay_method: lk}
   qp-mpc: {horizon: 20, qp_solver: daqp}
 metrics: {band_abs: 0.01, band_rel: 0.0}   # stand-in: |theta| < 0.01 rad

@@ -433,3 +433,139 @@ def test_time_limit_is_passed_as_the_solvers_own_option(monkeypatch) -> None:
         seen.clear()
         HFTPC(sc2, design=False).step(ctx([0.05, 0.0]))
         assert seen and seen[0][key] == 0.5 and seen[0]["solver"] == solver.upper()
+
+
+# ----------------------------------------------------------------------------- solving paths
+
+PENDULUM = ROOT / "scenarios" / "fuzzy_pendulum.yaml"
+
+
+def _pendulum_step_data(method: str = "lk"):
+    """The pendulum's faulty vertex set and its data at x(0) (what step 0 would solve)."""
+    from hftpc_bench.controllers.lmi_minmax import deviation_bounds, lmi_structure, scaled_data
+    from hftpc_bench.controllers.polytope import build_vertex_set
+
+    sc = load_scenario(PENDULUM)
+    sc = dataclasses.replace(sc, hftpc=dataclasses.replace(sc.hftpc, delay_method=method))
+    ctrl = HFTPC(sc, design=False)
+    vs = build_vertex_set(ctrl.model, None, faulty=True, method=ctrl.method, reduce_delay=True)
+    struct = lmi_structure(ctrl.model, vs)
+    x0 = np.asarray(sc.x0_hat, float)
+    hist = np.tile(x0, (ctrl.model.delay.d_max + 1, 1))
+    v, w = deviation_bounds(ctrl.model, struct, ctrl.model.modes[0], np.zeros(1), np.zeros(4))
+    data, s = scaled_data(struct, hist, v, w)
+    return struct, data, s
+
+
+def test_direct_and_cvxpy_backends_agree() -> None:
+    """The direct Clarabel path solves the very cone program cvxpy builds: same gamma and F."""
+    from hftpc_bench.controllers.lmi_minmax import CLARABEL_FIRST
+
+    sc = load_scenario(VALIDATION / "kothare1996_angular.yaml")
+    x = [0.05, 0.0]
+    res = {}
+    for backend in ("direct", "cvxpy"):
+        sc2 = dataclasses.replace(sc, hftpc=dataclasses.replace(sc.hftpc, backend=backend))
+        ctrl = build(sc2)
+        assert ctrl.describe()["backend"] == backend
+        r = ctrl.step(ctx(x))
+        assert r.status == "optimal" and r.certified
+        res[backend] = r
+    assert res["direct"].gamma == pytest.approx(res["cvxpy"].gamma, rel=1e-5)
+    assert np.array(res["direct"].info["F"]) == pytest.approx(res["cvxpy"].info["F"], rel=1e-5)
+    # one pendulum step (faulty L-K set at x(0)), the same problem object through both paths
+    struct, data, _ = _pendulum_step_data("lk")
+    prob = KothareProblem(struct)
+    outs = {}
+    for b in ("direct", "cvxpy"):
+        prob.gamma_hint = 170.0  # about what the design solve leaves behind in a run
+        outs[b] = prob.solve(data, "clarabel", options=CLARABEL_FIRST, backend=b)
+    for out in outs.values():
+        assert out.status == "optimal" and certify(struct, out.solution, data).certified
+    d, c = outs["direct"].solution, outs["cvxpy"].solution
+    assert d.gamma == pytest.approx(c.gamma, rel=1e-5)
+    assert d.F == pytest.approx(c.F, rel=1e-5)
+    assert outs["direct"].backend == "direct" and outs["cvxpy"].backend == "cvxpy"
+
+
+def test_direct_data_equal_cvxpy_problem_data_at_any_parameters() -> None:
+    import cvxpy as cp
+    import scipy.sparse as spa
+
+    struct, data, _ = _pendulum_step_data("lk")
+    prob = KothareProblem(struct)
+    direct = prob.direct()
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        d = LMIData(rng.normal(size=4), rng.uniform(0.01, 1, 1), rng.uniform(0.01, 1, 1),
+                    rng.normal(size=(4, 3)))
+        prob.gamma_hint = float(rng.uniform(0.1, 100))
+        A, b = direct.apply(d)
+        prob.set_data(d)
+        ref = prob.problem.get_problem_data(cp.CLARABEL)[0]
+        assert abs(A - spa.csc_matrix(ref["A"])).max() <= 1e-12 * abs(ref["A"]).max()
+        assert np.abs(b - ref["b"]).max() <= 1e-12 * max(1.0, np.abs(ref["b"]).max())
+
+
+@pytest.mark.parametrize("method", ["lk", "augmented"])
+def test_split_form_and_scaling_give_the_textbook_optimum(method: str) -> None:
+    """The split LMIs (shared cost block + order-2nz vertex blocks) and the internal scaling
+    are exact reformulations: the textbook problem's gamma, and a certified gain."""
+    from hftpc_bench.controllers.lmi_minmax import CLARABEL_FIRST
+
+    struct, data, s = _pendulum_step_data(method)
+    gammas = {}
+    for form, scaling in (("kothare", "none"), ("split", "none"), ("split", "dare")):
+        prob = KothareProblem(struct, form=form, scaling=scaling)
+        prob.gamma_hint = 10.0
+        out = prob.solve(data, "clarabel", options=CLARABEL_FIRST)
+        for _ in range(2):  # once more with its own hint, as steps do
+            if out.solution is not None:
+                out = prob.solve(data, "clarabel", options=CLARABEL_FIRST)
+        assert out.solution is not None, (form, scaling, out.status)
+        assert certify(struct, out.solution, data).certified, (form, scaling)
+        gammas[(form, scaling)] = out.solution.gamma * s ** 2
+    ref = gammas[("kothare", "none")]
+    for key, g in gammas.items():
+        assert g == pytest.approx(ref, rel=1e-4), key
+    # smaller cones: the split vertex cones have order 2 nz (L-K: also the delayed term)
+    import cvxpy as cp
+
+    dims = {f: KothareProblem(struct, form=f).problem.get_problem_data(cp.CLARABEL)[0]["dims"]
+            for f in ("kothare", "split")}
+    assert max(dims["split"].psd) < max(dims["kothare"].psd)
+
+
+def test_solver_time_is_this_solves_own_and_within_the_step() -> None:
+    """solve_time is the work done in this call: never above the call's wall time (cvxpy's
+    warm-started Clarabel reported the first setup again in every solve_time) and never
+    above the controller step that contains it."""
+    sc = load_scenario(VALIDATION / "kothare1996_constrained.yaml")
+    for backend in ("direct", "cvxpy"):
+        sc2 = dataclasses.replace(sc, hftpc=dataclasses.replace(sc.hftpc, backend=backend))
+        ctrl = build(sc2)
+        x = np.array([1.0, 0.0])
+        for k in range(4):
+            res = ctrl.step(ctx(x, k))
+            assert res.certified and res.solve_time_s > 0
+            assert res.solve_time_s <= res.info["solve_wall_s"] <= res.info["step_s"]
+            x = 0.8 * x
+
+
+def test_state_scaling_falls_back_to_ones_when_the_dare_has_no_solution() -> None:
+    from hftpc_bench.controllers.lmi_minmax import lmi_structure
+    from hftpc_bench.controllers.lmi_problem import state_scaling
+    from hftpc_bench.controllers.polytope import build_vertex_set
+
+    ctrl = HFTPC(load_scenario_text(SERVO_LIKE.replace("REMEDY", "true")), design=False)
+    bad = build_vertex_set(ctrl.model, (1,))  # servo2: eigenvalue 1 uncontrollable
+    assert np.allclose(state_scaling(lmi_structure(ctrl.model, bad)), 1.0)
+    good = build_vertex_set(ctrl.model, (0,))
+    d = state_scaling(lmi_structure(ctrl.model, good))
+    assert d.shape == (3,) and np.all(d > 0) and np.isclose(np.prod(d), 1.0)
+
+
+def test_shipped_pendulum_and_arm_use_lyapunov_krasovskii() -> None:
+    for name in ("fuzzy_pendulum", "hybrid_arm", "hybrid_arm_1hz", "hybrid_arm_case_b"):
+        sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
+        assert sc.hftpc.delay_method == "lk" and sc.hftpc.accept_certified_inaccurate

@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..systems import delay_augment
 from .polytope import VertexSet
 
 
@@ -97,7 +96,7 @@ class Certificate:
 
 
 def _sym(M: np.ndarray) -> np.ndarray:
-    return 0.5 * (M + M.T)
+    return 0.5 * (M + np.swapaxes(M, -1, -2))
 
 
 def _rel_min_eig(M: np.ndarray, scale: float | None = None) -> float:
@@ -109,116 +108,251 @@ def _rel_min_eig(M: np.ndarray, scale: float | None = None) -> float:
     return float(ev[0] / scale) if scale > 0 else 0.0
 
 
+def _sym_norm(M: np.ndarray) -> float:
+    """Spectral norm of the symmetric part (largest |eigenvalue|)."""
+    ev = np.linalg.eigvalsh(_sym(M))
+    return float(np.max(np.abs(ev))) if ev.size else 0.0
+
+
+def _vertex_blocks(struct: LMIStructure, sol: LMISolution) -> np.ndarray:
+    """(L, k, k) stack of the textbook vertex LMIs of formulations.md 2 / 4(b), filled by slices."""
+    vs = struct.vset
+    Q, Y, g = sol.Q, sol.Y, float(sol.gamma)
+    Wh, Rh = struct.Wh, struct.Rh
+    nz, m, r, L = vs.nz, vs.m, Wh.shape[0], vs.size
+    A = np.asarray(vs.A)
+    B = np.asarray(vs.B)
+    Phi = A @ Q + B @ Y  # (L, nz, nz)
+    QW, YR = Q @ Wh.T, Y.T @ Rh.T
+    n = nz
+    if struct.lk:
+        W = sol.W
+        Ad = np.asarray(vs.Ad)
+        k = 3 * n + r + m + n
+        M = np.zeros((L, k, k))
+        i1, i2, i3, i4, i5 = n, 2 * n, 3 * n, 3 * n + r, 3 * n + r + m
+        M[:, :i1, :i1] = Q
+        M[:, :i1, i2:i3] = np.swapaxes(Phi, 1, 2)
+        M[:, :i1, i3:i4] = QW
+        M[:, :i1, i4:i5] = YR
+        M[:, :i1, i5:] = Q
+        M[:, i1:i2, i1:i2] = W
+        M[:, i1:i2, i2:i3] = W @ np.swapaxes(Ad, 1, 2)
+        M[:, i2:i3, :i1] = Phi
+        M[:, i2:i3, i1:i2] = Ad @ W
+        M[:, i2:i3, i2:i3] = Q
+        M[:, i3:i4, :i1] = QW.T
+        M[:, i3:i4, i3:i4] = g * np.eye(r)
+        M[:, i4:i5, :i1] = YR.T
+        M[:, i4:i5, i4:i5] = g * np.eye(m)
+        M[:, i5:, :i1] = Q
+        M[:, i5:, i5:] = W / vs.dbar
+        return M
+    k = 2 * n + r + m
+    M = np.zeros((L, k, k))
+    M[:, :n, :n] = Q
+    M[:, :n, n:2 * n] = np.swapaxes(Phi, 1, 2)
+    M[:, :n, 2 * n:2 * n + r] = QW
+    M[:, :n, 2 * n + r:] = YR
+    M[:, n:2 * n, :n] = Phi
+    M[:, n:2 * n, n:2 * n] = Q
+    M[:, 2 * n:2 * n + r, :n] = QW.T
+    M[:, 2 * n:2 * n + r, 2 * n:2 * n + r] = g * np.eye(r)
+    M[:, 2 * n + r:, :n] = YR.T
+    M[:, 2 * n + r:, 2 * n + r:] = g * np.eye(m)
+    return M
+
+
+def _output_blocks(struct: LMIStructure, sol: LMISolution, data: LMIData) -> np.ndarray:
+    vs = struct.vset
+    Q, Y, Z = sol.Q, sol.Y, sol.Z
+    nz, L = vs.nz, vs.size
+    rows = list(struct.y_rows)
+    yi = np.asarray(data.y_inv, float)[:, None]
+    Cb = yi[None] * np.asarray(vs.C)[:, rows, :]  # (L, pb, nz)
+    CAQBY = Cb @ (np.asarray(vs.A) @ Q + np.asarray(vs.B) @ Y)
+    pb = len(rows)
+    if struct.lk:
+        W = sol.W
+        CAdW = Cb @ np.asarray(vs.Ad) @ W
+        k = pb + 2 * nz
+        M = np.zeros((L, k, k))
+        M[:, :pb, :pb] = Z
+        M[:, :pb, pb:pb + nz] = CAQBY
+        M[:, :pb, pb + nz:] = CAdW
+        M[:, pb:pb + nz, :pb] = np.swapaxes(CAQBY, 1, 2)
+        M[:, pb:pb + nz, pb:pb + nz] = Q
+        M[:, pb + nz:, :pb] = np.swapaxes(CAdW, 1, 2)
+        M[:, pb + nz:, pb + nz:] = W
+        return M
+    k = pb + nz
+    M = np.zeros((L, k, k))
+    M[:, :pb, :pb] = Z
+    M[:, :pb, pb:] = CAQBY
+    M[:, pb:, :pb] = np.swapaxes(CAQBY, 1, 2)
+    M[:, pb:, pb:] = Q
+    return M
+
+
+def _block_groups(struct: LMIStructure, sol: LMISolution, data: LMIData
+                  ) -> list[tuple[list[str], np.ndarray, float | None]]:
+    """The blocks as groups (names, (g, k, k) stack, scale): vertex and output blocks stacked."""
+    vs = struct.vset
+    Q = sol.Q
+    nz = vs.nz
+    x = np.asarray(data.x, float).reshape(nz)
+    groups: list[tuple[list[str], np.ndarray, float | None]] = []
+
+    def add(name: str, M: np.ndarray, *terms: np.ndarray) -> None:
+        scale = float(sum(_sym_norm(t) for t in terms)) if terms else None
+        groups.append(([name], M[None], scale))
+
+    def framed(corner: float) -> np.ndarray:
+        M = np.empty((nz + 1, nz + 1))
+        M[0, 0] = corner
+        M[0, 1:] = x
+        M[1:, 0] = x
+        M[1:, 1:] = Q
+        return M
+
+    if struct.lk:
+        W, T, G = sol.W, sol.T, data.G
+        if W is None or T is None or G is None:
+            raise ValueError("an LK solution needs W, T and the history factor G")
+        add("initial", framed(1.0 - float(np.trace(T))))
+        dm = T.shape[0]
+        H = np.empty((dm + nz, dm + nz))
+        H[:dm, :dm], H[:dm, dm:], H[dm:, :dm], H[dm:, dm:] = T, G.T, G, W
+        add("history", H)
+        cap = struct.lk_w_cap * vs.dbar * Q
+        add("lk_cap", cap - W, cap, W)
+    else:
+        add("initial", framed(1.0))
+    groups.append(([f"vertex {j}" for j in range(vs.size)], _vertex_blocks(struct, sol), None))
+    if struct.u_rows:
+        X = sol.X
+        if X is None:
+            raise ValueError("a solution with input bounds needs X")
+        DY = np.asarray(data.u_inv, float)[:, None] * sol.Y[list(struct.u_rows)]
+        mb = X.shape[0]
+        M = np.empty((mb + nz, mb + nz))
+        M[:mb, :mb], M[:mb, mb:], M[mb:, :mb], M[mb:, mb:] = X, DY, DY.T, Q
+        add("input", M)
+    if struct.y_rows:
+        if sol.Z is None:
+            raise ValueError("a solution with output bounds needs Z")
+        groups.append(([f"output {j}" for j in range(vs.size)],
+                       _output_blocks(struct, sol, data), None))
+    if struct.nested:
+        if data.Q_prev is None:
+            raise ValueError("a nested problem needs Q_prev")
+        add("nested", data.Q_prev - Q, data.Q_prev, Q)
+    return groups
+
+
 def lmi_blocks(struct: LMIStructure, sol: LMISolution, data: LMIData
                ) -> list[tuple[str, np.ndarray, float | None]]:
     """Every matrix inequality block at `sol` (each must be >= 0), with its reference scale.
 
     The scale (None) is the block's own norm, except for a difference of two terms: when
     such a constraint is active the block is ~0 and its own norm says nothing, so the sum
-    of the terms' norms is used.
+    of the terms' norms is used. Vertex and output blocks are the textbook ones
+    (formulations.md 2 and 4(b)), whatever form the solver was given.
     """
-    vs = struct.vset
-    Q, Y, g = sol.Q, sol.Y, float(sol.gamma)
-    Wh, Rh = struct.Wh, struct.Rh
-    nz, m, r = vs.nz, vs.m, Wh.shape[0]
-    x = np.asarray(data.x, float).reshape(nz, 1)
-    blocks: list[tuple[str, np.ndarray, float | None]] = []
+    return [(name, M, scale) for names, stack, scale in _block_groups(struct, sol, data)
+            for name, M in zip(names, stack, strict=True)]
 
-    def add(name: str, M: np.ndarray, *terms: np.ndarray) -> None:
-        scale = float(sum(np.linalg.norm(_sym(t), 2) for t in terms)) if terms else None
-        blocks.append((name, M, scale))
 
-    if struct.lk:
-        W, T, G = sol.W, sol.T, data.G
-        if W is None or T is None or G is None:
-            raise ValueError("an LK solution needs W, T and the history factor G")
-        add("initial", np.block([[np.array([[1.0 - np.trace(T)]]), x.T], [x, Q]]))
-        add("history", np.block([[T, G.T], [G, W]]))
-        cap = struct.lk_w_cap * vs.dbar * Q
-        add("lk_cap", cap - W, cap, W)
+def _min_rel_eigs(groups: list[tuple[list[str], np.ndarray, float | None]]
+                  ) -> tuple[np.ndarray, list[str]]:
+    """(relative smallest eigenvalue of every block, names), in one eigvalsh call.
+
+    The blocks are stacked into one (N, k, k) array; a smaller block is padded on the
+    diagonal with its mean eigenvalue trace/k_i, which lies between its smallest and largest
+    eigenvalue, so both (and hence the relative smallest eigenvalue) are exactly unchanged.
+    Blocks with a non-finite entry get -inf.
+    """
+    N = 0
+    k = 0
+    for _, st, _ in groups:
+        N += st.shape[0]
+        k = max(k, st.shape[1])
+    stack = np.zeros((N, k, k))
+    scales = np.full(N, np.nan)
+    names: list[str] = []
+    i = 0
+    for nm, st, scale in groups:
+        g, ki = st.shape[0], st.shape[1]
+        stack[i:i + g, :ki, :ki] = st
+        if ki < k:
+            pad = np.arange(ki, k)
+            stack[i:i + g, pad, pad] = (np.einsum("ijj->i", st) / ki)[:, None]
+        if scale is not None:
+            scales[i:i + g] = scale
+        names += nm
+        i += g
+    stack += np.swapaxes(stack, 1, 2)
+    stack *= 0.5
+    finite = np.isfinite(stack).all(axis=(1, 2))
+    if finite.all():
+        ev = np.linalg.eigvalsh(stack)
     else:
-        add("initial", np.block([[np.ones((1, 1)), x.T], [x, Q]]))
-    Z0 = np.zeros
-    for j in range(vs.size):
-        A, B, Ad = vs.A[j], vs.B[j], vs.Ad[j]
-        AQBY = A @ Q + B @ Y
-        if struct.lk:
-            n = nz
-            M = np.block([
-                [Q, Z0((n, n)), AQBY.T, Q @ Wh.T, Y.T @ Rh.T, Q],
-                [Z0((n, n)), W, W @ Ad.T, Z0((n, r)), Z0((n, m)), Z0((n, n))],
-                [AQBY, Ad @ W, Q, Z0((n, r)), Z0((n, m)), Z0((n, n))],
-                [Wh @ Q, Z0((r, n)), Z0((r, n)), g * np.eye(r), Z0((r, m)), Z0((r, n))],
-                [Rh @ Y, Z0((m, n)), Z0((m, n)), Z0((m, r)), g * np.eye(m), Z0((m, n))],
-                [Q, Z0((n, n)), Z0((n, n)), Z0((n, r)), Z0((n, m)), W / vs.dbar],
-            ])
-        else:
-            M = np.block([
-                [Q, AQBY.T, Q @ Wh.T, Y.T @ Rh.T],
-                [AQBY, Q, Z0((nz, r)), Z0((nz, m))],
-                [Wh @ Q, Z0((r, nz)), g * np.eye(r), Z0((r, m))],
-                [Rh @ Y, Z0((m, nz)), Z0((m, r)), g * np.eye(m)],
-            ])
-        add(f"vertex {j}", M)
-    if struct.u_rows:
-        X = sol.X
-        if X is None:
-            raise ValueError("a solution with input bounds needs X")
-        DY = np.asarray(data.u_inv, float)[:, None] * Y[list(struct.u_rows)]
-        add("input", np.block([[X, DY], [DY.T, Q]]))
-    if struct.y_rows:
-        Z = sol.Z
-        if Z is None:
-            raise ValueError("a solution with output bounds needs Z")
-        for j in range(vs.size):
-            Cb = np.asarray(data.y_inv, float)[:, None] * vs.C[j][list(struct.y_rows)]
-            CAQBY = Cb @ (vs.A[j] @ Q + vs.B[j] @ Y)
-            if struct.lk:
-                W = sol.W
-                CAdW = Cb @ vs.Ad[j] @ W
-                M = np.block([[Z, CAQBY, CAdW], [CAQBY.T, Q, Z0((nz, nz))],
-                              [CAdW.T, Z0((nz, nz)), W]])
-            else:
-                M = np.block([[Z, CAQBY], [CAQBY.T, Q]])
-            add(f"output {j}", M)
-    if struct.nested:
-        if data.Q_prev is None:
-            raise ValueError("a nested problem needs Q_prev")
-        add("nested", data.Q_prev - Q, data.Q_prev, Q)
-    return blocks
+        ev = np.full((N, k), -np.inf)
+        if finite.any():
+            ev[finite] = np.linalg.eigvalsh(stack[finite])
+    lo = ev[:, 0]
+    sc = np.where(np.isnan(scales), np.max(np.abs(ev), axis=1), scales)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel = np.where(sc > 0, lo / np.where(sc > 0, sc, 1.0), 0.0)
+    rel[~(np.isfinite(lo) & np.isfinite(sc))] = -np.inf
+    return rel, names
 
 
 def closed_loop_radii(vs: VertexSet, F: np.ndarray) -> tuple[float, ...]:
     """Spectral radius of each vertex's closed loop (for LK: worst over the delay range)."""
-    out = []
-    for j in range(vs.size):
-        Acl = vs.A[j] + vs.B[j] @ F
-        if vs.method == "lk":
-            rho = 0.0
-            zeros = np.zeros((Acl.shape[0], 1))
-            for d in range(vs.d_min, vs.d_max + 1):
-                Ab, _ = delay_augment(Acl, vs.Ad[j], zeros, d, vs.d_max)
-                rho = max(rho, float(np.max(np.abs(np.linalg.eigvals(Ab)))))
-        else:
-            rho = float(np.max(np.abs(np.linalg.eigvals(Acl))))
-        out.append(rho)
-    return tuple(out)
+    Acl = np.asarray(vs.A) + np.asarray(vs.B) @ F  # (L, nz, nz)
+    if vs.method != "lk":
+        return tuple(float(r) for r in np.max(np.abs(np.linalg.eigvals(Acl)), axis=1))
+    # the closed loop on z = [x_k; ...; x_{k-d_max}] (systems.delay_augment) for every vertex
+    # and delay value, built as one stack
+    n, dm, L = Acl.shape[1], vs.d_max, vs.size
+    delays = range(vs.d_min, vs.d_max + 1)
+    N = n * (dm + 1)
+    Ad = np.asarray(vs.Ad)
+    stack = np.zeros((len(delays), L, N, N))
+    for i in range(1, dm + 1):
+        stack[:, :, i * n:(i + 1) * n, (i - 1) * n:i * n] = np.eye(n)
+    for t, d in enumerate(delays):
+        stack[t, :, :n, :n] = Acl
+        stack[t, :, :n, d * n:(d + 1) * n] += Ad
+    rho = np.max(np.abs(np.linalg.eigvals(stack.reshape(-1, N, N))), axis=1)
+    return tuple(float(r) for r in rho.reshape(len(delays), L).max(axis=0))
 
 
 def certify(struct: LMIStructure, sol: LMISolution, data: LMIData,
-            tol: float = 1e-6) -> Certificate:
-    """Check `sol` against every block and bound of `struct` at `data` (pure numpy)."""
-    arrays = [sol.Q, sol.Y] + [a for a in (sol.X, sol.Z, sol.W, sol.T) if a is not None]
-    if not np.isfinite(sol.gamma) or not all(np.all(np.isfinite(a)) for a in arrays):
+            tol: float = 1e-6, radii: bool | str = True) -> Certificate:
+    """Check `sol` against every block and bound of `struct` at `data` (pure numpy).
+
+    radii: compute the closed-loop spectral radii (information, not part of the proof):
+    True, False, or "rejected" (only when the check fails, to report the rejected gain).
+    """
+    if not np.isfinite(sol.gamma):
         return Certificate(False, -np.inf, "values", -np.inf, False, np.inf, (),
                            "non-finite values")
-    q_min = float(np.linalg.eigvalsh(_sym(sol.Q))[0])
     try:
-        blocks = lmi_blocks(struct, sol, data)
+        groups = _block_groups(struct, sol, data)
     except ValueError as exc:
-        return Certificate(False, -np.inf, "structure", q_min, False, np.inf, (), str(exc))
-    rel = [(_rel_min_eig(M, scale), name) for name, M, scale in blocks]
-    min_rel, worst = min(rel)
+        return Certificate(False, -np.inf, "structure", -np.inf, False, np.inf, (), str(exc))
+    # Q itself rides along (its smallest eigenvalue, absolute); every variable appears in
+    # some block, so a non-finite value anywhere shows as -inf
+    groups.append((["Q"], sol.Q[None], 1.0))
+    rel, names = _min_rel_eigs(groups)
+    q_min = float(rel[-1])
+    if not np.isfinite(q_min):
+        return Certificate(False, -np.inf, "values", -np.inf, False, np.inf, (),
+                           "non-finite values")
+    j = int(np.argmin(rel[:-1]))
+    min_rel, worst = float(rel[j]), names[j]
     viol = 0.0
     if struct.u_rows and sol.X is not None:
         viol = max(viol, float(np.max(np.diag(sol.X) - 1.0)))
@@ -226,17 +360,19 @@ def certify(struct: LMIStructure, sol: LMISolution, data: LMIData,
         viol = max(viol, float(np.max(np.diag(sol.Z) - 1.0)))
     bounds_ok = viol <= tol
     q_ok = q_min > 0.0
-    try:
-        radii = closed_loop_radii(struct.vset, sol.F) if q_ok else ()
-    except np.linalg.LinAlgError:
-        radii = ()
     ok = bool(min_rel >= -tol and q_ok and bounds_ok)
+    rho: tuple[float, ...] = ()
+    if q_ok and (radii is True or (radii == "rejected" and not ok)):
+        try:
+            rho = closed_loop_radii(struct.vset, sol.F)
+        except np.linalg.LinAlgError:
+            rho = ()
     reason = "" if ok else "; ".join(
         s for s, bad in ((f"block '{worst}' has relative eigenvalue {min_rel:.3g}",
                           min_rel < -tol),
                          (f"Q is not positive definite (min eigenvalue {q_min:.3g})", not q_ok),
                          (f"bounds exceeded by {viol:.3g} (relative)", not bounds_ok)) if bad)
-    return Certificate(ok, float(min_rel), worst, q_min, bounds_ok, viol, radii, reason)
+    return Certificate(ok, float(min_rel), worst, q_min, bounds_ok, viol, rho, reason)
 
 
 __all__ = ["Certificate", "LMIData", "LMISolution", "LMIStructure", "certify",

@@ -7,19 +7,19 @@ the fault detector fires the healthy set is used; afterwards the set with the LO
 the estimated-fault compensation u_comp = -B^+ E f_a_hat (Algorithm 3.2, soundly). Every solve
 is checked in numpy (certificate.py) and an uncertified gain is never applied.
 
-One cvxpy Problem is built per vertex set with Parameters (DPP) and re-solved each step; the
-problem is solved in coordinates scaled by s = ||x|| so that it stays conditioned near the
-target (the LMIs are homogeneous: F is unchanged and gamma = s^2 gamma_scaled).
+One problem is built per vertex set with cvxpy Parameters (DPP) and re-solved each step
+(lmi_problem.py): with Clarabel directly from its prebuilt cone program (backend "direct", the
+default), or through cvxpy. It is solved in coordinates scaled by s = ||x|| so that it stays
+conditioned near the target (the LMIs are homogeneous: F is unchanged and gamma = s^2
+gamma_scaled), and inside lmi_problem also per state component and in gamma.
 """
 
 from __future__ import annotations
 
 import time
-import warnings
 from dataclasses import asdict, dataclass
 from typing import Any
 
-import cvxpy as cp
 import numpy as np
 
 from ..errors import DesignError
@@ -28,19 +28,28 @@ from ..solvers import check_sdp_solver
 from ..switching import ModeSelector
 from ..systems import uncontrollable_modes, unobservable_modes
 from .base import ControlContext, ControlResult, register
-from .certificate import Certificate, LMIData, LMISolution, LMIStructure, certify
+from .certificate import Certificate, LMIData, LMIStructure, certify
 from .common import current_mode, tracking_target
+from .lmi_problem import SOLVER_TIME_LIMIT_KEY, KothareProblem, SolveOutcome, settle_gc
 from .polytope import VertexSet, build_vertex_set, has_fault_corners, lmi_state, resolve_method
 
 AT_TARGET_NORM = 1e-9  # below this deviation norm the last gain is kept (nothing to solve)
-SOLVER_TIME_LIMIT_KEY = {"clarabel": "time_limit", "scs": "time_limit_secs"}
-# Options tried in turn for one solver before the configured fallback solver. Clarabel's
-# chordal decomposition makes these small dense LMIs slower (5x on the angular example) and
-# fails on the pendulum's LK problem, but rescues the arm's faulty set: first without it
-# (warm data updates), then once more with Clarabel's defaults from a fresh start.
-SOLVER_ATTEMPTS: dict[str, tuple[dict, ...]] = {
-    "clarabel": ({"chordal_decomposition_enable": False}, {}),
-}
+# Options tried in turn for one solver before the configured fallback solver. Clarabel first
+# without chordal decomposition (these small dense LMIs do not decompose; it only costs) and
+# without its Ruiz equilibration: a PSD cone can only be scaled as a whole, which undoes the
+# scaling lmi_problem applies inside the cones (measured on the pendulum's L-K problem: with
+# equilibration NumericalError after 11-13 iterations, without it solved in ~20). The data
+# are then updated in place from step to step. The duality gap is asked to 1e-7 (relative
+# and absolute; Clarabel's default 1e-8): gamma is then within 1e-7 of its optimum and the
+# pendulum's solves take 23 instead of 25 iterations (median, 25 captured steps); feasibility
+# keeps Clarabel's 1e-8. No iterative refinement of the KKT solves: same iteration counts,
+# gammas and certificates on every shipped problem, 15-45 % less time per solve (its
+# accuracy is what the numpy certificate checks). If that attempt fails, once more with
+# Clarabel's defaults (equilibration, refinement, chordal decomposition) from a fresh object.
+CLARABEL_FIRST = {"chordal_decomposition_enable": False, "equilibrate_enable": False,
+                  "tol_gap_rel": 1e-7, "tol_gap_abs": 1e-7,
+                  "iterative_refinement_enable": False}
+SOLVER_ATTEMPTS: dict[str, tuple[dict, ...]] = {"clarabel": (CLARABEL_FIRST, {})}
 
 
 # ----------------------------------------------------------------------------------------
@@ -81,169 +90,6 @@ def lmi_structure(model: ControllerModel, vset: VertexSet, nested: bool = False)
                         y_rows, nested)
 
 
-@dataclass
-class SolveOutcome:
-    """What one solve returned, and what it cost (solver's own time where it gives one)."""
-
-    solver: str
-    status: str
-    solution: LMISolution | None
-    solve_time_s: float
-    iterations: int
-    compile_s: float
-    setup_s: float
-    wall_s: float
-    error: str = ""
-
-
-
-def _psd(M: Any) -> cp.Constraint:
-    return 0.5 * (M + M.T) >> 0
-
-
-class KothareProblem:
-    """The min-gamma LMI problem of one vertex set, built once with cvxpy Parameters.
-
-    Parameters: scaled state x (nz, 1), inverse scaled bounds u_inv, y_inv, the LK history factor
-    G (n, d_max), and Q_prev for nested (offline) tables. Raises DesignError if not DPP.
-    """
-
-    def __init__(self, struct: LMIStructure) -> None:
-        self.struct = struct
-        vs = struct.vset
-        nz, m = vs.nz, vs.m
-        Wh, Rh = struct.Wh, struct.Rh
-        r = Wh.shape[0]
-        Q = cp.Variable((nz, nz), symmetric=True, name="Q")
-        Y = cp.Variable((m, nz), name="Y")
-        g = cp.Variable(name="gamma")
-        x = cp.Parameter((nz, 1), name="x")
-        self.Q, self.Y, self.gamma, self.x = Q, Y, g, x
-        self.X = self.Z = self.W = self.T = None
-        self.G = self.u_inv = self.y_inv = self.Q_prev = None
-        cons: list[cp.Constraint] = []
-        if struct.lk:
-            dm = vs.d_max
-            W = cp.Variable((nz, nz), symmetric=True, name="W")
-            T = cp.Variable((dm, dm), symmetric=True, name="T")
-            G = cp.Parameter((nz, dm), name="G")
-            self.W, self.T, self.G = W, T, G
-            cons.append(_psd(cp.bmat([[cp.reshape(1 - cp.trace(T), (1, 1), order="F"), x.T],
-                                      [x, Q]])))
-            cons.append(_psd(cp.bmat([[T, G.T], [G, W]])))
-            # With a rank-deficient Ad, W can grow without bound along ker Ad (S = gamma W^-1
-            # -> 0 there) and the optimum is not attained: solvers then stop "inaccurate".
-            # Capping W relative to Q keeps it attained; it is a sound restriction (it only
-            # removes candidates) and costs < 1 % of gamma in the tests.
-            cons.append(_psd(struct.lk_w_cap * vs.dbar * Q - W))
-        else:
-            cons.append(_psd(cp.bmat([[np.ones((1, 1)), x.T], [x, Q]])))
-        z = np.zeros
-        for j in range(vs.size):
-            A, B, Ad = vs.A[j], vs.B[j], vs.Ad[j]
-            AQBY = A @ Q + B @ Y
-            if struct.lk:
-                n = nz
-                W = self.W
-                M = cp.bmat([
-                    [Q, z((n, n)), AQBY.T, Q @ Wh.T, Y.T @ Rh.T, Q],
-                    [z((n, n)), W, W @ Ad.T, z((n, r)), z((n, m)), z((n, n))],
-                    [AQBY, Ad @ W, Q, z((n, r)), z((n, m)), z((n, n))],
-                    [Wh @ Q, z((r, n)), z((r, n)), g * np.eye(r), z((r, m)), z((r, n))],
-                    [Rh @ Y, z((m, n)), z((m, n)), z((m, r)), g * np.eye(m), z((m, n))],
-                    [Q, z((n, n)), z((n, n)), z((n, r)), z((n, m)), W / vs.dbar],
-                ])
-            else:
-                M = cp.bmat([
-                    [Q, AQBY.T, Q @ Wh.T, Y.T @ Rh.T],
-                    [AQBY, Q, z((nz, r)), z((nz, m))],
-                    [Wh @ Q, z((r, nz)), g * np.eye(r), z((r, m))],
-                    [Rh @ Y, z((m, nz)), z((m, r)), g * np.eye(m)],
-                ])
-            cons.append(_psd(M))
-        if struct.u_rows:
-            mb = len(struct.u_rows)
-            X = cp.Variable((mb, mb), symmetric=True, name="X")
-            u_inv = cp.Parameter(mb, nonneg=True, name="u_inv")
-            self.X, self.u_inv = X, u_inv
-            DY = cp.diag(u_inv) @ Y[list(struct.u_rows), :]
-            cons += [_psd(cp.bmat([[X, DY], [DY.T, Q]])), cp.diag(X) <= 1]
-        if struct.y_rows:
-            pb = len(struct.y_rows)
-            Z = cp.Variable((pb, pb), symmetric=True, name="Z")
-            y_inv = cp.Parameter(pb, nonneg=True, name="y_inv")
-            self.Z, self.y_inv = Z, y_inv
-            Dy = cp.diag(y_inv)
-            for j in range(vs.size):
-                Cb = vs.C[j][list(struct.y_rows)]
-                CAQBY = Dy @ (Cb @ (vs.A[j] @ Q + vs.B[j] @ Y))
-                if struct.lk:
-                    CAdW = Dy @ ((Cb @ vs.Ad[j]) @ self.W)
-                    M = cp.bmat([[Z, CAQBY, CAdW], [CAQBY.T, Q, z((nz, nz))],
-                                 [CAdW.T, z((nz, nz)), self.W]])
-                else:
-                    M = cp.bmat([[Z, CAQBY], [CAQBY.T, Q]])
-                cons.append(_psd(M))
-            cons.append(cp.diag(Z) <= 1)
-        if struct.nested:
-            Qp = cp.Parameter((nz, nz), name="Q_prev")
-            self.Q_prev = Qp
-            cons.append(_psd(Qp - Q))
-        self.problem = cp.Problem(cp.Minimize(g), cons)
-        if not self.problem.is_dcp(dpp=True):
-            raise DesignError(f"the LMI problem of vertex set '{vs.name}' is not DPP; it would "
-                              "be recompiled at every step")
-        self.n_solves = 0
-
-    def set_data(self, data: LMIData) -> None:
-        self.x.value = np.asarray(data.x, float).reshape(-1, 1)
-        if self.u_inv is not None:
-            self.u_inv.value = np.asarray(data.u_inv, float)
-        if self.y_inv is not None:
-            self.y_inv.value = np.asarray(data.y_inv, float)
-        if self.G is not None:
-            self.G.value = np.asarray(data.G, float)
-        if self.Q_prev is not None:
-            self.Q_prev.value = np.asarray(data.Q_prev, float)
-
-    def solve(self, data: LMIData, solver: str, time_limit_s: float | None = None,
-              options: dict | None = None, warm_start: bool = True) -> SolveOutcome:
-        """Solve at `data`; failure is an outcome (status 'solver_error'), never an exception."""
-        self.set_data(data)
-        opts = dict(options or {})
-        key = SOLVER_TIME_LIMIT_KEY.get(solver)
-        if time_limit_s is not None and key:
-            opts[key] = float(time_limit_s)
-        t0 = time.perf_counter()
-        try:
-            with warnings.catch_warnings():  # the status is recorded; no console noise
-                warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-                self.problem.solve(solver=solver.upper(), warm_start=warm_start, **opts)
-            status, err = str(self.problem.status), ""
-        except Exception as exc:  # cvxpy.SolverError, numerical errors inside a backend
-            status, err = "solver_error", f"{type(exc).__name__}: {exc}"
-        wall = time.perf_counter() - t0
-        self.n_solves += 1
-        stats = getattr(self.problem, "solver_stats", None) if not err else None  # not stale
-        st = getattr(stats, "solve_time", None) if stats is not None else None
-        it = getattr(stats, "num_iters", None) if stats is not None else None
-        setup = getattr(stats, "setup_time", None) if stats is not None else None
-        comp = getattr(self.problem, "compilation_time", None) if not err else None
-        sol = None
-        if err == "" and self.Q.value is not None and self.Y.value is not None \
-                and self.gamma.value is not None:
-            def val(v: cp.Variable | None) -> np.ndarray | None:
-                return None if v is None or v.value is None else np.array(v.value, float)
-
-            sol = LMISolution(np.array(self.Q.value, float), np.array(self.Y.value, float),
-                              float(self.gamma.value), val(self.X), val(self.Z), val(self.W),
-                              val(self.T))
-        return SolveOutcome(solver, status, sol, float(st) if st is not None else wall,
-                            int(it) if it is not None else -1,
-                            float(comp) if comp is not None else float("nan"),
-                            float(setup) if setup is not None else float("nan"), wall, err)
-
-
 def solver_attempts(solver: str, fallback: str | None = None,
                     extra: dict[str, dict] | None = None) -> list[tuple[str, dict, bool, bool]]:
     """(solver, options, warm start, is the fallback) in the order they are tried."""
@@ -280,8 +126,8 @@ def acceptable(out: SolveOutcome, cert: Certificate | None, accept_inaccurate: b
 
 def certified_solve(prob: KothareProblem, data: LMIData,
                     attempts: list[tuple[str, dict, bool, bool]], tol: float,
-                    time_limit_s: float | None = None, accept_inaccurate: bool = False
-                    ) -> CertifiedSolve:
+                    time_limit_s: float | None = None, accept_inaccurate: bool = False,
+                    backend: str = "auto") -> CertifiedSolve:
     """Try each attempt until one is acceptable (solver status AND numpy certificate).
 
     The outcome's times and iterations add up every attempt. Without an acceptable solve,
@@ -292,8 +138,9 @@ def certified_solve(prob: KothareProblem, data: LMIData,
     tried: list[str] = []
     chosen, fell_back = None, False
     for name, opts, warm, is_fallback in attempts:
-        out = prob.solve(data, name, time_limit_s, opts, warm_start=warm)
-        cert = certify(prob.struct, out.solution, data, tol) if out.solution else None
+        out = prob.solve(data, name, time_limit_s, opts, warm_start=warm, backend=backend)
+        cert = certify(prob.struct, out.solution, data, tol, radii="rejected") \
+            if out.solution else None
         spent[0] += out.solve_time_s
         spent[1] += out.wall_s
         spent[2] += max(out.iterations, 0)
@@ -380,6 +227,53 @@ def deviation_bounds(model: ControllerModel, struct: LMIStructure, mode: Mode, c
     return v, w
 
 
+class TargetCache:
+    """tracking_target(mode, r) without a least-squares solve per step.
+
+    The target is affine in r for a given mode, so for the model's own modes (switched
+    systems; not a T-S blend, which changes every step) it is probed once and checked at a
+    random point; a map that is not affine is evaluated every step. Also caches pinv(B) of
+    each mode for the fault compensation.
+    """
+
+    def __init__(self, model: ControllerModel) -> None:
+        self.model = model
+        self._maps: dict[int, tuple | bool] = {}
+        self._pinv: dict[int, np.ndarray] = {}
+
+    def _key(self, mode: Mode) -> int | None:
+        return next((i for i, md in enumerate(self.model.modes) if md is mode), None)
+
+    def __call__(self, mode: Mode, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        key = self._key(mode)
+        if key is None:
+            return tracking_target(self.model, mode, r, None)
+        aff = self._maps.get(key)
+        if aff is None:
+            q = len(self.model.tracked)
+            x0, u0 = tracking_target(self.model, mode, np.zeros(q), None)
+            cols = [tracking_target(self.model, mode, np.eye(q)[j], None) for j in range(q)]
+            Lx = np.column_stack([c[0] - x0 for c in cols]) if q else np.zeros((len(x0), 0))
+            Lu = np.column_stack([c[1] - u0 for c in cols]) if q else np.zeros((len(u0), 0))
+            rt = np.random.default_rng(7).standard_normal(q)
+            xt, ut = tracking_target(self.model, mode, rt, None)
+            ok = np.allclose(x0 + Lx @ rt, xt, rtol=1e-9, atol=1e-12) and np.allclose(
+                u0 + Lu @ rt, ut, rtol=1e-9, atol=1e-12)
+            aff = self._maps[key] = (x0, Lx, u0, Lu) if ok else False
+        if aff is False:
+            return tracking_target(self.model, mode, r, None)
+        x0, Lx, u0, Lu = aff
+        return x0 + Lx @ r, u0 + Lu @ r
+
+    def pinv_B(self, mode: Mode) -> np.ndarray:
+        key = self._key(mode)
+        if key is None:
+            return np.linalg.pinv(mode.B)
+        if key not in self._pinv:
+            self._pinv[key] = np.linalg.pinv(mode.B)
+        return self._pinv[key]
+
+
 def _fmt_eig(lam: complex) -> str:
     if abs(lam.imag) < 1e-9:
         return str(round(lam.real, 4))
@@ -397,6 +291,7 @@ class HFTPC:
     name = "hftpc"
 
     def __init__(self, scenario: Scenario, design: bool = True) -> None:
+        t0 = time.perf_counter()
         self.scenario = scenario
         self.model = scenario.model
         self.settings = scenario.hftpc
@@ -416,8 +311,11 @@ class HFTPC:
         self._last_faulty = False  # Algorithm 3.2 starts on the healthy set
         self._design_at_x0 = True
         self.counts = {"steps": 0, "solves": 0, "failed": 0, "uncertified": 0, "fallback": 0}
+        self._targets = TargetCache(self.model)
         if design:
             self.design_check()
+            settle_gc()
+        self.design_s = time.perf_counter() - t0  # construction: problems, design solves
 
     # -- vertex sets and problems ------------------------------------------------------
 
@@ -444,7 +342,8 @@ class HFTPC:
         """One certified solve with this controller's solvers and settings."""
         return certified_solve(prob, data, self._attempts(), self.settings.certificate_tol,
                                self.settings.time_limit_s,
-                               self.settings.accept_certified_inaccurate)
+                               self.settings.accept_certified_inaccurate,
+                               self.settings.backend)
 
     # -- design time -------------------------------------------------------------------
 
@@ -558,13 +457,16 @@ class HFTPC:
 
     # -- per step ----------------------------------------------------------------------
 
+    def _target(self, mode: Mode, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self._targets(mode, r)
+
     def _compensation(self, mode: Mode, ctx: ControlContext) -> np.ndarray:
         if not self.settings.compensate:
             return np.zeros(self.model.m)
         fa = np.asarray(ctx.fa_hat, float).reshape(-1)
         if fa.size == 0 or not np.any(fa):
             return np.zeros(self.model.m)
-        return -np.linalg.pinv(mode.B) @ (mode.E @ fa)
+        return -self._targets.pinv_B(mode) @ (mode.E @ fa)
 
     def _deviation_history(self, ctx: ControlContext, x_ss: np.ndarray) -> np.ndarray:
         d = self.model.delay.d_max
@@ -591,7 +493,7 @@ class HFTPC:
             info["event"] = "switched_to_faulty_set" if faulty else "switched_to_healthy_set"
         self._last_faulty = faulty
         mode = current_mode(self.model, ctx.mode_weights)
-        x_ss, u_ss = tracking_target(self.model, mode, np.asarray(ctx.reference, float), None)
+        x_ss, u_ss = self._target(mode, np.asarray(ctx.reference, float))
         u_comp = self._compensation(mode, ctx)
         center = u_ss + u_comp
         info["u_comp"] = u_comp.tolist()
@@ -678,6 +580,7 @@ class HFTPC:
             "settings": asdict(self.settings),
             "sdp_solver": self.solver,
             "fallback_solver": self.fallback,
+            "backend": KothareProblem.backend_for(self.solver, self.settings.backend),
             "delay_method": self.method,
             "delay_state": self._delay_state(),
             "fault_corners_used": self.use_fault_corners,
@@ -687,6 +590,7 @@ class HFTPC:
             "design_certified": self.design_certified,
             "uncertifiable_modes": sorted(i + 1 for i in self.uncertifiable_modes),
             "vertex_sets": sets,
+            "design_s": self.design_s,
             "counts": dict(self.counts),
         }
 
@@ -697,8 +601,9 @@ def build(scenario: Scenario) -> HFTPC:
     return HFTPC(scenario)
 
 
-__all__ = ["HFTPC", "CertifiedSolve", "KothareProblem", "SolveOutcome", "acceptable", "build",
-           "certified_solve",
-           "deviation_bounds", "initial_operating_point", "solver_attempts",
-           "lk_weights", "lmi_state_weight", "lmi_structure", "reference_at", "scaled_data",
+__all__ = ["CLARABEL_FIRST", "HFTPC", "SOLVER_ATTEMPTS", "SOLVER_TIME_LIMIT_KEY",
+           "CertifiedSolve",
+           "KothareProblem", "SolveOutcome", "TargetCache", "acceptable", "build",
+           "certified_solve", "deviation_bounds", "initial_operating_point", "lk_weights",
+           "lmi_state_weight", "lmi_structure", "reference_at", "scaled_data", "solver_attempts",
            "weight_factor"]

@@ -30,10 +30,11 @@ from ..errors import DesignError
 from ..models import Scenario
 from ..solvers import check_sdp_solver
 from .base import ControlContext, ControlResult, register
-from .common import current_mode, tracking_target
+from .common import current_mode
 from .lmi_minmax import (
     AT_TARGET_NORM,
     KothareProblem,
+    TargetCache,
     certified_solve,
     deviation_bounds,
     initial_operating_point,
@@ -41,6 +42,7 @@ from .lmi_minmax import (
     scaled_data,
     solver_attempts,
 )
+from .lmi_problem import settle_gc
 from .polytope import build_vertex_set, lmi_state, resolve_method
 
 TABLE_FORMAT = 1  # bump when the table's meaning changes (invalidates caches)
@@ -90,6 +92,7 @@ class HFTPCOffline:
     name = "hftpc-offline"
 
     def __init__(self, scenario: Scenario, use_cache: bool = True) -> None:
+        t_init = time.perf_counter()
         self.scenario = scenario
         self.model = scenario.model
         self.settings = scenario.offline
@@ -115,6 +118,12 @@ class HFTPCOffline:
             self.table_source = "cache"
         self.cache_file = str(path) if use_cache else None
         self._set_table(table)
+        self._targets = TargetCache(self.model)
+        self._u_min, self._u_max = self.model.bounds.u_min, self.model.bounds.u_max
+        self._zero_u = np.zeros(self.model.m)
+        self._zero_u.setflags(write=False)
+        settle_gc()
+        self.design_s = time.perf_counter() - t_init  # construction (table built or loaded)
 
     # -- offline ----------------------------------------------------------------------
 
@@ -209,39 +218,40 @@ class HFTPCOffline:
     # -- online -----------------------------------------------------------------------
 
     def lookup(self, z: np.ndarray) -> tuple[np.ndarray, int, float, int]:
-        """(gain, index i, interpolation alpha, bisection steps) for the LMI state z.
+        """(gain, index i, interpolation alpha, levels evaluated) for the LMI state z.
 
-        i = -1 when z lies outside the largest ellipsoid (the outermost gain is used).
+        i = -1 when z lies outside the largest ellipsoid (the outermost gain is used). The
+        levels z'Q_i^-1 z of the whole table are computed at once (one einsum) and, the
+        ellipsoids being nested, the largest i with level <= 1 is found by bisection on them.
         """
-        def level(i: int) -> float:
-            return float(z @ self.Qinv[i] @ z)
-
         N = self.n_table
         one = 1.0 + LEVEL_TOL
-        if level(0) > one:
-            return self.F[0], -1, 1.0, 1
-        lo, hi, steps = 0, N - 1, 1  # invariant: level(lo) <= 1
-        if level(hi) <= one:
-            return self.F[hi], hi, 1.0, 2
-        while hi - lo > 1:  # level(hi) > 1
+        lev = np.einsum("i,kij,j->k", z, self.Qinv, z)
+        if lev[0] > one:
+            return self.F[0], -1, 1.0, N
+        if lev[-1] <= one:
+            return self.F[-1], N - 1, 1.0, N
+        lo, hi = 0, N - 1  # invariant: lev[lo] <= 1 < lev[hi]
+        while hi - lo > 1:
             mid = (lo + hi) // 2
-            steps += 1
-            if level(mid) <= one:
+            if lev[mid] <= one:
                 lo = mid
             else:
                 hi = mid
-        a, b = level(lo), level(lo + 1)
+        a, b = float(lev[lo]), float(lev[lo + 1])
         alpha = (b - 1.0) / (b - a) if b - a > 1e-15 else 1.0
         alpha = min(max(alpha, 0.0), 1.0)
-        return alpha * self.F[lo] + (1 - alpha) * self.F[lo + 1], lo, alpha, steps
+        return alpha * self.F[lo] + (1 - alpha) * self.F[lo + 1], lo, alpha, N
 
     def step(self, ctx: ControlContext) -> ControlResult:
         mode = current_mode(self.model, ctx.mode_weights)
-        x_ss, u_ss = tracking_target(self.model, mode, np.asarray(ctx.reference, float), None)
-        u_comp = np.zeros(self.model.m)
+        x_ss, u_ss = self._targets(mode, np.asarray(ctx.reference, float))
+        u_center = u_ss
         fa = np.asarray(ctx.fa_hat, float).reshape(-1)
+        u_comp = None
         if self.compensate and fa.size and np.any(fa):
-            u_comp = -np.linalg.pinv(mode.B) @ (mode.E @ fa)
+            u_comp = -self._targets.pinv_B(mode) @ (mode.E @ fa)
+            u_center = u_ss + u_comp
         d = self.model.delay.d_max
         hist = np.asarray(ctx.x_hist, float).reshape(-1, self.model.n)
         if hist.shape[0] < d + 1:
@@ -249,16 +259,14 @@ class HFTPCOffline:
         z = lmi_state(self.vset, hist[:d + 1] - x_ss)
         t0 = time.perf_counter()
         F, i, alpha, steps = self.lookup(z)
-        u = u_ss + u_comp + F @ z
+        u = u_center + F @ z
         lookup_s = time.perf_counter() - t0
-        b = self.model.bounds
-        u = np.clip(u, b.u_min, b.u_max)
+        u = np.clip(u, self._u_min, self._u_max)
         inside = i >= 0
-        info: dict[str, Any] = {"F": F.ravel().tolist(), "ellipsoid": i, "alpha": alpha,
-                                "u_comp": u_comp.tolist(), "min_eig_rel": float("nan"),
-                                "spectral_radius_max": float("nan")}
+        info: dict[str, Any] = {"F": F, "ellipsoid": i, "alpha": alpha,
+                                "u_comp": self._zero_u if u_comp is None else u_comp}
         status = "interpolated" if inside else "outside_table"
-        if float(np.linalg.norm(z)) < AT_TARGET_NORM:
+        if not inside and float(z @ z) < AT_TARGET_NORM ** 2:
             status = "interpolated"
             inside = True
         return ControlResult(u, status, lookup_s, steps, bool(self.certified and inside),
@@ -277,6 +285,7 @@ class HFTPCOffline:
             "table_source": self.table_source,
             "cache_file": self.cache_file,
             "build_s": self.build_s,
+            "design_s": self.design_s,
             "table_solve_s_median": float(np.median(self.solve_s)) if self.solve_s.size
             else float("nan"),
             "gamma_0": float(self.gamma[0]),

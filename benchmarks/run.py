@@ -1,0 +1,541 @@
+"""`make bench`: controller timing on the seed scenarios, baselines, growth, in one run.
+
+    python -m benchmarks.run --out results/bench            # ~5 min on a 2-core machine
+    python -m benchmarks.run --out results/bench --quick    # ~1 min: shorter runs, fewer backends
+
+Writes report.md, bench.json and PNG figures into --out. Everything compared in the report is
+measured in this one invocation (same machine state), BLAS pinned to one thread as the
+runner does. What is measured:
+
+* per seed scenario and controller (hftpc, hftpc-offline, qp-mpc with every installed QP
+  backend): the controller step time (perf_counter around `controller.step`, as the closed
+  loop records it) and the solver's own time, median / p95 / p99 / max without the first
+  (compiling) step; the overhead ratio step / solver over the steps that solved; deadline
+  misses (step > Ts); the runner's harness share (wall time outside controller steps and
+  plant integration; it includes building the controller) and the same without the design
+  time.
+* hftpc against the baseline a user would write (benchmarks/naive.py: the cvxpy problem of
+  the textbook LMIs rebuilt every step, Clarabel's defaults), both replayed on the same
+  recorded step contexts of an hftpc run, alternating, so the ratio compares like with like;
+  gamma of both is compared as a check.
+* hftpc against qp-mpc per backend (ratio of median step times).
+* growth with n, L, d_max (augmented vs L-K) and N on generated systems (benchmarks/growth.py)
+  with fitted log-log exponents.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+import warnings
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+SEED = ("servo_network", "switched_process", "fuzzy_pendulum", "hybrid_arm")
+QP_BACKENDS = ("daqp", "quadprog", "osqp", "piqp", "proxqp", "clarabel", "highs")
+QUICK_STEPS = {"servo_network": 100, "switched_process": 180, "fuzzy_pendulum": 200,
+               "hybrid_arm": 150}
+QUICK_BACKENDS = ("daqp", "quadprog", "osqp")
+TARGETS = {"overhead": 1.25, "naive_speedup": 8.0, "offline_vs_qp": 2.0, "qp_overhead": 2.0,
+           "harness_share": 0.10, "seed_total_s": 60.0}
+
+
+def log(msg: str) -> None:
+    print(msg, flush=True)
+
+
+# ----------------------------------------------------------------------------------------
+# statistics
+# ----------------------------------------------------------------------------------------
+
+
+def _q(a: np.ndarray) -> dict:
+    a = np.asarray(a, float)
+    a = a[np.isfinite(a)]
+    if not a.size:
+        return {"median": None, "p95": None, "p99": None, "max": None, "n": 0}
+    return {"median": float(np.median(a)), "p95": float(np.quantile(a, 0.95)),
+            "p99": float(np.quantile(a, 0.99)), "max": float(np.max(a)), "n": int(a.size)}
+
+
+def timing_of(run, Ts: float) -> dict:
+    """Timing figures of one ControllerRun (first step excluded)."""
+    df = run.frame()
+    df = df[~df["warmup"].astype(bool)] if "warmup" in df else df.iloc[1:]
+    step = df["step_ms"].to_numpy(float)
+    solve = df["solve_ms"].to_numpy(float)
+    solved = np.isfinite(solve) & (solve > 0)
+    out = {"steps": int(len(df)), "step_ms": _q(step), "solve_ms": _q(solve[solved]),
+           "solved_steps": int(solved.sum()),
+           "deadline_misses": int(np.count_nonzero(step > Ts * 1e3)),
+           "status_counts": {str(k): int(v) for k, v in df["status"].value_counts().items()}}
+    if solved.any():
+        st, so = step[solved], solve[solved]
+        out["overhead_median"] = float(np.median(st) / np.median(so))
+        out["overhead_total"] = float(st.sum() / so.sum())
+        out["step_ms_solved"] = _q(st)
+    else:
+        out["overhead_median"] = out["overhead_total"] = None
+    if "certified" in df and df["certified"].notna().any():
+        out["certified_share"] = float(np.nanmean(df["certified"].to_numpy(float)))
+    if "solver_status" in df:
+        words = df["solver_status"].dropna().astype(str)
+        out["solver_status_counts"] = {k: int(v) for k, v in words.value_counts().items()}
+    d = run.describe or {}
+    design_s = float(d.get("design_s") or 0.0)
+    total = max(run.wall_s, 1e-12)
+    harness = max(0.0, total - run.controller_s - run.plant_s)
+    out["wall"] = {"total_s": run.wall_s, "controller_s": run.controller_s,
+                   "plant_s": run.plant_s, "design_s": design_s,
+                   "harness_share": harness / total,
+                   "harness_share_without_design": max(0.0, harness - design_s) / total,
+                   "harness_ms_per_step": 1e3 * max(0.0, harness - design_s) / max(
+                       run.steps_run, 1)}
+    out["run_status"] = run.status
+    out["message"] = run.message
+    return out
+
+
+# ----------------------------------------------------------------------------------------
+# seed scenarios
+# ----------------------------------------------------------------------------------------
+
+
+def bench_scenario(name: str, steps: int | None, backends: list[str], work: Path) -> dict:
+    from hftpc_bench.runner import run_scenario, single_threaded_blas
+    from hftpc_bench.scenario import load_scenario
+    from hftpc_bench.simulate import simulate_controller
+
+    sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
+    if steps is not None:
+        sc = replace(sc, steps=min(int(steps), sc.steps))
+    res: dict = {"Ts": sc.Ts, "steps": sc.steps, "default_qp": sc.qp_mpc.qp_solver,
+                 "horizon": sc.qp_mpc.horizon, "delay_method": sc.hftpc.delay_method,
+                 "controllers": {}}
+    t0 = time.perf_counter()
+    out = run_scenario(sc, ["hftpc", "hftpc-offline", "qp-mpc"], out=work / name, plots=False,
+                       force=True, argv=["benchmarks.run"])
+    res["run_wall_s"] = time.perf_counter() - t0
+    for run in out.runs:
+        key = run.controller if run.controller != "qp-mpc" else f"qp-mpc/{sc.qp_mpc.qp_solver}"
+        t = timing_of(run, sc.Ts)
+        s = out.summary["controllers"][run.controller]
+        t["runner_wall"] = s.get("wall")
+        t["metrics"] = {k: s.get("metrics", {}).get(k) for k in
+                        ("convergence_time_s", "convergence_time_faulty_s", "iae",
+                         "max_violation")}
+        t["design"] = {k: (run.describe or {}).get(k) for k in
+                       ("delay_method", "backend", "operation", "design_gamma", "build_s",
+                        "table_source", "n_ellipsoids", "condition14_holds")}
+        res["controllers"][key] = t
+        log(f"  {name:17s} {key:22s} step med {t['step_ms']['median'] or 0:8.3f} ms  p99 "
+            f"{t['step_ms']['p99'] or 0:8.3f}  solve med {t['solve_ms']['median'] or 0:8.3f}"
+            f"  overhead {t['overhead_median'] or float('nan'):5.2f}  misses "
+            f"{t['deadline_misses']}/{t['steps']}  harness {t['wall']['harness_share']:.3f}")
+    with single_threaded_blas():
+        for b in backends:
+            if b == sc.qp_mpc.qp_solver:
+                continue
+            v = replace(sc, qp_mpc=replace(sc.qp_mpc, qp_solver=b))
+            run = simulate_controller(v, "qp-mpc")
+            t = timing_of(run, sc.Ts)
+            res["controllers"][f"qp-mpc/{b}"] = t
+            log(f"  {name:17s} {'qp-mpc/' + b:22s} step med {t['step_ms']['median'] or 0:8.3f}"
+                f" ms  p99 {t['step_ms']['p99'] or 0:8.3f}  solve med "
+                f"{t['solve_ms']['median'] or 0:8.3f}  overhead "
+                f"{t['overhead_median'] or float('nan'):5.2f}")
+    return res
+
+
+# ----------------------------------------------------------------------------------------
+# hftpc against the naive baseline, on replayed contexts
+# ----------------------------------------------------------------------------------------
+
+_RECORDED: list = []
+
+
+def _recorder(sc):
+    from hftpc_bench.controllers.lmi_minmax import HFTPC
+
+    ctrl = HFTPC(sc)
+    real = ctrl.step
+
+    def step(ctx):
+        _RECORDED.append(ctx)
+        return real(ctx)
+
+    ctrl.step = step
+    return ctrl
+
+
+def noise_probe(n: int = 600) -> dict:
+    """A fixed CPU workload (~0.5 ms: eigenvalues of one 60 x 60 matrix, 3 times) timed n
+    times: its p99 / median shows how much this machine stretches an unchanged computation
+    at the moment (other processes, frequency changes)."""
+    from hftpc_bench.runner import single_threaded_blas
+
+    rng = np.random.default_rng(0)
+    M = rng.standard_normal((60, 60))
+    M = M + M.T
+    ts = np.empty(n)
+    with single_threaded_blas():
+        for i in range(n):
+            t = time.perf_counter()
+            for _ in range(3):
+                np.linalg.eigvalsh(M)
+            ts[i] = 1e3 * (time.perf_counter() - t)
+    q = _q(ts)
+    q["p99_over_median"] = q["p99"] / q["median"]
+    return q
+
+
+def bench_replay(name: str, n_naive: int, steps: int | None) -> tuple[dict, dict]:
+    """Record the step contexts of an hftpc run, then (1) step a fresh hftpc through all of
+    them timing wall and thread CPU time, (2) step hftpc and the naive baseline alternately
+    through the first n_naive of them."""
+    from benchmarks.naive import NaiveHFTPC
+    from hftpc_bench.controllers.base import _REGISTRY, controller_names
+    from hftpc_bench.controllers.lmi_minmax import HFTPC
+    from hftpc_bench.runner import single_threaded_blas
+    from hftpc_bench.scenario import load_scenario
+    from hftpc_bench.simulate import simulate_controller
+
+    sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
+    controller_names()
+    _REGISTRY["bench-hftpc-recorder"] = _recorder
+    _RECORDED.clear()
+    with single_threaded_blas():
+        simulate_controller(sc, "bench-hftpc-recorder", steps=steps)
+        contexts = list(_RECORDED)
+        # (1) wall and CPU time of every step, replayed
+        ctrl = HFTPC(sc)
+        wall, cpu = [], []
+        for ctx in contexts:
+            c0, t0 = time.thread_time(), time.perf_counter()
+            ctrl.step(ctx)
+            wall.append(1e3 * (time.perf_counter() - t0))
+            cpu.append(1e3 * (time.thread_time() - c0))
+        wall_a, cpu_a = np.array(wall[1:]), np.array(cpu[1:])
+        Ts_ms = sc.Ts * 1e3
+        cpu_out = {"steps": int(wall_a.size), "wall_ms": _q(wall_a), "cpu_ms": _q(cpu_a),
+                   "misses_wall": int(np.sum(wall_a > Ts_ms)),
+                   "misses_cpu": int(np.sum(cpu_a > Ts_ms))}
+        log(f"  {name:17s} replay of {wall_a.size} hftpc steps: wall p99 "
+            f"{cpu_out['wall_ms']['p99']:.2f} ms, thread CPU p99 {cpu_out['cpu_ms']['p99']:.2f}"
+            f" ms (Ts {Ts_ms:g}); misses wall {cpu_out['misses_wall']}, CPU "
+            f"{cpu_out['misses_cpu']}")
+        # (2) hftpc and the naive baseline on the same contexts
+        t0 = time.perf_counter()
+        naive = NaiveHFTPC(sc)
+        naive_design = time.perf_counter() - t0
+        fast = HFTPC(sc)
+        rows = []
+        for ctx in contexts[:n_naive + 1]:
+            pair = {}
+            for label, c in (("hftpc", fast), ("naive", naive)):
+                t = time.perf_counter()
+                r = c.step(ctx)
+                pair[label] = (1e3 * (time.perf_counter() - t), r)
+            rows.append(pair)
+    rows = rows[1:]  # the first step of each is a first solve
+    h = np.array([p["hftpc"][0] for p in rows])
+    nv = np.array([p["naive"][0] for p in rows])
+    g_rel = [abs(p["hftpc"][1].gamma - p["naive"][1].gamma) / abs(p["naive"][1].gamma)
+             for p in rows if np.isfinite(p["hftpc"][1].gamma) and np.isfinite(
+                 p["naive"][1].gamma) and p["naive"][1].gamma]
+    ns = [p["naive"][1].status for p in rows]
+    out = {"steps": len(rows), "hftpc_step_ms": _q(h), "naive_step_ms": _q(nv),
+           "ratio_median": float(np.median(nv) / np.median(h)) if len(rows) else None,
+           "gamma_rel_diff_max": float(max(g_rel)) if g_rel else None,
+           "naive_status_counts": {s: ns.count(s) for s in sorted(set(ns))},
+           "naive_design_s": naive_design}
+    log(f"  {name:17s} naive {out['naive_step_ms']['median'] or 0:9.2f} ms vs hftpc "
+        f"{out['hftpc_step_ms']['median'] or 0:7.2f} ms per step: x{out['ratio_median']:.1f}"
+        f"  (gamma agree to {out['gamma_rel_diff_max']})")
+    return out, cpu_out
+
+
+# ----------------------------------------------------------------------------------------
+# report
+# ----------------------------------------------------------------------------------------
+
+
+def _f(v, d=2) -> str:
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return "—"
+    if isinstance(v, float):
+        return f"{v:.{d}f}"
+    return str(v)
+
+
+def targets(bench: dict) -> list[tuple[str, str, str, bool | None]]:
+    """(target, scenario, measured, met) rows."""
+    rows = []
+    for name, s in bench["scenarios"].items():
+        c = s["controllers"]
+        h = c.get("hftpc", {})
+        ov = h.get("overhead_median")
+        rows.append(("hftpc step / solver time <= 1.25 (median, solved steps)", name,
+                     _f(ov), None if ov is None else ov <= TARGETS["overhead"]))
+        nv = bench["naive"].get(name, {}).get("ratio_median")
+        rows.append(("hftpc >= 8x faster than the rebuilt-every-step baseline", name,
+                     _f(nv, 1), None if nv is None else nv >= TARGETS["naive_speedup"]))
+        p99 = (h.get("step_ms") or {}).get("p99")
+        rows.append((f"hftpc p99 step < Ts = {s['Ts'] * 1e3:g} ms", name, _f(p99),
+                     None if p99 is None else p99 < s["Ts"] * 1e3))
+        off = (c.get("hftpc-offline", {}).get("step_ms") or {}).get("median")
+        qp = (c.get("qp-mpc/daqp", {}).get("step_ms") or {}).get("median")
+        ratio = off / qp if off and qp else None
+        rows.append(("hftpc-offline step <= 2x qp-mpc (DAQP) step (medians)", name,
+                     _f(ratio), None if ratio is None else ratio <= TARGETS["offline_vs_qp"]))
+        qo = c.get("qp-mpc/daqp", {}).get("overhead_median")
+        rows.append((f"qp-mpc DAQP step / solver <= 2 (N = {s['horizon']})", name, _f(qo),
+                     None if qo is None else qo <= TARGETS["qp_overhead"]))
+        for key in ("hftpc", "hftpc-offline", "qp-mpc/daqp"):
+            w = (c.get(key) or {}).get("wall")
+            if w:
+                share, bare = w["harness_share"], w["harness_share_without_design"]
+                rows.append((f"harness share <= 10 % ({key}; without design time)", name,
+                             f"{100 * share:.1f} % ({100 * bare:.1f} %)",
+                             share <= TARGETS["harness_share"]))
+    tot = bench.get("seed_runs_wall_s")
+    rows.append(("four seed scenarios, hftpc + hftpc-offline + qp-mpc, <= 60 s", "all",
+                 _f(tot, 1) + " s", None if tot is None else tot <= TARGETS["seed_total_s"]))
+    return rows
+
+
+def write_report(bench: dict, out: Path, figures: list[str]) -> None:
+    env = bench["environment"]
+    L = ["# hftpc-bench timing benchmark", "",
+         f"Generated {bench['finished']} by `{bench['command']}` in {bench['total_s']:.0f} s "
+         f"({'quick' if bench['quick'] else 'full'} mode).", "",
+         f"Machine: {env.get('cpu_model')}, {env.get('cpu_count')} cores, "
+         f"{env.get('platform')}; Python {env.get('python')}; BLAS pinned to 1 thread. "
+         "Versions: " + ", ".join(f"{k} {v}" for k, v in (env.get("versions") or {}).items()
+                                  if v) + ".", "",
+         "All figures below come from this one run. Times are per controller step "
+         "(perf_counter around `controller.step` in the closed loop) and the solver's own "
+         "time inside it, first (compiling) step excluded. The machine is shared: single "
+         "steps can be stretched by other processes, which shows in p99/max more than in "
+         "medians; compare medians and the ratios measured here.", ""]
+    L += ["## Targets", "", "| target | scenario | measured | met |", "|---|---|---|---|"]
+    for t, sc, v, ok in targets(bench):
+        L.append(f"| {t} | {sc} | {v} | {'yes' if ok else ('no' if ok is False else '—')} |")
+    L += ["", "## Per scenario and controller", "",
+          "Overhead = median step / median solver time over the steps that solved (the "
+          "steps without a solve, e.g. `at_target`, are excluded from both). Misses: steps "
+          "with step time > Ts.", ""]
+    for name, s in bench["scenarios"].items():
+        L += [f"### {name} (Ts = {s['Ts'] * 1e3:g} ms, {s['steps']} steps, hftpc delay method "
+              f"{s['delay_method']})", "",
+              "| controller | step median | p95 | p99 | max | solver median | p95 | p99 | max "
+              "| overhead | misses | harness share (w/o design; ms/step) | statuses |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for key, t in s["controllers"].items():
+            st, so = t["step_ms"], t["solve_ms"]
+            if not t["steps"]:
+                L.append(f"| {key} | {t['run_status']}: {t.get('message', '')[:300]} |" +
+                         " |" * 12)
+                continue
+            stat = ", ".join(f"{k} {v}" for k, v in t["status_counts"].items())
+            L.append(f"| {key} | {_f(st['median'], 3)} | {_f(st['p95'], 3)} | {_f(st['p99'], 3)}"
+                     f" | {_f(st['max'], 3)} | {_f(so['median'], 3)} | {_f(so['p95'], 3)} | "
+                     f"{_f(so['p99'], 3)} | {_f(so['max'], 3)} | {_f(t['overhead_median'])} | "
+                     f"{t['deadline_misses']}/{t['steps']} | "
+                     f"{100 * t['wall']['harness_share']:.1f} % "
+                     f"({100 * t['wall']['harness_share_without_design']:.1f} %; "
+                     f"{t['wall']['harness_ms_per_step']:.3f}) | {stat} |")
+        h = s["controllers"].get("hftpc", {})
+        if h.get("solver_status_counts"):
+            L.append("")
+            L.append("hftpc solver statuses (the backend's own word per solve): " + ", ".join(
+                f"{k} {v}" for k, v in h["solver_status_counts"].items()) + ".")
+        L.append("")
+    nb, na = bench.get("noise_before"), bench.get("noise_after")
+    if nb and na:
+        L += ["## Machine noise and the tail of the step times", "",
+              "A fixed workload (eigenvalues of one 60 x 60 matrix, 3 times) timed 600 times "
+              f"before the runs: median {nb['median']:.3f} ms, p99 {nb['p99']:.3f} ms "
+              f"(x{nb['p99_over_median']:.2f}), max {nb['max']:.3f} ms; after them: median "
+              f"{na['median']:.3f} ms, p99 {na['p99']:.3f} ms (x{na['p99_over_median']:.2f}), "
+              f"max {na['max']:.3f} ms.", "",
+              "Replay: the step contexts of an hftpc run recorded and stepped again by a fresh "
+              "controller, timing each step by wall clock and by the thread's CPU time "
+              "(`time.thread_time`, which does not count time the thread was not running).", "",
+              "| scenario | steps | wall median | wall p99 | wall max | CPU median | CPU p99 | "
+              "CPU max | misses (wall) | misses (CPU) |", "|---" * 10 + "|"]
+        for name, r in (bench.get("replay") or {}).items():
+            w, c = r["wall_ms"], r["cpu_ms"]
+            L.append(f"| {name} | {r['steps']} | {_f(w['median'])} | {_f(w['p99'])} | "
+                     f"{_f(w['max'])} | {_f(c['median'])} | {_f(c['p99'])} | {_f(c['max'])} | "
+                     f"{r['misses_wall']} | {r['misses_cpu']} |")
+        L.append("")
+    L += ["## hftpc against the naive baseline (cvxpy problem rebuilt every step)", "",
+          "Both controllers stepped alternately on the same recorded contexts of an hftpc run "
+          "(first step dropped). Naive: the textbook LMIs built as a new cvxpy problem with "
+          "constants every step, `solve(solver=CLARABEL)` with Clarabel's defaults; the rest "
+          "(targets, certificate) is HFTPC's.", "",
+          "| scenario | steps | naive median (ms) | hftpc median (ms) | speed-up | max rel. gamma "
+          "difference | naive statuses |", "|---|---|---|---|---|---|---|"]
+    for name, r in bench["naive"].items():
+        L.append(f"| {name} | {r['steps']} | {_f(r['naive_step_ms']['median'])} | "
+                 f"{_f(r['hftpc_step_ms']['median'], 3)} | {_f(r['ratio_median'], 1)} | "
+                 f"{_f(r['gamma_rel_diff_max'], 6)} | "
+                 f"{', '.join(f'{k} {v}' for k, v in r['naive_status_counts'].items())} |")
+    L += ["", "## hftpc against qp-mpc: the \"computation burden\" claim", "",
+          "Ratio of median step times hftpc / qp-mpc (> 1: hftpc is slower per step).", "",
+          "| scenario | " + " | ".join(bench["backends"]) + " |",
+          "|---|" + "---|" * len(bench["backends"])]
+    for name, s in bench["scenarios"].items():
+        h = (s["controllers"].get("hftpc", {}).get("step_ms") or {}).get("median")
+        cells = []
+        for b in bench["backends"]:
+            q = (s["controllers"].get(f"qp-mpc/{b}", {}).get("step_ms") or {}).get("median")
+            cells.append(_f(h / q, 1) if h and q else "—")
+        L.append(f"| {name} | " + " | ".join(cells) + " |")
+    g = bench.get("growth")
+    if g:
+        L += ["", "## Growth on generated systems", "",
+              f"Seeded random stabilizable systems, {g['steps']} closed-loop steps each, "
+              "median step time; exponent = slope of log(time) against log(x).", "",
+              "| series | x | step median (ms) | exponent (step) | exponent (solver) |",
+              "|---|---|---|---|---|"]
+        for k, s in g["series"].items():
+            xs = ", ".join(_f(float(x), 0) for x in s["x"])
+            ts = ", ".join(_f(t, 3) for t in s["step_ms"])
+            L.append(f"| {k} | {xs} | {ts} | {_f(s['exponent_step'])} | "
+                     f"{_f(s['exponent_solve'])} |")
+    if figures:
+        L += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figures]
+    (out / "report.md").write_text("\n".join(L) + "\n")
+
+
+def plot_scenarios(bench: dict, traces: dict, out: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files = []
+    for name, tr in traces.items():
+        fig, ax = plt.subplots(figsize=(7, 3.4))
+        for label, (t, y) in tr.items():
+            ax.semilogy(t, y, lw=0.8, label=label)
+        Ts = bench["scenarios"][name]["Ts"]
+        ax.axhline(Ts * 1e3, color="k", ls="--", lw=1, label=f"Ts = {Ts * 1e3:g} ms")
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("controller step (ms)")
+        ax.set_title(name)
+        ax.legend(fontsize=7, loc="upper right")
+        ax.grid(True, which="both", alpha=0.3)
+        fig.tight_layout()
+        f = f"steps_{name}.png"
+        fig.savefig(out / f, dpi=110)
+        plt.close(fig)
+        files.append(f)
+    # median step per controller and scenario
+    fig, ax = plt.subplots(figsize=(8, 3.8))
+    names = list(bench["scenarios"])
+    keys = ["hftpc", "hftpc-offline"] + [f"qp-mpc/{b}" for b in bench["backends"]]
+    w = 0.8 / len(keys)
+    for i, k in enumerate(keys):
+        ys = [(bench["scenarios"][n]["controllers"].get(k, {}).get("step_ms") or {}).get(
+            "median") or np.nan for n in names]
+        ax.bar(np.arange(len(names)) + i * w, ys, w, label=k)
+    ax.set_yscale("log")
+    ax.set_xticks(np.arange(len(names)) + 0.4 - w / 2)
+    ax.set_xticklabels(names)
+    ax.set_ylabel("median controller step (ms)")
+    ax.legend(fontsize=6, ncol=3)
+    ax.grid(True, axis="y", which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "step_medians.png", dpi=110)
+    plt.close(fig)
+    return ["step_medians.png"] + files
+
+
+# ----------------------------------------------------------------------------------------
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", default="results/bench")
+    ap.add_argument("--quick", action="store_true", help="~1 min: shorter runs, fewer backends")
+    ap.add_argument("--no-growth", action="store_true")
+    ap.add_argument("--only", nargs="*", default=None, help="seed scenarios to run")
+    args = ap.parse_args(argv)
+    warnings.simplefilter("ignore")
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t_all = time.perf_counter()
+    from hftpc_bench.results import environment, utc_now
+    from hftpc_bench.solvers import installed_qp_solvers
+
+    have = set(installed_qp_solvers())
+    backends = [b for b in (QUICK_BACKENDS if args.quick else QP_BACKENDS) if b in have]
+    names = [n for n in SEED if not args.only or n in args.only]
+    bench: dict = {"command": " ".join(["python -m benchmarks.run"] + (argv if argv is not None
+                                                                        else sys.argv[1:])),
+                   "started": utc_now(), "quick": bool(args.quick), "backends": backends,
+                   "environment": environment(), "targets": TARGETS, "scenarios": {},
+                   "naive": {}}
+    traces: dict = {}
+    bench["noise_before"] = noise_probe()
+    log(f"noise probe (fixed ~0.5 ms workload): median {bench['noise_before']['median']:.3f} ms,"
+        f" p99 / median {bench['noise_before']['p99_over_median']:.2f}")
+    with tempfile.TemporaryDirectory(prefix="hftpc-bench-") as tmp:
+        work = Path(tmp)
+        # a private table cache: hftpc-offline builds its table in this run (build_s shown)
+        os.environ["HFTPC_BENCH_CACHE"] = str(work / "cache")
+        log(f"seed scenarios ({', '.join(names)}); QP backends: {', '.join(backends)}")
+        t_seed = 0.0
+        for name in names:
+            s = bench_scenario(name, QUICK_STEPS[name] if args.quick else None, backends, work)
+            t_seed += s["run_wall_s"]
+            bench["scenarios"][name] = s
+            import pandas as pd
+
+            df = pd.read_parquet(work / name / "steps.parquet")
+            traces[name] = {c: (df[df.controller == c]["t"].to_numpy(),
+                                df[df.controller == c]["step_ms"].to_numpy())
+                            for c in ("hftpc", "hftpc-offline", "qp-mpc")}
+        bench["seed_runs_wall_s"] = t_seed
+        log(f"seed scenario runs (hftpc, hftpc-offline, qp-mpc/default): {t_seed:.1f} s")
+        log("replayed hftpc steps (wall and CPU time) and the naive rebuilt-every-step "
+            "baseline")
+        bench["replay"] = {}
+        for name in names:
+            bench["naive"][name], bench["replay"][name] = bench_replay(
+                name, 6 if args.quick else 20, QUICK_STEPS[name] if args.quick else None)
+        bench["noise_after"] = noise_probe()
+    figures = plot_scenarios(bench, traces, out)
+    if not args.no_growth:
+        from benchmarks.growth import plot_growth, run_growth
+
+        log("growth on generated systems")
+        bench["growth"] = run_growth(quick=args.quick, log=log)
+        figures += plot_growth(bench["growth"], out)
+        for k, s in bench["growth"]["series"].items():
+            log(f"  exponent {k:30s} step {_f(s['exponent_step'])}  solver "
+                f"{_f(s['exponent_solve'])}")
+    bench["finished"] = utc_now()
+    bench["total_s"] = time.perf_counter() - t_all
+    (out / "bench.json").write_text(json.dumps(bench, indent=1, default=str))
+    write_report(bench, out, figures)
+    log(f"wrote {out / 'report.md'} ({bench['total_s']:.0f} s)")
+    for t, sc, v, ok in targets(bench):
+        log(f"  [{'met' if ok else ('NOT met' if ok is False else '—')}] {t} / {sc}: {v}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
