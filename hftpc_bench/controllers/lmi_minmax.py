@@ -23,7 +23,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import DesignError
-from ..models import ControllerModel, Mode, ReferenceSpec, Scenario
+from ..models import ControllerModel, Mode, Scenario
+from ..references import reference_value
 from ..solvers import check_sdp_solver
 from ..switching import ModeSelector
 from ..systems import uncontrollable_modes, unobservable_modes
@@ -190,19 +191,6 @@ def scaled_data(struct: LMIStructure, dev_hist: np.ndarray, v_max: np.ndarray,
     return data, s
 
 
-def reference_at(spec: ReferenceSpec, t: float) -> float:
-    """A reference's value at time t (used at design time only; the run supplies the rest)."""
-    if spec.kind == "constant":
-        return spec.value
-    if spec.kind == "step":
-        return spec.value if t < spec.time else spec.final
-    if spec.kind == "sine":
-        return spec.offset + spec.amplitude * np.sin(2 * np.pi * spec.frequency * t)
-    if spec.kind == "raised_cosine":
-        return spec.offset + spec.amplitude * (1 - np.cos(2 * np.pi * spec.frequency * t))
-    return spec.phase_values[0] if spec.phase_values else spec.value
-
-
 def initial_operating_point(scenario: Scenario) -> tuple[np.ndarray, Mode, np.ndarray,
                                                          np.ndarray, np.ndarray]:
     """(mode weights, mode, reference, x_ss, u_ss) at t = 0 from the observer's x_hat(0)."""
@@ -211,7 +199,8 @@ def initial_operating_point(scenario: Scenario) -> tuple[np.ndarray, Mode, np.nd
     sel = ModeSelector(model.switching, len(model.modes))
     weights = sel.weights(0.0, x0, model.modes[0].C @ x0)
     mode = current_mode(model, weights)
-    r0 = np.array([reference_at(rs, 0.0) for rs in scenario.references], float)
+    r0 = np.array([reference_value(rs, 0.0, scenario.model.switching)
+                   for rs in scenario.references], float)
     x_ss, u_ss = tracking_target(model, mode, r0, None)
     return weights, mode, r0, x_ss, u_ss
 
@@ -605,5 +594,5 @@ __all__ = ["CLARABEL_FIRST", "HFTPC", "SOLVER_ATTEMPTS", "SOLVER_TIME_LIMIT_KEY"
            "CertifiedSolve",
            "KothareProblem", "SolveOutcome", "TargetCache", "acceptable", "build",
            "certified_solve", "deviation_bounds", "initial_operating_point", "lk_weights",
-           "lmi_state_weight", "lmi_structure", "reference_at", "scaled_data", "solver_attempts",
+           "lmi_state_weight", "lmi_structure", "scaled_data", "solver_attempts",
            "weight_factor"]
