@@ -11,9 +11,9 @@ runner does. What is measured:
   backend): the controller step time (perf_counter around `controller.step`, as the closed
   loop records it) and the solver's own time, median / p95 / p99 / max without the first
   (compiling) step; the overhead ratio step / solver over the steps that solved; deadline
-  misses (step > Ts); the runner's harness share (wall time outside controller steps and
-  plant integration; it includes building the controller) and the same without the design
-  time.
+  misses (step > Ts); the runner's wall-time partition: harness = wall - design - controller
+  step - observer/detector/mode selection - plant (incl. fault injection, sensing), its share
+  of the wall time without the design time and per step, and the observer's share.
 * hftpc against the baseline a user would write (benchmarks/naive.py: the cvxpy problem of
   the textbook LMIs rebuilt every step, Clarabel's defaults), both replayed on the same
   recorded step contexts of an hftpc run, alternating, so the ratio compares like with like;
@@ -88,16 +88,11 @@ def timing_of(run, Ts: float) -> dict:
     if "solver_status" in df:
         words = df["solver_status"].dropna().astype(str)
         out["solver_status_counts"] = {k: int(v) for k, v in words.value_counts().items()}
-    d = run.describe or {}
-    design_s = float(d.get("design_s") or 0.0)
-    total = max(run.wall_s, 1e-12)
-    harness = max(0.0, total - run.controller_s - run.plant_s)
-    out["wall"] = {"total_s": run.wall_s, "controller_s": run.controller_s,
-                   "plant_s": run.plant_s, "design_s": design_s,
-                   "harness_share": harness / total,
-                   "harness_share_without_design": max(0.0, harness - design_s) / total,
-                   "harness_ms_per_step": 1e3 * max(0.0, harness - design_s) / max(
-                       run.steps_run, 1)}
+    # the runner's partition: total = design + controller + observer + plant + harness;
+    # harness_share = harness / (total - design), observer_share likewise
+    from hftpc_bench.runner import wall_partition
+
+    out["wall"] = wall_partition(run)
     out["run_status"] = run.status
     out["message"] = run.message
     return out
@@ -138,7 +133,8 @@ def bench_scenario(name: str, steps: int | None, backends: list[str], work: Path
         log(f"  {name:17s} {key:22s} step med {t['step_ms']['median'] or 0:8.3f} ms  p99 "
             f"{t['step_ms']['p99'] or 0:8.3f}  solve med {t['solve_ms']['median'] or 0:8.3f}"
             f"  overhead {t['overhead_median'] or float('nan'):5.2f}  misses "
-            f"{t['deadline_misses']}/{t['steps']}  harness {t['wall']['harness_share']:.3f}")
+            f"{t['deadline_misses']}/{t['steps']}  harness {t['wall']['harness_share']:.3f}"
+            f"  observer {t['wall']['observer_share']:.3f}")
     with single_threaded_blas():
         for b in backends:
             if b == sc.qp_mpc.qp_solver:
@@ -301,9 +297,10 @@ def targets(bench: dict) -> list[tuple[str, str, str, bool | None]]:
         for key in ("hftpc", "hftpc-offline", "qp-mpc/daqp"):
             w = (c.get(key) or {}).get("wall")
             if w:
-                share, bare = w["harness_share"], w["harness_share_without_design"]
-                rows.append((f"harness share <= 10 % ({key}; without design time)", name,
-                             f"{100 * share:.1f} % ({100 * bare:.1f} %)",
+                share = w["harness_share"]
+                rows.append((f"harness share <= 10 % of the wall time without design ({key})",
+                             name, f"{100 * share:.1f} % ({w['harness_ms_per_step']:.4f} ms/step;"
+                             f" observer {100 * w['observer_share']:.1f} %)",
                              share <= TARGETS["harness_share"]))
     tot = bench.get("seed_runs_wall_s")
     rows.append(("four seed scenarios, hftpc + hftpc-offline + qp-mpc, <= 60 s", "all",
@@ -331,13 +328,19 @@ def write_report(bench: dict, out: Path, figures: list[str]) -> None:
     L += ["", "## Per scenario and controller", "",
           "Overhead = median step / median solver time over the steps that solved (the "
           "steps without a solve, e.g. `at_target`, are excluded from both). Misses: steps "
-          "with step time > Ts.", ""]
+          "with step time > Ts. Harness share: the closed loop's wall time is partitioned as "
+          "wall = design + controller step + observer/detector/mode selection + plant (incl. "
+          "fault injection, sensing) + harness, i.e. harness = wall − design − controller "
+          "step − observer/detector/mode selection − plant (incl. fault injection, sensing); "
+          "the share is harness / (wall − design), in brackets the harness per step in ms. "
+          "Observer share: observer/detector/mode selection / (wall − design).", ""]
     for name, s in bench["scenarios"].items():
         L += [f"### {name} (Ts = {s['Ts'] * 1e3:g} ms, {s['steps']} steps, hftpc delay method "
               f"{s['delay_method']})", "",
               "| controller | step median | p95 | p99 | max | solver median | p95 | p99 | max "
-              "| overhead | misses | harness share (w/o design; ms/step) | statuses |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "| overhead | misses | harness share (wall − design − step − observer − plant; "
+              "ms/step) | observer share | statuses |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for key, t in s["controllers"].items():
             st, so = t["step_ms"], t["solve_ms"]
             if not t["steps"]:
@@ -350,8 +353,8 @@ def write_report(bench: dict, out: Path, figures: list[str]) -> None:
                      f"{_f(so['p99'], 3)} | {_f(so['max'], 3)} | {_f(t['overhead_median'])} | "
                      f"{t['deadline_misses']}/{t['steps']} | "
                      f"{100 * t['wall']['harness_share']:.1f} % "
-                     f"({100 * t['wall']['harness_share_without_design']:.1f} %; "
-                     f"{t['wall']['harness_ms_per_step']:.3f}) | {stat} |")
+                     f"({t['wall']['harness_ms_per_step']:.4f}) | "
+                     f"{100 * t['wall']['observer_share']:.1f} % | {stat} |")
         h = s["controllers"].get("hftpc", {})
         if h.get("solver_status_counts"):
             L.append("")

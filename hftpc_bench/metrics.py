@@ -53,12 +53,14 @@ METRIC_DEFINITIONS: dict[str, str] = {
     "band": "eps = max(eps_abs, eps_rel * A), where A = max(peak-to-peak of the reference "
     "over the run, |e(0)|).",
     "convergence_time_s": "Initial phase (start of the run up to the first fault onset or "
-    "set-point step after the start, or the end): the first time t_c after which |e| <= eps at every sample until "
+    "set-point step after the start, or the end): the first time t_c after which |e| <= eps "
+    "at every sample until "
     "the end of the phase, minus the phase start. 0 if |e| <= eps throughout; not converged "
     "(—) if |e| > eps at the last sample of the phase. A fault present from start-up belongs "
     "to this phase.",
     "convergence_time_faulty_s": "For each fault onset after the start: the convergence time "
-    "measured from the onset within [onset, next onset or set-point step, or end); the figure reported is the "
+    "measured from the onset within [onset, next onset or set-point step, or end); the figure "
+    "reported is the "
     "largest over the fault phases (not converged if any phase did not converge).",
     "chattering_interval": "[min e, max e] over the initial phase after its convergence instant.",
     "chattering_interval_faulty": "[min e, max e] over the union of the fault phases, each "

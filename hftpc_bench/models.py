@@ -290,6 +290,10 @@ class QPMPCSettings:
     terminal: Literal["dare", "none"] = "dare"
     warm_start: bool = True
     time_limit_s: float | None = None
+    # T-S models: reuse the blended prediction while max_i |h_i - h_i(last rebuild)| is at
+    # most this; 0 rebuilds it every step (exact). 1e-2: fuzzy_pendulum IAE within 0.07 %
+    # of the exact one, inputs within 0.05 % of the bound (docs/scenario-format.md)
+    reblend_tolerance: float = 1e-2
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .models import ReferenceSpec, Switching
-from .switching import schedule_phase
+from .switching import schedule_phase, schedule_phases
 
 
 def reference_value(spec: ReferenceSpec, t: float, switching: Switching) -> float:
@@ -22,10 +22,16 @@ def reference_value(spec: ReferenceSpec, t: float, switching: Switching) -> floa
 
 def reference_table(refs: tuple[ReferenceSpec, ...], switching: Switching, Ts: float,
                     steps: int) -> np.ndarray:
-    """(steps, n_tracked) array of r(k Ts)."""
+    """(steps, n_tracked) array of r(k Ts); the closed-form kinds evaluated as arrays."""
+    t = np.arange(steps) * Ts  # the same products k * Ts as a scalar loop
     out = np.zeros((steps, len(refs)))
-    for k in range(steps):
-        t = k * Ts
-        for i, spec in enumerate(refs):
-            out[k, i] = reference_value(spec, t, switching)
+    for i, spec in enumerate(refs):
+        if spec.kind == "constant":
+            out[:, i] = spec.value
+        elif spec.kind == "step":
+            out[:, i] = np.where(t < spec.time, spec.value, spec.final)
+        elif spec.kind in ("sine", "raised_cosine"):
+            out[:, i] = reference_value(spec, t, switching)  # numpy: elementwise in t
+        else:  # per phase of the batch schedule
+            out[:, i] = np.asarray(spec.phase_values, float)[schedule_phases(switching, t)]
     return out

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import signal
 import sys
+import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
@@ -73,11 +74,61 @@ def summarize_run(sc: Scenario, run: ControllerRun, meta: dict, steps_total: int
     out["message"] = run.message
     out["events"] = run.events
     out["design"] = run.describe
-    total = max(run.wall_s, 1e-12)
-    out["wall"] = {"total_s": run.wall_s, "controller_s": run.controller_s,
-                   "plant_s": run.plant_s,
-                   "harness_share": max(0.0, total - run.controller_s - run.plant_s) / total}
+    out["wall"] = wall_partition(run)
     return json_safe(out)
+
+
+def wall_partition(run: ControllerRun) -> dict:
+    """Where a closed loop's wall time went (seconds; see ControllerRun):
+    total = design + controller + observer + plant + harness, with
+
+    * design: building the controller and the observer (once, before the loop);
+    * controller: the controller steps;
+    * observer: observer step, fault detector and mode selection (the fault-estimation
+      part of the control scheme);
+    * plant: plant simulation incl. fault injection, sensing and measurement noise;
+    * harness: everything else (setup, step contexts, recording, progress).
+
+    `harness_share` is the harness as a share of the closed loop's wall time without the
+    design time (harness_s / (total_s - design_s)), the figure the <= 10 % target is about;
+    `harness_share_of_total` divides by total_s instead; `observer_share` is observer_s /
+    (total_s - design_s). (Before this partition, `harness_share` was (total - controller -
+    plant step) / total: it counted design, observer, detector, mode selection and sensing
+    as harness.)"""
+    total, design = run.wall_s, run.design_s
+    loop = max(total - design, 1e-12)
+    harness = run.harness_s
+    return {"total_s": total, "design_s": design, "controller_s": run.controller_s,
+            "observer_s": run.observer_s, "plant_s": run.plant_s, "harness_s": harness,
+            "harness_ms_per_step": 1e3 * harness / max(run.steps_run, 1),
+            "harness_share": harness / loop,
+            "harness_share_of_total": harness / max(total, 1e-12),
+            "observer_share": run.observer_s / loop}
+
+
+class ThrottledProgress:
+    """Forwards a closed loop's per-step `progress(1)` calls to `advance(n)` at most every
+    `interval` seconds, so a fast loop does not redraw a progress bar each step; `flush()`
+    hands over the rest, so the final count is exact."""
+
+    def __init__(self, advance: Callable[[int], None], interval: float = 0.1) -> None:
+        self._advance = advance
+        self.interval = interval
+        self.pending = 0
+        self._next = time.perf_counter() + interval
+
+    def __call__(self, n: int = 1) -> None:
+        self.pending += n
+        now = time.perf_counter()
+        if now >= self._next:
+            self._next = now + self.interval
+            n, self.pending = self.pending, 0
+            self._advance(n)
+
+    def flush(self) -> None:
+        if self.pending:
+            n, self.pending = self.pending, 0
+            self._advance(n)
 
 
 def add_ratios(summary: dict) -> None:
@@ -168,12 +219,13 @@ def run_scenario(sc: Scenario, controllers: list[str] | None = None, *,
                     if stop.stopped:
                         break
                     bar = progress_factory(name, sc.steps) if progress_factory else None
+                    tick = ThrottledProgress(bar.advance) if bar else None
                     try:
                         runs.append(simulate_controller(sc, name, stop=stop,
-                                                        max_wall_s=max_wall_s,
-                                                        progress=bar.advance if bar else None))
+                                                        max_wall_s=max_wall_s, progress=tick))
                     finally:
                         if bar:
+                            tick.flush()
                             bar.close()
             status = "interrupted" if stop.stopped else "complete"
             if not runs:

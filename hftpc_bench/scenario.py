@@ -258,6 +258,16 @@ class QPMPCIn(_Strict):
     terminal: Literal["dare", "none"] = "dare"
     warm_start: bool = True
     time_limit_s: FiniteFloat | None = Field(None, gt=0)
+    reblend_tolerance: FiniteFloat = 1e-2  # models.QPMPCSettings
+
+    @field_validator("reblend_tolerance")
+    @classmethod
+    def _non_negative_tolerance(cls, v: float) -> float:
+        if v < 0:
+            raise ValueError("reblend_tolerance must be >= 0 (the largest membership change "
+                             "for which the blended T-S prediction is reused; 0 rebuilds it "
+                             "every step)")
+        return v
 
 
 class HFTPCIn(_Strict):

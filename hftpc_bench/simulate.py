@@ -2,14 +2,15 @@
 
 Per step: measure (sensor faults, noise) -> observer -> fault detector -> controller (timed
 as a whole; the solver's own time comes back in its result) -> actuator faults -> plant.
-Rows are written into preallocated arrays (no per-step DataFrame work).
+Rows are written into preallocated arrays (no per-step DataFrame work): the vector signals
+as one row per step, split into the named columns (x_0, x_1, ...) once after the loop.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import time
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -31,7 +32,24 @@ SLEEP_HOOK_ENV = "HFTPC_BENCH_TEST_SLEEP"
 
 @dataclass
 class ControllerRun:
-    """The recorded closed loop of one controller."""
+    """The recorded closed loop of one controller.
+
+    Wall-time partition (perf_counter, seconds), summing to at most `wall_s`:
+
+    * `design_s`: building the controller and the observer and reading the controller's
+      `describe()` (its design facts), once before the loop (read again after it, for
+      the run's counters, as harness time);
+    * `observer_s`: the fault-estimation part of the control scheme, per step: the mode
+      selection for the observer and the controller, the observer step, the fault detector;
+    * `controller_s`: the controller steps (`controller.step`, as the `step_ms` column);
+    * `plant_s`: the plant side: true output, sensor faults and measurement noise, the true
+      mode weights, actuator faults and the plant step (before the partition existed it
+      covered only the last two, which the `plant_ms` column still records per step);
+    * the rest, `harness_s`, is the harness: setup (noise, plant, reference table), building
+      each step's context, recording, the progress callback, the divergence check.
+
+    `wall_s` runs from the call to the return, so it includes all of these.
+    """
 
     controller: str
     columns: dict[str, np.ndarray]
@@ -43,6 +61,14 @@ class ControllerRun:
     wall_s: float = 0.0
     controller_s: float = 0.0
     plant_s: float = 0.0
+    design_s: float = 0.0
+    observer_s: float = 0.0
+
+    @property
+    def harness_s(self) -> float:
+        """wall - design - controller - observer - plant (never below 0)."""
+        return max(0.0, self.wall_s - self.design_s - self.controller_s - self.observer_s
+                   - self.plant_s)
 
     def frame(self):
         import pandas as pd
@@ -105,7 +131,12 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
                         progress: Callable[[int], None] | None = None,
                         max_wall_s: float | None = None) -> ControllerRun:
     """One closed loop of controller `name` on the scenario's plant. Never raises for a
-    solver or numerical problem: those are recorded in the rows and the run's status."""
+    solver or numerical problem: those are recorded in the rows and the run's status.
+
+    The run's wall time is partitioned (see ControllerRun): design, observer, controller,
+    plant and the rest (the harness: setup, context building, recording, progress)."""
+    perf = time.perf_counter
+    t_start = perf()
     steps = sc.steps if steps is None else int(steps)
     seed = sc.seed if seed is None else int(seed)
     model = sc.model
@@ -114,62 +145,94 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
     plant_rng = np.random.default_rng(plant_ss)
     meas_noise = np.random.default_rng(noise_ss).normal(size=(steps, p)) * sc.noise.measurement_std
     cols = _allocate(sc, steps)
-    t_start = time.perf_counter()
+    t_design = perf()
     try:
         controller = make_controller(name, sc)
         observer = AugmentedFaultObserver(model, sc.observer, np.asarray(sc.x0_hat))
     except DesignError as exc:
-        return ControllerRun(name, cols, 0, "design_failed", {}, [], str(exc))
+        t_end = perf()
+        return ControllerRun(name, cols, 0, "design_failed", {}, [], str(exc),
+                             wall_s=t_end - t_start, design_s=t_end - t_design)
     except HftpcError:
         raise  # an unknown name or an invalid setting: the caller's input error
     except Exception as exc:  # noqa: BLE001 - a numerical failure at design time is a result
+        t_end = perf()
         return ControllerRun(name, cols, 0, "design_failed", {}, [],
-                             f"design raised {type(exc).__name__}: {exc}")
+                             f"design raised {type(exc).__name__}: {exc}",
+                             wall_s=t_end - t_start, design_s=t_end - t_design)
     describe = controller.describe() if hasattr(controller, "describe") else {}
+    design_s = perf() - t_design
     plant = make_plant(sc, plant_rng)
     plant.reset(np.asarray(sc.x0))
     injector = FaultInjector(sc.faults, m, p)
     selector = ModeSelector(model.switching, len(model.modes))
     est_kind = sc.observer.estimate
+    watch_fa = est_kind == "actuator"
+    detect = est_kind != "none"
     detector = FaultDetector(sc.observer.detection_threshold, sc.observer.detection_hold)
     horizon = max(sc.qp_mpc.horizon, 1)
     refs = reference_table(sc.references, model.switching, sc.Ts, steps + horizon)
+    Ts = sc.Ts
+    x_max = sc.plant.x_max
+    inf = math.inf
     d_max = model.delay.d_max
+    D = d_max + 1
     x = np.array(sc.x0, float)
     x_hat = np.array(sc.x0_hat, float)
-    x_hist: deque[np.ndarray] = deque([x_hat] * (d_max + 1), maxlen=d_max + 1)
+    # x_hat of step k goes to row steps-1-k of `hist` below the d_max rows of x_hat(0|-1), so
+    # rows j..j+d_max (j = steps-1-k) are [x(k), x(k-1), ..., x(k-d_max)], newest first. The
+    # controller gets a fresh copy each step (a controller or a caller recording contexts
+    # may keep it); `hist` itself is never handed out.
+    hist = np.empty((steps + D, n))
+    hist[steps:] = x_hat
     u_prev = np.zeros(m)
     sleep_s = _sleep_hook(name)
+    # the vector signals, one row per step; split into the named columns after the loop
+    sig = {key: np.empty((steps, size)) for key, size in
+           (("ytrue", p), ("yfaulty", p), ("x", n), ("u", m), ("ueff", m),
+            ("fa_hat", m), ("fs_hat", p))}
+    YT, YF, X, U, UE, FAH, FSH = sig.values()
+    mode_col, mode_ctrl_col = cols["mode"], cols["mode_ctrl"]
+    delay_col, delays = cols["delay"], plant.delays
+    solve_col, step_col, plant_col = cols["solve_ms"], cols["step_ms"], cols["plant_ms"]
+    gamma_col, cert_col, resid_col = cols["gamma"], cols["certified"], cols["residual"]
+    iter_col, failed_col, det_col = cols["iterations"], cols["failed"], cols["fault_detected"]
+    status_col, word_col, error_col = cols["status"], cols["solver_status"], cols["error"]
+    vset_col, gain_col = cols["vertex_set"], cols["gain"]
+    ndarray, float64 = np.ndarray, np.dtype(np.float64)
     events: list[dict] = []
     status, message = "ok", ""
-    ctrl_total = plant_total = 0.0
+    ctrl_total = plant_total = obs_total = 0.0
     was_detected = False
     k = 0
     for k in range(steps):
         if stop is not None and stop.stopped:
             status, message = "interrupted", stop.reason
             break
-        if max_wall_s is not None and time.perf_counter() - t_start > max_wall_s:
+        if max_wall_s is not None and perf() - t_start > max_wall_s:
             status, message = "timeout", f"run-level wall-clock limit of {max_wall_s:g} s reached"
             break
-        t = k * sc.Ts
+        t = k * Ts
+        ta = perf()
         y_true = plant.output(x, k)
         y_faulty = injector.sense(y_true, t)
         y_meas = y_faulty + meas_noise[k]
         w_plant = plant.mode_weights(x, k)
+        tb = perf()
         w_prior = selector.weights(t, x_hat, y_meas)
         est = observer.step(y_meas, u_prev, k, w_prior)
         x_hat = est.x_hat
         w_ctrl = selector.weights(t, x_hat, y_meas)
-        f_watch = est.fa_hat if est_kind == "actuator" else est.fs_hat
-        detected = detector.step(f_watch, k) if est_kind != "none" else False
+        detected = detector.step(est.fa_hat if watch_fa else est.fs_hat, k) if detect else False
+        tc = perf()
         if detected and not was_detected:
             events.append({"k": k, "t": t, "event": "fault_detected"})
             was_detected = True
-        x_hist.appendleft(x_hat)
-        ctx = ControlContext(k, t, x_hat, np.array(x_hist), est.fa_hat, est.fs_hat, w_ctrl,
+        j = steps - 1 - k
+        hist[j] = x_hat
+        ctx = ControlContext(k, t, x_hat, hist[j:j + D].copy(), est.fa_hat, est.fs_hat, w_ctrl,
                              refs[k], refs[k:k + horizon], detected, u_prev)
-        t0 = time.perf_counter()
+        t0 = perf()
         try:
             res = controller.step(ctx)
             if sleep_s:
@@ -183,68 +246,98 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
             status, message = "failed", f"controller step {k} raised {type(exc).__name__}: {exc}"
             events.append({"k": k, "t": t, "event": "controller_error"})
             break
-        t1 = time.perf_counter()
-        if res.info.get("event"):
-            events.append({"k": k, "t": t, "event": res.info["event"]})
+        t1 = perf()
+        info = res.info
+        if info.get("event"):
+            events.append({"k": k, "t": t, "event": info["event"]})
         u_eff = injector.actuate(u, t)
         x_next = plant.step(x, u_eff, k)
-        t2 = time.perf_counter()
+        t2 = perf()
         ctrl_total += t1 - t0
-        plant_total += t2 - t1
-        # record step k
-        cols["k"][k] = k
-        cols["t"][k] = t
-        cols["mode"][k] = int(np.argmax(w_plant))
-        cols["mode_ctrl"][k] = int(np.argmax(w_ctrl))
-        for i in range(len(refs[k])):
-            cols[f"r_{i}"][k] = refs[k][i]
-        for i in range(p):
-            cols[f"y_{i}"][k] = y_meas[i]
-            cols[f"ytrue_{i}"][k] = y_true[i]
-            cols[f"fs_true_{i}"][k] = y_faulty[i] - y_true[i]
-            cols[f"fs_hat_{i}"][k] = est.fs_hat[i]
-        for i in range(n):
-            cols[f"x_{i}"][k] = x[i]
-            cols[f"xhat_{i}"][k] = x_hat[i]
-        for i in range(m):
-            cols[f"u_{i}"][k] = u[i]
-            cols[f"fa_true_{i}"][k] = u_eff[i] - u[i]
-            cols[f"fa_hat_{i}"][k] = est.fa_hat[i]
-        cols["delay"][k] = int(plant.delays[k])
-        cols["solve_ms"][k] = res.solve_time_s * 1e3
-        cols["step_ms"][k] = (t1 - t0) * 1e3
-        cols["plant_ms"][k] = (t2 - t1) * 1e3
-        cols["gamma"][k] = res.gamma
-        cols["certified"][k] = np.nan if res.certified is None else float(res.certified)
-        cols["residual"][k] = est.residual
-        cols["iterations"][k] = res.iterations
-        cols["failed"][k] = res.failed
-        cols["fault_detected"][k] = detected
-        cols["warmup"][k] = k == 0
-        cols["status"][k] = res.status
-        info = res.info if isinstance(res.info, dict) else {}
+        plant_total += (t2 - t1) + (tb - ta)
+        obs_total += tc - tb
+        # record step k (the vector signals as rows; see _split)
+        mode_col[k] = w_plant.argmax()
+        mode_ctrl_col[k] = w_ctrl.argmax()
+        YT[k] = y_true
+        YF[k] = y_faulty
+        FSH[k] = est.fs_hat
+        X[k] = x
+        U[k] = u
+        UE[k] = u_eff
+        FAH[k] = est.fa_hat
+        delay_col[k] = delays[k]
+        solve_col[k] = res.solve_time_s * 1e3
+        step_col[k] = (t1 - t0) * 1e3
+        plant_col[k] = (t2 - t1) * 1e3
+        gamma_col[k] = res.gamma
+        cert_col[k] = np.nan if res.certified is None else float(res.certified)
+        resid_col[k] = est.residual
+        iter_col[k] = res.iterations
+        failed_col[k] = res.failed
+        det_col[k] = detected
+        status_col[k] = res.status
+        if not isinstance(info, dict):
+            info = {}
         word = info.get("solver_status") or info.get("backend_status")
-        cols["solver_status"][k] = None if word is None else str(word)
-        cols["error"][k] = str(info["error"])[:500] if info.get("error") else None
-        cols["vertex_set"][k] = res.vertex_set
+        word_col[k] = None if word is None else str(word)
+        error_col[k] = str(info["error"])[:500] if info.get("error") else None
+        vset_col[k] = res.vertex_set
         gain = res.info.get("F")
-        cols["gain"][k] = None if gain is None else [float(v) for v in np.ravel(gain)]
+        if gain is None:
+            gain_col[k] = None
+        elif type(gain) is ndarray and gain.dtype == float64:
+            gain_col[k] = gain.ravel().tolist()  # the same Python floats as float(v) of each
+        else:
+            gain_col[k] = [float(v) for v in np.ravel(gain)]
         if progress is not None:
             progress(1)
         x = x_next
         u_prev = u
-        if not np.all(np.isfinite(x)) or float(np.linalg.norm(x)) > sc.plant.x_max:
+        # ||x|| as np.linalg.norm computes it (sqrt of x.x); a finite norm <= x_max implies a
+        # finite state, anything else is decided by the full check
+        nrm = math.sqrt(x.dot(x))
+        if not (nrm < inf and nrm <= x_max) and (
+                not np.all(np.isfinite(x)) or float(np.linalg.norm(x)) > x_max):
             status = "diverged"
             message = (f"state diverged at step {k + 1} (||x|| = {np.linalg.norm(x):.3g} > "
-                       f"{sc.plant.x_max:g} or not finite)")
-            events.append({"k": k + 1, "t": (k + 1) * sc.Ts, "event": "diverged"})
+                       f"{x_max:g} or not finite)")
+            events.append({"k": k + 1, "t": (k + 1) * Ts, "event": "diverged"})
             k += 1
             break
     else:
         k = steps
     steps_run = k
+    _split(cols, steps_run, sig, hist, refs, meas_noise, Ts)
     if status == "ok" and steps_run and cols["failed"][:steps_run].all():
         status = "failed"
         message = "no step had a usable solution"
+    if hasattr(controller, "describe"):  # again: the counters of the run (rebuilds, ...)
+        describe = controller.describe()
     return ControllerRun(name, cols, steps_run, status, describe, events, message,
-                         time.perf_counter() - t_start, ctrl_total, plant_total)
+                         perf() - t_start, ctrl_total, plant_total, design_s, obs_total)
+
+
+def _split(cols: dict[str, np.ndarray], steps_run: int, sig: dict[str, np.ndarray],
+           hist: np.ndarray, refs: np.ndarray, meas_noise: np.ndarray, Ts: float) -> None:
+    """The recorded rows 0..steps_run-1 into the named per-channel columns (x_0, x_1, ...);
+    the rows after them keep their initial values, as if written step by step."""
+    s = steps_run
+    if not s:
+        return
+    steps = len(cols["k"])
+    ks = np.arange(s)
+    cols["k"][:s] = ks
+    cols["t"][:s] = ks * Ts
+    cols["warmup"][0] = True
+    derived = {"y": sig["yfaulty"][:s] + meas_noise[:s],  # as y_meas was formed in the loop
+               "fs_true": sig["yfaulty"][:s] - sig["ytrue"][:s],
+               "fa_true": sig["ueff"][:s] - sig["u"][:s],
+               "xhat": hist[steps - s:steps][::-1],
+               "r": refs[:s]}
+    for prefix, rows in (("r", derived["r"]), ("y", derived["y"]), ("ytrue", sig["ytrue"][:s]),
+                         ("x", sig["x"][:s]), ("xhat", derived["xhat"]), ("u", sig["u"][:s]),
+                         ("fa_true", derived["fa_true"]), ("fa_hat", sig["fa_hat"][:s]),
+                         ("fs_true", derived["fs_true"]), ("fs_hat", sig["fs_hat"][:s])):
+        for i in range(rows.shape[1]):
+            cols[f"{prefix}_{i}"][:s] = rows[:, i]

@@ -61,6 +61,16 @@ def schedule_phase(sw: Switching, t: float) -> int:
     return len(sw.schedule) - 1
 
 
+def schedule_phases(sw: Switching, t: np.ndarray) -> np.ndarray:
+    """`schedule_phase` at every time of the array t (same arithmetic, one searchsorted)."""
+    durations = [ph.duration for ph in sw.schedule]
+    t = np.asarray(t, float)
+    if sw.repeat:
+        t = t % sum(durations)
+    ends = np.cumsum(durations) - 1e-12  # the loop's running sums, each less 1e-12
+    return np.minimum(np.searchsorted(ends, t, side="right"), len(durations) - 1)
+
+
 class ModeSelector:
     """Weights over the modes at time t for a state x and output y (one-hot unless fuzzy)."""
 

@@ -72,13 +72,42 @@ def test_baseline_holds_manifest_tolerances_and_compact_trajectories(baseline: P
 
 
 def test_two_identical_runs_are_not_flagged(baseline: Path) -> None:
-    """Deterministic gates pass and, with the thresholds as shipped, timing stays quiet."""
+    """Deterministic gates pass and timing never fails the gate unless asked. (Whether the
+    timing verdict stays "same" depends on the neighbours of this run, so it is not
+    asserted here; the verdict logic is, in the next test, on fixed samples.)"""
     for _ in range(2):
         rep = rg.run_regress(baseline, scenarios=[SCEN])
         assert rep.exit_code == 0, rep.render()
         assert not rep.failures
-        assert {t.verdict for t in rep.timing} <= {"same", "busy"}, rep.render()
+        assert {t.verdict for t in rep.timing} <= {"same", "busy", "slower", "faster",
+                                                     "moved"}, rep.render()
         assert rep.settings["steps"] == {SCEN: STEPS}  # taken from the baseline
+
+
+@pytest.mark.parametrize(("factor", "share", "verdict"),
+                         [(1.0, 1.0, "same"), (1.1, 1.0, "same"), (1.6, 1.0, "slower"),
+                          (0.6, 1.0, "faster"), (1.6, 0.5, "busy")])
+def test_timing_verdict_on_fixed_samples(baseline: Path, factor: float, share: float,
+                                         verdict: str) -> None:
+    """The baseline's own samples, scaled: a 25 % threshold and a rank test decide."""
+    doc = json.loads(baseline.read_text())
+    base = doc["scenarios"][SCEN]
+    cal = 0.25
+    rng = np.random.default_rng(0)
+    cur = {"controllers": {}}
+    for ctrl in rg.CONTROLLERS:
+        bs = np.array(base["controllers"][ctrl]["timing"]["normalized_samples"], float)
+        jitter = 1.0 + 0.02 * rng.random((2, bs.size))  # two repeats, noise only adds
+        cur["controllers"][ctrl] = {"step_ms_repeats": bs * cal * factor * jitter,
+                                    "cpu_share": share}
+    checks = rg._timing_checks(SCEN, base, cur, cal, rg.DEFAULT_TIMING_THRESHOLD, rg.DEFAULT_ALPHA,
+                              0.8)
+    by = {t.subject: t for t in checks}
+    for ctrl in rg.CONTROLLERS:
+        assert by[ctrl].verdict == verdict, by[ctrl]
+        if verdict != "busy":
+            assert by[ctrl].change == pytest.approx(factor - 1.0, abs=0.03)
+    assert by["hftpc/qp-mpc"].verdict == ("busy" if verdict == "busy" else "same")
 
 
 def test_cli_unchanged_exits_0_and_prints_the_comparison(baseline: Path) -> None:

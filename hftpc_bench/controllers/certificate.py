@@ -13,6 +13,7 @@ check, so both see the same blocks; the blocks here are written out again in num
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -40,6 +41,20 @@ class LMIStructure:
     @property
     def lk(self) -> bool:
         return self.vset.method == "lk"
+
+    @cached_property
+    def u_index(self) -> np.ndarray:
+        """u_rows as an index array (a step indexes with it; a tuple would be converted)."""
+        return np.array(self.u_rows, dtype=np.intp)
+
+    @cached_property
+    def y_index(self) -> np.ndarray:
+        return np.array(self.y_rows, dtype=np.intp)
+
+    @cached_property
+    def certify_plan(self) -> _Plan:
+        """The layout `certify` fills (built on first use, then kept with the structure)."""
+        return _Plan(self)
 
 
 @dataclass
@@ -263,51 +278,6 @@ def lmi_blocks(struct: LMIStructure, sol: LMISolution, data: LMIData
             for name, M in zip(names, stack, strict=True)]
 
 
-def _min_rel_eigs(groups: list[tuple[list[str], np.ndarray, float | None]]
-                  ) -> tuple[np.ndarray, list[str]]:
-    """(relative smallest eigenvalue of every block, names), in one eigvalsh call.
-
-    The blocks are stacked into one (N, k, k) array; a smaller block is padded on the
-    diagonal with its mean eigenvalue trace/k_i, which lies between its smallest and largest
-    eigenvalue, so both (and hence the relative smallest eigenvalue) are exactly unchanged.
-    Blocks with a non-finite entry get -inf.
-    """
-    N = 0
-    k = 0
-    for _, st, _ in groups:
-        N += st.shape[0]
-        k = max(k, st.shape[1])
-    stack = np.zeros((N, k, k))
-    scales = np.full(N, np.nan)
-    names: list[str] = []
-    i = 0
-    for nm, st, scale in groups:
-        g, ki = st.shape[0], st.shape[1]
-        stack[i:i + g, :ki, :ki] = st
-        if ki < k:
-            pad = np.arange(ki, k)
-            stack[i:i + g, pad, pad] = (np.einsum("ijj->i", st) / ki)[:, None]
-        if scale is not None:
-            scales[i:i + g] = scale
-        names += nm
-        i += g
-    stack += np.swapaxes(stack, 1, 2)
-    stack *= 0.5
-    finite = np.isfinite(stack).all(axis=(1, 2))
-    if finite.all():
-        ev = np.linalg.eigvalsh(stack)
-    else:
-        ev = np.full((N, k), -np.inf)
-        if finite.any():
-            ev[finite] = np.linalg.eigvalsh(stack[finite])
-    lo = ev[:, 0]
-    sc = np.where(np.isnan(scales), np.max(np.abs(ev), axis=1), scales)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rel = np.where(sc > 0, lo / np.where(sc > 0, sc, 1.0), 0.0)
-    rel[~(np.isfinite(lo) & np.isfinite(sc))] = -np.inf
-    return rel, names
-
-
 def closed_loop_radii(vs: VertexSet, F: np.ndarray) -> tuple[float, ...]:
     """Spectral radius of each vertex's closed loop (for LK: worst over the delay range)."""
     Acl = np.asarray(vs.A) + np.asarray(vs.B) @ F  # (L, nz, nz)
@@ -329,35 +299,235 @@ def closed_loop_radii(vs: VertexSet, F: np.ndarray) -> tuple[float, ...]:
     return tuple(float(r) for r in rho.reshape(len(delays), L).max(axis=0))
 
 
+class _Plan:
+    """Per-structure layout of the one (N, k, k) eigenvalue stack that `certify` fills.
+
+    Rows: the blocks of `_block_groups` in its order, then Q (absolute scale), then W and
+    Q_prev (norms only: the scales of the difference blocks). A step computes the few
+    products the blocks are made of ("ingredients"), concatenates them and scatters them
+    into the stack with index arrays built here once, then makes one eigvalsh call: a
+    handful of numpy calls instead of one per sub-block (the step-time budget of an online
+    controller). `lmi_blocks` stays the readable reference the tests compare this against.
+    """
+
+    def __init__(self, struct: LMIStructure) -> None:
+        vs = struct.vset
+        self.A = np.asarray(vs.A, float)
+        self.B = np.asarray(vs.B, float)
+        self.Ad = np.asarray(vs.Ad, float)
+        nz, m, L, dm = vs.nz, vs.m, vs.size, vs.d_max
+        r = struct.Wh.shape[0]
+        self.WhT, self.RhT = struct.Wh.T, struct.Rh.T
+        self.lk, self.nested = struct.lk, struct.nested
+        self.u_index, self.y_index = struct.u_index, struct.y_index
+        mb, pb = len(struct.u_rows), len(struct.y_rows)
+        self.Cy = np.asarray(vs.C, float)[:, self.y_index, :] if pb else None
+        self.cap = struct.lk_w_cap * vs.dbar
+        self.dbar = vs.dbar
+        shapes: dict[str, tuple[int, ...]] = {"c": (1, 1), "g": (1, 1), "x": (1, nz),
+                                              "Q": (nz, nz), "Phi": (L, nz, nz),
+                                              "QW": (nz, r), "YR": (nz, m)}
+        if self.lk:
+            shapes.update(W=(nz, nz), AdW=(L, nz, nz), T=(dm, dm), G=(nz, dm),
+                          capW=(nz, nz), Wd=(nz, nz))
+        if mb:
+            shapes.update(X=(mb, mb), DY=(mb, nz))
+        if pb:
+            shapes["Z"] = (pb, pb)
+            shapes["CP"] = (L, pb, nz)
+            if self.lk:
+                shapes["CAdW"] = (L, pb, nz)
+        if self.nested:
+            shapes.update(Qd=(nz, nz), Qp=(nz, nz))
+        self.ingredients = tuple(shapes)
+        offset, at = {}, 0
+        for name, shp in shapes.items():
+            offset[name] = at
+            at += int(np.prod(shp))
+        self.vec_size = at
+        # blocks: (name, order, placements (ingredient, vertex, row, col, transposed),
+        # diagonal runs of gamma (start, count))
+        blocks: list[tuple[str, int, list[tuple], list[tuple[int, int]]]] = []
+        blocks.append(("initial", nz + 1, [("c", None, 0, 0, False), ("x", None, 0, 1, False),
+                                           ("x", None, 1, 0, True), ("Q", None, 1, 1, False)],
+                       []))
+        if self.lk:
+            blocks.append(("history", dm + nz, [("T", None, 0, 0, False),
+                                                ("G", None, 0, dm, True),
+                                                ("G", None, dm, 0, False),
+                                                ("W", None, dm, dm, False)], []))
+            blocks.append(("lk_cap", nz, [("capW", None, 0, 0, False)], []))
+        n = nz
+        for j in range(L):
+            if self.lk:
+                i1, i2, i3, i4, i5 = n, 2 * n, 3 * n, 3 * n + r, 3 * n + r + m
+                pl = [("Q", None, 0, 0, False), ("Phi", j, 0, i2, True),
+                      ("QW", None, 0, i3, False), ("YR", None, 0, i4, False),
+                      ("Q", None, 0, i5, False), ("W", None, i1, i1, False),
+                      ("AdW", j, i1, i2, True), ("Phi", j, i2, 0, False),
+                      ("AdW", j, i2, i1, False), ("Q", None, i2, i2, False),
+                      ("QW", None, i3, 0, True), ("YR", None, i4, 0, True),
+                      ("Q", None, i5, 0, False), ("Wd", None, i5, i5, False)]
+                blocks.append((f"vertex {j}", 4 * n + r + m, pl, [(i3, r + m)]))
+            else:
+                pl = [("Q", None, 0, 0, False), ("Phi", j, 0, n, True),
+                      ("QW", None, 0, 2 * n, False), ("YR", None, 0, 2 * n + r, False),
+                      ("Phi", j, n, 0, False), ("Q", None, n, n, False),
+                      ("QW", None, 2 * n, 0, True), ("YR", None, 2 * n + r, 0, True)]
+                blocks.append((f"vertex {j}", 2 * n + r + m, pl, [(2 * n, r + m)]))
+        if mb:
+            blocks.append(("input", mb + nz, [("X", None, 0, 0, False), ("DY", None, 0, mb, False),
+                                              ("DY", None, mb, 0, True),
+                                              ("Q", None, mb, mb, False)], []))
+        for j in range(L if pb else 0):
+            pl = [("Z", None, 0, 0, False), ("CP", j, 0, pb, False), ("CP", j, pb, 0, True),
+                  ("Q", None, pb, pb, False)]
+            if self.lk:
+                pl += [("CAdW", j, 0, pb + nz, False), ("CAdW", j, pb + nz, 0, True),
+                       ("W", None, pb + nz, pb + nz, False)]
+            blocks.append((f"output {j}", pb + (2 * nz if self.lk else nz), pl, []))
+        if self.nested:
+            blocks.append(("nested", nz, [("Qd", None, 0, 0, False)], []))
+        self.n_check = len(blocks)
+        blocks.append(("Q", nz, [("Q", None, 0, 0, False)], []))
+        if self.lk:
+            blocks.append(("W", nz, [("W", None, 0, 0, False)], []))
+        if self.nested:
+            blocks.append(("Q_prev", nz, [("Qp", None, 0, 0, False)], []))
+        self.names = [b[0] for b in blocks]
+        index = {name: i for i, name in enumerate(self.names)}
+        self.i_Q = index["Q"]
+        self.i_W = index.get("W", -1)
+        self.i_cap = index.get("lk_cap", -1)
+        self.i_nested = index.get("nested", -1)
+        self.i_Qp = index.get("Q_prev", -1)
+        sizes = [b[1] for b in blocks]
+        self.N, self.k = len(blocks), max(sizes)
+        k = self.k
+        dst: list[np.ndarray] = []
+        src: list[np.ndarray] = []
+        for bi, (_, _, placements, diag_runs) in enumerate(blocks):
+            for ing, j, r0, c0, transposed in placements:
+                shp = shapes[ing]
+                rows, cols = shp[-2], shp[-1]
+                base = offset[ing] + (j * rows * cols if j is not None else 0)
+                I, J = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
+                src.append((base + I * cols + J).ravel())
+                dr, dc = (r0 + J, c0 + I) if transposed else (r0 + I, c0 + J)
+                dst.append((bi * k * k + dr * k + dc).ravel())
+            for start, count in diag_runs:
+                d = np.arange(start, start + count)
+                dst.append(bi * k * k + d * k + d)
+                src.append(np.full(count, offset["g"]))
+        self.dst = np.concatenate(dst).astype(np.intp)
+        self.src = np.concatenate(src).astype(np.intp)
+        self.sizes = np.array(sizes, float)
+        pad_b = [b for b, ki in enumerate(sizes) for _ in range(ki, k)]
+        pad_i = [i for ki in sizes for i in range(ki, k)]
+        self.pad_b, self.pad_i = np.array(pad_b, np.intp), np.array(pad_i, np.intp)
+
+
+_ONE = np.ones(1)
+
+
+def _fill(p: _Plan, sol: LMISolution, data: LMIData) -> np.ndarray:
+    """The (N, k, k) stack of every block of `_block_groups` (same entries), padded."""
+    Q, Y = sol.Q, sol.Y
+    Phi = p.A @ Q + p.B @ Y  # (L, nz, nz)
+    g = np.array([float(sol.gamma)])
+    parts: list = [g, g, np.asarray(data.x, float), Q, Phi, Q @ p.WhT, Y.T @ p.RhT]
+    AdW = None
+    if p.lk:
+        W, T, G = sol.W, sol.T, data.G
+        if W is None or T is None or G is None:
+            raise ValueError("an LK solution needs W, T and the history factor G")
+        parts[0] = np.array([1.0 - float(np.trace(T))])
+        AdW = p.Ad @ W
+        parts += [W, AdW, T, G, p.cap * Q - W, W / p.dbar]
+    else:
+        parts[0] = _ONE
+    if p.u_index.size:
+        if sol.X is None:
+            raise ValueError("a solution with input bounds needs X")
+        parts += [sol.X, np.asarray(data.u_inv, float)[:, None] * Y[p.u_index]]
+    if p.y_index.size:
+        if sol.Z is None:
+            raise ValueError("a solution with output bounds needs Z")
+        Cb = np.asarray(data.y_inv, float)[None, :, None] * p.Cy  # (L, pb, nz)
+        parts += [sol.Z, Cb @ Phi]
+        if p.lk:
+            parts.append(Cb @ AdW)
+    if p.nested:
+        if data.Q_prev is None:
+            raise ValueError("a nested problem needs Q_prev")
+        parts += [data.Q_prev - Q, data.Q_prev]
+    vec = np.concatenate([a.reshape(-1) for a in parts])
+    if vec.size != p.vec_size:
+        raise ValueError("the solution's shapes do not match the problem structure")
+    k = p.k
+    S = np.zeros(p.N * k * k)
+    S[p.dst] = vec[p.src]
+    S = S.reshape(p.N, k, k)
+    S += np.swapaxes(S, 1, 2)
+    S *= 0.5
+    if p.pad_b.size:  # a smaller block padded on the diagonal with its mean eigenvalue
+        tr = np.einsum("ijj->i", S) / p.sizes
+        S[p.pad_b, p.pad_i, p.pad_i] = tr[p.pad_b]
+    return S
+
+
+def _relative_min_eigs(p: _Plan, S: np.ndarray) -> np.ndarray:
+    """Relative smallest eigenvalue of every row (scale: the block's norm, or for a
+    difference of two terms the sum of their norms, as in `lmi_blocks`)."""
+    if np.isfinite(S).all():
+        ev = np.linalg.eigvalsh(S)
+    else:
+        ev = np.full((p.N, p.k), -np.inf)
+        finite = np.isfinite(S).all(axis=(1, 2))
+        if finite.any():
+            ev[finite] = np.linalg.eigvalsh(S[finite])
+    lo = ev[:, 0]
+    sc = np.maximum(np.abs(lo), np.abs(ev[:, -1]))  # the block's own norm by default
+    if p.i_cap >= 0:  # a difference of two terms: the sum of the terms' norms
+        sc[p.i_cap] = p.cap * sc[p.i_Q] + sc[p.i_W]
+    if p.i_nested >= 0:
+        sc[p.i_nested] = sc[p.i_Qp] + sc[p.i_Q]
+    sc[p.i_Q] = 1.0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel = np.where(sc > 0, lo / np.where(sc > 0, sc, 1.0), 0.0)
+    rel[~(np.isfinite(lo) & np.isfinite(sc))] = -np.inf
+    return rel
+
+
 def certify(struct: LMIStructure, sol: LMISolution, data: LMIData,
             tol: float = 1e-6, radii: bool | str = True) -> Certificate:
     """Check `sol` against every block and bound of `struct` at `data` (pure numpy).
 
     radii: compute the closed-loop spectral radii (information, not part of the proof):
     True, False, or "rejected" (only when the check fails, to report the rejected gain).
+    The blocks are those of `lmi_blocks`, filled into one stack (`_Plan`).
     """
     if not np.isfinite(sol.gamma):
         return Certificate(False, -np.inf, "values", -np.inf, False, np.inf, (),
                            "non-finite values")
+    p = struct.certify_plan
     try:
-        groups = _block_groups(struct, sol, data)
+        S = _fill(p, sol, data)
     except ValueError as exc:
         return Certificate(False, -np.inf, "structure", -np.inf, False, np.inf, (), str(exc))
-    # Q itself rides along (its smallest eigenvalue, absolute); every variable appears in
-    # some block, so a non-finite value anywhere shows as -inf
-    groups.append((["Q"], sol.Q[None], 1.0))
-    rel, names = _min_rel_eigs(groups)
-    q_min = float(rel[-1])
+    # every variable appears in some block, so a non-finite value anywhere shows as -inf
+    rel = _relative_min_eigs(p, S)
+    q_min = float(rel[p.i_Q])
     if not np.isfinite(q_min):
         return Certificate(False, -np.inf, "values", -np.inf, False, np.inf, (),
                            "non-finite values")
-    j = int(np.argmin(rel[:-1]))
-    min_rel, worst = float(rel[j]), names[j]
+    j = int(rel[:p.n_check].argmin())
+    min_rel, worst = float(rel[j]), p.names[j]
     viol = 0.0
-    if struct.u_rows and sol.X is not None:
-        viol = max(viol, float(np.max(np.diag(sol.X) - 1.0)))
-    if struct.y_rows and sol.Z is not None:
-        viol = max(viol, float(np.max(np.diag(sol.Z) - 1.0)))
+    if p.u_index.size and sol.X is not None:
+        viol = max(viol, float(sol.X.diagonal().max()) - 1.0)
+    if p.y_index.size and sol.Z is not None:
+        viol = max(viol, float(sol.Z.diagonal().max()) - 1.0)
     bounds_ok = viol <= tol
     q_ok = q_min > 0.0
     ok = bool(min_rel >= -tol and q_ok and bounds_ok)
@@ -367,12 +537,14 @@ def certify(struct: LMIStructure, sol: LMISolution, data: LMIData,
             rho = closed_loop_radii(struct.vset, sol.F)
         except np.linalg.LinAlgError:
             rho = ()
-    reason = "" if ok else "; ".join(
+    if ok:
+        return Certificate(True, min_rel, worst, q_min, bounds_ok, viol, rho, "")
+    reason = "; ".join(
         s for s, bad in ((f"block '{worst}' has relative eigenvalue {min_rel:.3g}",
                           min_rel < -tol),
                          (f"Q is not positive definite (min eigenvalue {q_min:.3g})", not q_ok),
                          (f"bounds exceeded by {viol:.3g} (relative)", not bounds_ok)) if bad)
-    return Certificate(ok, float(min_rel), worst, q_min, bounds_ok, viol, rho, reason)
+    return Certificate(ok, min_rel, worst, q_min, bounds_ok, viol, rho, reason)
 
 
 __all__ = ["Certificate", "LMIData", "LMISolution", "LMIStructure", "certify",

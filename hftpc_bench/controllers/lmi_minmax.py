@@ -209,10 +209,13 @@ def deviation_bounds(model: ControllerModel, struct: LMIStructure, mode: Mode, c
                      x_ss: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Symmetric bounds of the bounded inputs / outputs around the operating point."""
     b = model.bounds
-    ur, yr = list(struct.u_rows), list(struct.y_rows)
-    v = np.minimum(b.u_max[ur] - center_u[ur], center_u[ur] - b.u_min[ur])
-    y_ss = mode.C @ x_ss
-    w = np.minimum(b.y_max[yr] - y_ss[yr], y_ss[yr] - b.y_min[yr])
+    ur, yr = struct.u_index, struct.y_index
+    cu = center_u[ur]
+    v = np.minimum(b.u_max[ur] - cu, cu - b.u_min[ur])
+    if not yr.size:
+        return v, np.zeros(0)
+    y_ss = mode.C[yr] @ x_ss
+    w = np.minimum(b.y_max[yr] - y_ss, y_ss - b.y_min[yr])
     return v, w
 
 
@@ -229,9 +232,11 @@ class TargetCache:
         self.model = model
         self._maps: dict[int, tuple | bool] = {}
         self._pinv: dict[int, np.ndarray] = {}
+        self._index = {id(md): i for i, md in enumerate(model.modes)}
 
     def _key(self, mode: Mode) -> int | None:
-        return next((i for i, md in enumerate(self.model.modes) if md is mode), None)
+        i = self._index.get(id(mode))  # identity, not equality: a blend is never cached
+        return i if i is not None and self.model.modes[i] is mode else None
 
     def __call__(self, mode: Mode, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         key = self._key(mode)
@@ -301,6 +306,7 @@ class HFTPC:
         self._design_at_x0 = True
         self.counts = {"steps": 0, "solves": 0, "failed": 0, "uncertified": 0, "fallback": 0}
         self._targets = TargetCache(self.model)
+        self._one_hot = self.model.switching.kind != "fuzzy" or len(self.model.modes) == 1
         if design:
             self.design_check()
             settle_gc()
@@ -350,7 +356,7 @@ class HFTPC:
                       ) -> tuple[bool, str, float]:
         prob = self.problem(faulty, modes)
         hist, v, w = self._design_history(prob.struct)
-        if np.any(v <= 0) or np.any(w <= 0):
+        if (v <= 0).any() or (w <= 0).any():
             return False, "the target at t = 0 leaves no room inside the bounds", float("nan")
         data, s = scaled_data(prob.struct, hist, v, w)
         res = self.solve_certified(prob, data)
@@ -446,14 +452,11 @@ class HFTPC:
 
     # -- per step ----------------------------------------------------------------------
 
-    def _target(self, mode: Mode, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return self._targets(mode, r)
-
     def _compensation(self, mode: Mode, ctx: ControlContext) -> np.ndarray:
         if not self.settings.compensate:
             return np.zeros(self.model.m)
         fa = np.asarray(ctx.fa_hat, float).reshape(-1)
-        if fa.size == 0 or not np.any(fa):
+        if fa.size == 0 or not fa.any():
             return np.zeros(self.model.m)
         return -self._targets.pinv_B(mode) @ (mode.E @ fa)
 
@@ -469,7 +472,7 @@ class HFTPC:
                center: np.ndarray) -> np.ndarray:
         u = center if F is None else center + F @ lmi_state(vs, dev_hist)
         b = self.model.bounds
-        return np.clip(u, b.u_min, b.u_max)
+        return np.minimum(np.maximum(u, b.u_min), b.u_max)  # np.clip, without its overhead
 
     def step(self, ctx: ControlContext) -> ControlResult:
         t_start = time.perf_counter()
@@ -481,8 +484,11 @@ class HFTPC:
         if faulty != self._last_faulty:
             info["event"] = "switched_to_faulty_set" if faulty else "switched_to_healthy_set"
         self._last_faulty = faulty
-        mode = current_mode(self.model, ctx.mode_weights)
-        x_ss, u_ss = self._target(mode, np.asarray(ctx.reference, float))
+        mode_i = ctx.mode
+        # switched systems: one-hot weights name the mode (what blend_modes would return)
+        mode = (self.model.modes[mode_i] if self._one_hot
+                else current_mode(self.model, ctx.mode_weights))
+        x_ss, u_ss = self._targets(mode, np.asarray(ctx.reference, float))
         u_comp = self._compensation(mode, ctx)
         center = u_ss + u_comp
         info["u_comp"] = u_comp.tolist()
@@ -502,7 +508,7 @@ class HFTPC:
                                  gamma, failed, vs.name, info)
 
         v, w = deviation_bounds(self.model, prob.struct, mode, center, x_ss)
-        if np.any(v <= 0) or np.any(w <= 0):
+        if (v <= 0).any() or (w <= 0).any():
             return result(self._apply(None, vs, dev, center), "target_infeasible",
                           certified=False, failed=True)
         data, s = scaled_data(prob.struct, dev, v, w)
@@ -510,7 +516,6 @@ class HFTPC:
             return result(self._apply(self._F, vs, dev, center), "at_target",
                           certified=True if self._F is not None else None, failed=False,
                           F=self._F)
-        mode_i = ctx.mode
         if self.operation == "per-mode" and mode_i in self.uncertifiable_modes:
             info["reason"] = self.uncertifiable_modes[mode_i]
             status = ("uncertified_kept_previous" if self._F is not None else "failed_no_gain")

@@ -56,6 +56,7 @@ DIRECT_METHOD = "hftpc_clarabel_direct"  # name of the registered cvxpy solve me
 # machine whose cores are shared) and no presolve (it only drops infinite bounds, of which
 # these problems have none, and it would forbid data updates)
 DIRECT_DEFAULTS: dict[str, Any] = {"max_threads": 1, "presolve_enable": False}
+DENSE_MAP_MAX = 200_000  # entries of the parameter -> (A, b) map kept dense
 # cvxpy's word for each Clarabel status (as cvxpy's own Clarabel interface maps them)
 CLARABEL_STATUS = {"Solved": "optimal", "AlmostSolved": "optimal_inaccurate",
                    "PrimalInfeasible": "infeasible", "DualInfeasible": "unbounded",
@@ -192,6 +193,7 @@ class KothareProblem:
         # set_data and _solution translate, so callers only see the model's coordinates
         d = state_scaling(struct) if scaling == "dare" else np.ones(nz)
         self.d = d
+        self._dd = np.outer(d, d)
         Avs = [a * d[None, :] / d[:, None] for a in vs.A]
         Bvs = [b / d[:, None] for b in vs.B]
         Advs = [a * d[None, :] / d[:, None] for a in vs.Ad]
@@ -405,11 +407,12 @@ class KothareProblem:
         om2 = float(self._om) ** 2
         self.last_scaled_gamma = float(np.asarray(gt).reshape(-1)[0]) / om2
         W = get("W") if "W" in self._vars else None
-        return LMISolution(s2 * Q * np.outer(d, d), s2 * Y * d[None, :],
+        dd = self._dd
+        return LMISolution(s2 * Q * dd, s2 * Y * d[None, :],
                            s2 * self.last_scaled_gamma,
                            get("X") if "X" in self._vars else None,
                            self._z_value(get),
-                           None if W is None else s2 * W * np.outer(d, d),
+                           None if W is None else s2 * W * dd,
                            get("T") if "T" in self._vars else None)
 
     def _z_value(self, get) -> np.ndarray | None:
@@ -518,20 +521,16 @@ class DirectResult:
     solver_s: float  # perf_counter around the Clarabel calls of this solve
     setup_s: float  # the part spent building a new solver object (0 after an update)
     reported_s: float  # Clarabel's solve_time (includes the object's original setup)
-    offsets: dict = field(default_factory=dict)
+    gather: dict = field(default_factory=dict)  # variable name -> index array into x
 
     @property
     def has_solution(self) -> bool:
         return self.x is not None and self.status in ("optimal", "optimal_inaccurate")
 
     def value(self, name: str) -> np.ndarray | None:
-        if self.x is None or name not in self.offsets:
+        if self.x is None or name not in self.gather:
             return None
-        col, size, shape, E = self.offsets[name]
-        v = self.x[col:col + size]
-        # cvxpy stacks a matrix variable column by column (Fortran order)
-        return (E @ v).reshape(shape, order="F") if E is not None else v.reshape(shape,
-                                                                                 order="F")
+        return self.x[self.gather[name]]
 
 
 class ClarabelDirect:
@@ -562,6 +561,13 @@ class ClarabelDirect:
         indices, indptr, shape = pp.reduced_A.problem_data_index
         self.m, self.n = int(shape[0]), int(shape[1]) - 1
         self.a_nnz = int(indptr[self.n])
+        # the map as Clarabel wants it (A x + s = b: cvxpy's tensor holds -A), dense when
+        # small: a dense product of a few thousand entries beats a scipy.sparse call
+        sign = np.ones(self.tensor.shape[0])
+        sign[:self.a_nnz] = -1.0
+        signed = spa.diags(sign) @ self.tensor
+        small = signed.shape[0] * signed.shape[1] <= DENSE_MAP_MAX
+        self._map = signed.toarray() if small else spa.csr_matrix(signed)
         self.A_indices = np.asarray(indices[:self.a_nnz], np.int64)
         self.A_indptr = np.asarray(indptr[:self.n + 1], np.int64)
         self.b_rows = np.asarray(indices[self.a_nnz:], np.int64)
@@ -579,9 +585,14 @@ class ClarabelDirect:
             col = pp.param_id_to_col[p.id]
             self.layout.append((p, col, int(np.prod(p.shape)) if p.shape else 1))
         self.theta[pp.param_id_to_col[-1] if -1 in pp.param_id_to_col else -1] = 1.0
-        self.offsets = {}
+        # each variable's entries in Clarabel's x, as an index array of the variable's shape:
+        # cvxpy stacks a matrix column by column (Fortran order), a symmetric one as its
+        # triangle (E has exactly one 1 per row), so one fancy index reads it
+        self.gather = {}
         for name, (v, vshape, E) in kp._vars.items():
-            self.offsets[name] = (int(pp.var_id_to_col[v.id]), int(v.size), vshape, E)
+            col, size = int(pp.var_id_to_col[v.id]), int(v.size)
+            flat = col + (np.argmax(E, axis=1) if E is not None else np.arange(size))
+            self.gather[name] = np.asarray(flat, np.intp).reshape(vshape, order="F")
         self._solvers: dict[tuple, Any] = {}
         self._check_against_cvxpy(data)
 
@@ -625,11 +636,10 @@ class ClarabelDirect:
         """(nonzeros of A in CSC order, b) at `data`, as Clarabel wants them: A x + s = b (cvxpy's
         tensor holds -A and b)."""
         self.fill(data)
-        flat = self.tensor @ self.theta
-        a = -flat[:self.a_nnz]
+        flat = self._map @ self.theta
         b = np.zeros(self.m)
         b[self.b_rows] = flat[self.a_nnz:]
-        return a, b
+        return flat[:self.a_nnz], b
 
     def apply(self, data: LMIData | None) -> tuple[spa.csc_matrix, np.ndarray]:
         a, b = self.values(data)
@@ -647,7 +657,10 @@ class ClarabelDirect:
 
     def solve(self, data: LMIData, opts: dict) -> DirectResult:
         a, b = self.values(data)
-        key = tuple(sorted((k, repr(v)) for k, v in opts.items()))
+        try:  # one solver object per option set (hashable values: no repr per step)
+            key = tuple(sorted(opts.items()))
+        except TypeError:
+            key = tuple(sorted((k, repr(v)) for k, v in opts.items()))
         t0 = time.perf_counter()
         solver = self._solvers.get(key)
         setup = 0.0
@@ -665,7 +678,7 @@ class ClarabelDirect:
         status = CLARABEL_STATUS.get(str(res.status), "solver_error")
         x = np.asarray(res.x, float) if status in ("optimal", "optimal_inaccurate") else None
         return DirectResult(status, x, int(res.iterations), spent, setup,
-                            float(res.solve_time), self.offsets)
+                            float(res.solve_time), self.gather)
 
 
 def settle_gc() -> None:

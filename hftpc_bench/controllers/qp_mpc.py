@@ -18,7 +18,9 @@ by s = 1/max diag(H) (the minimizer is unchanged; absolute solver tolerances the
 same thing for every model) and with the rows of G normalised.
 
 For switched (one-hot) modes every matrix is built once per mode at construction; a step
-only forms the vectors f and h. For blended T-S models they are rebuilt each step.
+only forms the vectors f and h. For blended T-S models they are rebuilt (block by block, the
+DARE included) when a membership has moved by more than `reblend_tolerance` since the last
+rebuild, and reused as a whole otherwise (0: rebuilt every step).
 
 Warm start (solvers.QP_WARM_START), checked with qpsolvers 4.13 by iteration counts with and
 without `initvals`: daqp (primal_start), osqp and proxqp use it; piqp, clarabel and quadprog
@@ -31,8 +33,8 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
-from functools import cached_property
+from dataclasses import dataclass, field, replace
+from functools import cached_property, lru_cache, partial
 from typing import Any
 
 import numpy as np
@@ -139,6 +141,8 @@ class _Maps:
     nU: int
     nw: int
     h_end: int
+    has_h: bool = False  # rows h follow y[nU + nw]
+    has_slack: bool = False  # rows of the slack follow h
 
 
 @dataclass(frozen=True, eq=False)
@@ -146,7 +150,8 @@ class Prediction:
     """Everything of the condensed QP that does not depend on the state, reference or fault.
 
     H, f, G, h are those of the *scaled* QP (cost times `scale`, rows of G normalised); the
-    prediction matrices Phi, Gamma, Gamma_o and the weights Qbar, Rbar are unscaled.
+    prediction matrices Phi, Gamma, Gamma_o and the weights Qbar (kept as its diagonal
+    blocks Qb), Rbar are unscaled.
     """
 
     mode_name: str
@@ -164,7 +169,7 @@ class Prediction:
     Phi: np.ndarray  # (nz N, nz): block i is Abar^(i+1)
     Gamma: np.ndarray  # (nz N, m N)
     Gamma_o: np.ndarray  # (nz N, n): response to a constant offset e on x+
-    Qbar: np.ndarray  # (nz N, nz N) state weights of stages 1..N (P at N)
+    Qb: np.ndarray  # (N, nz, nz) diagonal blocks of Qbar: weights of z_1..z_N (P at N)
     Rbar: np.ndarray  # (m N, m N)
     du_weight: float
     terminal: str  # "dare" | "Q0" (DARE failed or not asked)
@@ -186,6 +191,15 @@ class Prediction:
     maps: dict[int, _Maps] = field(default_factory=dict, repr=False)
 
     @cached_property
+    def Qbar(self) -> np.ndarray:
+        """(nz N, nz N) block-diagonal state weight, dense (for checks; not used per step)."""
+        return sla.block_diag(*self.Qb)
+
+    def qbar_times(self, M: np.ndarray) -> np.ndarray:
+        """Qbar @ M block by block (M with nz N rows, or a vector of that length)."""
+        return np.matmul(self.Qb, M.reshape(self.N, self.nz, -1)).reshape(M.shape)
+
+    @cached_property
     def H_csc(self) -> spa.csc_matrix:
         return spa.csc_matrix(self.H)
 
@@ -193,19 +207,68 @@ class Prediction:
     def G_csc(self) -> spa.csc_matrix | None:
         return None if self.G is None else spa.csc_matrix(self.G)
 
+    @cached_property
+    def _box(self) -> tuple[float, float]:
+        return float(self.lb[0]), float(self.ub[0])
+
     def box_violation(self, U: np.ndarray) -> float:
         """Largest violation of the input bounds of a single-input, output-unbounded QP.
 
-        Two reductions instead of the general `max_violation`; NaN if U is not finite.
+        max(lb - min U, max U - ub) instead of the general `max_violation`, on Python floats
+        (N ~ 20 values: faster than numpy's reductions); NaN if U holds a NaN.
         """
-        v = max(self.lb[0] - float(U.min()), float(U.max()) - self.ub[0])
+        lo, hi = self._box
+        vals = U.tolist()
+        total = sum(vals)
+        if total == total:  # no NaN: Python's min/max are exact (they may skip a NaN)
+            return max(lo - min(vals), max(vals) - hi)
+        v = max(lo - float(U.min()), float(U.max()) - hi)  # NaN, or +inf and -inf
         return v if v == v else math.nan
 
-    @property
-    def fast_check(self) -> Callable[[np.ndarray], float] | None:
-        if self.m == 1 and self.G is None and self.lb is not None and self.ub is not None:
-            return self.box_violation
-        return None
+    @cached_property
+    def _all_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """[G; I; -I] and a buffer for [h; ub; -lb]: every constraint as one product."""
+        nG, nU = self.G.shape
+        return (np.vstack([self.G, np.eye(nU), -np.eye(nU)]),
+                np.concatenate([np.zeros(nG), self.ub, -self.lb]))
+
+    def rows_violation(self, U: np.ndarray, h: np.ndarray) -> float:
+        """`max_violation` of a QP with finite lb, ub and rows G U <= h, in one product."""
+        Gx, hx = self._all_rows
+        hx[:len(h)] = h
+        v = float((Gx @ U - hx).max())
+        if v == v:
+            return max(v, 0.0)
+        # NaN: in U or h (0 * inf in the identity rows too): the part by part check decides
+        rows = float((self.G @ U - h).max())
+        v = max(0.0, float((self.lb - U).max()), float((U - self.ub).max()), rows)
+        return v if v == v and rows == rows else math.nan
+
+    def step_check(self, h: np.ndarray | None) -> Callable[[np.ndarray], float] | None:
+        """A cheaper equivalent of `max_violation` for this step's QP, if there is one."""
+        if self.lb is None or self.ub is None:
+            return None
+        if self.G is None:
+            return self.box_violation if self.m == 1 else None
+        return partial(self.rows_violation, h=h)
+
+    @cached_property
+    def _qp_objects(self) -> dict[bool, qpsolvers.Problem]:
+        return {}
+
+    def step_problem(self, f: np.ndarray, h: np.ndarray | None,
+                     sparse: bool) -> qpsolvers.Problem:
+        """This prediction's QP with this step's q = f and h: one object per prediction,
+        its vectors replaced each step (the controller's own; `build_qp` makes new ones)."""
+        qp = self._qp_objects.get(sparse)
+        if qp is None:
+            qp = self._qp_objects[sparse] = qpsolvers.Problem(
+                self.H_csc if sparse else self.H, f,
+                None if self.G is None else (self.G_csc if sparse else self.G), h,
+                None, None, self.lb, self.ub)
+        qp.q = f
+        qp.h = h
+        return qp
 
     def predict(self, z: np.ndarray, U: np.ndarray, e: np.ndarray) -> np.ndarray:
         """Predicted augmented states z_1..z_N as rows (N, nz), e = E fa_hat + c."""
@@ -260,10 +323,10 @@ def _build_maps(pred: Prediction, L: int) -> _Maps:
     u0 = np.tile(t.u0, N)
     Fw = pred.GQ @ Ew - pred.Rs @ Uw
     f0 = pred.GQ @ e0 - pred.Rs @ u0
-    QE, RU = pred.Qbar @ Ew, pred.Rbar @ Uw
+    QE, RU = pred.qbar_times(Ew), pred.Rbar @ Uw
     Mw = Ew.T @ QE + Uw.T @ RU
     mw = QE.T @ e0 + RU.T @ u0
-    c0 = float(e0 @ (pred.Qbar @ e0) + u0 @ (pred.Rbar @ u0))
+    c0 = float(e0 @ pred.qbar_times(e0) + u0 @ (pred.Rbar @ u0))
     nw = Ew.shape[1]
     blocks = [Fw, 0.5 * (Mw + Mw.T), mw[None, :]]
     offs = [f0, np.zeros(nw), np.zeros(1)]
@@ -275,15 +338,27 @@ def _build_maps(pred: Prediction, L: int) -> _Maps:
     h_rows = 0 if pred.Hw is None else pred.Hw.shape[0]
     nU = m * N
     return _Maps(np.ascontiguousarray(np.vstack(blocks)), np.concatenate(offs), c0, nU, nw,
-                 nU + nw + 1 + h_rows)
+                 nU + nw + 1 + h_rows, pred.Hw is not None, pred.Xw is not None)
+
+
+@lru_cache(maxsize=8)
+def _toeplitz_lags(N: int) -> np.ndarray:
+    """(N, N) block index i - j of a lower block-Toeplitz matrix, N above the diagonal."""
+    row, col = np.indices((N, N))
+    lags = np.where(row >= col, row - col, N)
+    lags.flags.writeable = False
+    return lags
 
 
 def prediction_matrices(model: ControllerModel, mode: Mode, settings: QPMPCSettings,
                         probe_target: bool = True) -> Prediction:
     """Build the constant part of the condensed QP for one nominal model (formulations §7).
 
-    `probe_target=False` (blended T-S models, rebuilt every step) skips the affine probe of
-    `tracking_target`: the step then calls it once per distinct preview row.
+    Block by block: the powers of Abar once, Gamma gathered from them by one fancy index,
+    Gamma'Qbar and Gamma'Qbar Gamma from the N diagonal blocks of Qbar (never the dense
+    (nz N)^2 matrix). `probe_target=False` (blended T-S models, built while the memberships
+    move) skips the affine probe of `tracking_target`: the step then calls it once per
+    distinct preview row.
     """
     N, n, m = int(settings.horizon), mode.n, mode.m
     d_max = int(model.delay.d_max)
@@ -291,26 +366,32 @@ def prediction_matrices(model: ControllerModel, mode: Mode, settings: QPMPCSetti
     Abar, Bbar = delay_augment(np.asarray(mode.A), np.asarray(mode.Ad), np.asarray(mode.B),
                                d_nom, d_max)
     nz = Abar.shape[0]
-    powers = [np.eye(nz)]
-    for _ in range(N):
-        powers.append(Abar @ powers[-1])
-    Phi = np.vstack(powers[1:])
-    AB = np.vstack(powers[:N]) @ Bbar  # block i: Abar^i Bbar
-    Gamma = np.zeros((nz * N, m * N))
-    for j in range(N):  # block column j: u_j reaches z_{j+1}, z_{j+2}, ... (lower Toeplitz)
-        Gamma[j * nz:, j * m:(j + 1) * m] = AB[:(N - j) * nz]
-    Gamma_o = np.cumsum(np.vstack(powers[:N]).reshape(N, nz, nz)[:, :, :n], axis=0)
-    Gamma_o = Gamma_o.reshape(N * nz, n)
+    powers = np.empty((N + 1, nz, nz))  # Abar^0 .. Abar^N
+    powers[0] = np.eye(nz)
+    for i in range(N):
+        np.matmul(Abar, powers[i], out=powers[i + 1])
+    Phi = powers[1:].reshape(N * nz, nz)
+    AB = np.zeros((N + 1, nz, m))  # block i: Abar^i Bbar; block N: zero (upper triangle)
+    np.matmul(powers[:N], Bbar, out=AB[:N])
+    # block (i, j): u_j reaches z_{i+1} through Abar^(i-j) Bbar (lower block Toeplitz)
+    Gamma = AB[_toeplitz_lags(N)].transpose(0, 2, 1, 3).reshape(N * nz, N * m)
+    Gamma_o = np.cumsum(powers[:N, :, :n], axis=0).reshape(N * nz, n)
 
     Q0 = np.asarray(model.Q0, float)
     R0 = np.asarray(model.R0, float)
     Qt = np.zeros((nz, nz))
     Qt[:n, :n] = Q0
     P, terminal, note = _terminal_weight(Abar, Bbar, Qt, R0, settings.terminal)
-    Qbar = sla.block_diag(*([Qt] * (N - 1) + [P]))
-    Rbar = np.kron(np.eye(N), R0)
+    Qb = np.empty((N, nz, nz))  # the diagonal blocks of Qbar
+    Qb[:] = Qt
+    Qb[-1] = P
+    # Gamma'Qbar = (Qbar'Gamma)', one block row of Gamma per block of Qbar
+    GQ = np.matmul(Qb.transpose(0, 2, 1), Gamma.reshape(N, nz, N * m)).reshape(N * nz, N * m).T
+    Rbar = np.zeros((N, m, N, m))  # I_N kron R0
+    Rbar[np.arange(N), :, np.arange(N), :] = R0
+    Rbar = Rbar.reshape(N * m, N * m)
     du = float(settings.du_weight)
-    H = Gamma.T @ Qbar @ Gamma + Rbar
+    H = GQ @ Gamma + Rbar
     if du > 0:
         D = np.eye(m * N) - np.eye(m * N, k=-m)
         H = H + du * D.T @ D
@@ -327,53 +408,62 @@ def prediction_matrices(model: ControllerModel, mode: Mode, settings: QPMPCSetti
     ub = ub_full if np.all(np.isfinite(ub_full)) else None
     finite = np.concatenate([lb_full[np.isfinite(lb_full)], ub_full[np.isfinite(ub_full)]])
     box_scale = max(1.0, float(np.abs(finite).max())) if finite.size else 1.0
-    rows, hw_rows, h0_rows = [], [], []
-    eye = np.eye(m * N)
-    zero_w = np.zeros(nz + m)
+    # blocks of rows of G, Hw, h0 (in this order: box rows, then output rows) and of the
+    # output rows no input moves (Xw, x0)
+    g_rows: list[np.ndarray] = []
+    hw_rows: list[np.ndarray] = []
+    h0_rows: list[np.ndarray] = []
+    xw_rows: list[np.ndarray] = []
+    x0_rows: list[np.ndarray] = []
     for full, sign, used in ((lb_full, -1.0, lb), (ub_full, 1.0, ub)):
         if used is None:  # mixed finite/infinite input bounds: the finite ones as rows
-            for j in np.flatnonzero(np.isfinite(full)):
-                rows.append(sign * eye[j])
-                hw_rows.append(zero_w)
-                h0_rows.append(sign * full[j])
-    n_box_rows = len(rows)
-    xw_rows: list[np.ndarray] = []
-    x0_rows: list[float] = []
+            idx = np.flatnonzero(np.isfinite(full))
+            g_rows.append(sign * np.eye(m * N)[idx])
+            hw_rows.append(np.zeros((len(idx), nz + m)))
+            h0_rows.append(sign * full[idx])
+    n_box_rows = sum(len(g) for g in g_rows)
     if b.has_output_bounds:
         Cbar = augment_cols(np.asarray(mode.C, float), d_max)
         p = Cbar.shape[0]
 
         def stack(M: np.ndarray) -> np.ndarray:  # (I_N kron Cbar) M, block by block
-            return np.einsum("pz,izk->ipk", Cbar, M.reshape(N, nz, -1)).reshape(N * p, -1)
+            return np.matmul(Cbar, M.reshape(N, nz, -1)).reshape(N * p, -1)
 
-        CG, CP, CO = stack(Gamma), stack(Phi), stack(Gamma_o)
-        y_min = np.tile(np.asarray(b.y_min, float), N)
+        # all output rows at once: y <= y_max (sign +1) first, then y >= y_min (sign -1)
         y_max = np.tile(np.asarray(b.y_max, float), N)
+        y_min = np.tile(np.asarray(b.y_min, float), N)
+        i_max, i_min = np.flatnonzero(np.isfinite(y_max)), np.flatnonzero(np.isfinite(y_min))
+        idx = np.concatenate([i_max, i_min])
+        sign = np.concatenate([np.ones(len(i_max)), -np.ones(len(i_min))])[:, None]
+        bound = np.concatenate([y_max[i_max], y_min[i_min]])
+        CG = stack(Gamma)
         row_tol = 1e-12 * max(1.0, float(np.abs(CG).max()) if CG.size else 1.0)
-        for bound, sign in ((y_max, 1.0), (y_min, -1.0)):
-            idx = np.flatnonzero(np.isfinite(bound))
-            g = sign * CG[idx]
-            wrow = np.hstack([-sign * CP[idx], -sign * CO[idx] @ E])
-            r0 = sign * (bound[idx] - CO[idx] @ c)
-            norm = np.linalg.norm(g, axis=1)
-            fixed = norm <= row_tol  # the output is fixed by z and e: checked, not solved for
-            xw_rows.extend(wrow[fixed])
-            x0_rows.extend(r0[fixed])
-            keep = ~fixed
-            rows.extend(g[keep] / norm[keep, None])
-            hw_rows.extend(wrow[keep] / norm[keep, None])
-            h0_rows.extend(r0[keep] / norm[keep])
-    G = np.array(rows) if rows else None
+        g = sign * CG[idx]
+        CO = stack(Gamma_o)[idx]
+        wrow = -sign * np.hstack([stack(Phi)[idx], CO @ E])
+        r0 = sign[:, 0] * (bound - CO @ c)
+        norm = np.linalg.norm(g, axis=1)
+        fixed = norm <= row_tol  # the output is fixed by z and e: checked, not solved for
+        xw_rows.append(wrow[fixed])
+        x0_rows.append(r0[fixed])
+        keep = ~fixed
+        g_rows.append(g[keep] / norm[keep, None])
+        hw_rows.append(wrow[keep] / norm[keep, None])
+        h0_rows.append(r0[keep] / norm[keep])
+    n_rows = sum(len(g) for g in g_rows)
+    n_fixed = sum(len(x) for x in x0_rows)
+    x0 = np.concatenate(x0_rows) if n_fixed else None
     pred = Prediction(
         mode_name=mode.name, N=N, n=n, m=m, q=len(model.tracked), nz=nz, d_nom=d_nom,
         d_max=d_max, Abar=Abar, Bbar=Bbar, E=E, c=c, Phi=Phi, Gamma=Gamma, Gamma_o=Gamma_o,
-        Qbar=Qbar, Rbar=Rbar, du_weight=du, terminal=terminal, terminal_note=note,
-        scale=scale, H=Hs, GQ=scale * (Gamma.T @ Qbar),
-        Rs=scale * Rbar, lb=lb, ub=ub, G=G,
-        rhs_scale=max(box_scale, float(np.abs(x0_rows).max()) if x0_rows else 1.0),
-        Hw=np.array(hw_rows) if rows else None, h0=np.array(h0_rows) if rows else None,
-        n_output_rows=len(rows) - n_box_rows,
-        Xw=np.array(xw_rows) if xw_rows else None, x0=np.array(x0_rows) if xw_rows else None,
+        Qb=Qb, Rbar=Rbar, du_weight=du, terminal=terminal, terminal_note=note,
+        scale=scale, H=Hs, GQ=scale * GQ,
+        Rs=scale * Rbar, lb=lb, ub=ub, G=np.concatenate(g_rows) if n_rows else None,
+        rhs_scale=max(box_scale, float(np.abs(x0).max()) if n_fixed else 1.0),
+        Hw=np.concatenate(hw_rows) if n_rows else None,
+        h0=np.concatenate(h0_rows) if n_rows else None,
+        n_output_rows=n_rows - n_box_rows,
+        Xw=np.concatenate(xw_rows) if n_fixed else None, x0=x0,
         target=_probe_target(model, mode) if probe_target else _NO_TARGET)
     return pred
 
@@ -416,18 +506,19 @@ def _step_vectors(pred: Prediction, model: ControllerModel, mode: Mode, z: np.nd
         w = np.concatenate((z, fa_hat, preview.ravel()))
         y = mp.K @ w
         y += mp.k0
-        nU, j = mp.nU, mp.nU + mp.nw
+        nU = mp.nU
+        j = nU + mp.nw
         f = y[:nU]
         const = float(w @ y[nU:j]) + 2.0 * float(y[j]) + mp.c0
-        h = y[j + 1:mp.h_end] if pred.Hw is not None else None
-        slack = y[mp.h_end:] if pred.Xw is not None else None
+        h = y[j + 1:mp.h_end] if mp.has_h else None
+        slack = y[mp.h_end:] if mp.has_slack else None
     else:
         zf = np.concatenate((z, fa_hat))
         Xs, Us = _slow_targets(pred, model, mode, preview, fa_hat)
         Zs = (Xs @ _tile(pred.nz, pred.n).T).ravel()
         e_free = pred.Phi @ z + pred.Gamma_o @ (pred.E @ fa_hat + pred.c) - Zs
         f = pred.GQ @ e_free - pred.Rs @ Us
-        const = float(e_free @ (pred.Qbar @ e_free) + Us @ (pred.Rbar @ Us))
+        const = float(e_free @ pred.qbar_times(e_free) + Us @ (pred.Rbar @ Us))
         h = None if pred.Hw is None else pred.Hw @ zf + pred.h0
         slack = None if pred.Xw is None else pred.Xw @ zf + pred.x0
     if pred.du_weight > 0:
@@ -591,6 +682,25 @@ class _PlanState:
     age: int = 0  # shifts since it was fresh
 
 
+def _close(a: list[float], b: list[float], tol: float) -> bool:
+    """max_i |a_i - b_i| <= tol (False if any is NaN); floats: ~5x faster than numpy here."""
+    for x, y in zip(a, b, strict=True):
+        if not abs(x - y) <= tol:
+            return False
+    return True
+
+
+@dataclass(slots=True)
+class _Blend:
+    """The T-S prediction built for the memberships `weights`, reused while they stay close."""
+
+    weights: list[float]  # memberships at the (re)build
+    mode: Mode  # current_mode(model, weights): the blended model, or one rule's own
+    pred: Prediction
+    probed: bool  # the affine probe of the target was tried (at the first reuse)
+    blended: bool  # False: one rule's constant prediction (weights at a vertex)
+
+
 class QPMPC:
     """Condensed QP-MPC with the nominal model of the current mode (formulations.md §7)."""
 
@@ -616,27 +726,56 @@ class QPMPC:
         self._preds = tuple(prediction_matrices(self.model, md, self.settings)
                             for md in self.model.modes)
         self._one_hot = self.model.switching.kind != "fuzzy"
-        self._checks = tuple(pr.fast_check for pr in self._preds)
         self._delayed = self.model.delay.d_max > 0
         self._n_modes = len(self.model.modes)
         self._warm = np.empty(self.model.m * int(self.settings.horizon))  # solvers copy it
         self._plan = _PlanState()
+        self._cond: dict[str, float] | None = None
         self._blended_dare_failures = 0
-        self._blended_steps = 0
+        self._blended_steps = 0  # steps on a blended T-S model (rebuilt or reused)
+        self._blended_rebuilds = 0  # blended predictions built
+        self._reblend_tol = float(self.settings.reblend_tolerance)
+        if not self._reblend_tol >= 0:
+            raise ValueError("qp-mpc reblend_tolerance must be >= 0; found "
+                             f"{self.settings.reblend_tolerance}")
+        self._blend: _Blend | None = None
         b = self.model.bounds
         self._u_lo, self._u_hi = np.asarray(b.u_min, float), np.asarray(b.u_max, float)
 
     # -- helpers ------------------------------------------------------------------------
 
-    def _prediction(self, mode: Mode) -> Prediction:
+    def _blended_prediction(self, weights: np.ndarray,
+                            w: list[float]) -> tuple[_Blend, bool]:
+        """The T-S prediction for memberships `weights` (`w`: the same as a list) and
+        whether an earlier one was reused.
+
+        Reused while max_i |h_i - h_i(last rebuild)| <= reblend_tolerance (> 0); the reused
+        prediction keeps its own model (matrices, offsets, target) as a whole. At its first
+        reuse the target is probed for its affine map, so later reuses are one product.
+        """
+        b = self._blend
+        if b is not None and self._reblend_tol > 0 and _close(w, b.weights, self._reblend_tol):
+            if not b.probed:
+                b.probed = True
+                target = _probe_target(self.model, b.mode)
+                if target.affine:
+                    b.pred = replace(b.pred, target=target, maps={})
+            self._blended_steps += b.blended
+            return b, True
+        mode = current_mode(self.model, weights)
         for md, pred in zip(self.model.modes, self._preds, strict=True):
             if mode is md:
-                return pred
-        pred = prediction_matrices(self.model, mode, self.settings, probe_target=False)
-        self._blended_steps += 1
-        if pred.terminal_note is not None and self.settings.terminal == "dare":
-            self._blended_dare_failures += 1
-        return pred
+                b = _Blend(w, md, pred, True, False)
+                break
+        else:
+            pred = prediction_matrices(self.model, mode, self.settings, probe_target=False)
+            self._blended_steps += 1
+            self._blended_rebuilds += 1
+            if pred.terminal_note is not None and self.settings.terminal == "dare":
+                self._blended_dare_failures += 1
+            b = _Blend(w, mode, pred, False, True)
+        self._blend = b
+        return b, False
 
     def _clip(self, u: np.ndarray) -> np.ndarray:
         return np.minimum(np.maximum(u, self._u_lo), self._u_hi)
@@ -657,19 +796,26 @@ class QPMPC:
         """Solve this step's QP; on any solver problem apply the documented fallback."""
         model = self.model
         if self._one_hot:  # switched: weights are one-hot, current_mode would pick modes[k]
-            idx = ctx.mode if self._n_modes > 1 else 0
-            mode, pred, check = model.modes[idx], self._preds[idx], self._checks[idx]
+            idx = int(ctx.mode_weights.argmax()) if self._n_modes > 1 else 0  # = ctx.mode
+            mode, pred = model.modes[idx], self._preds[idx]
+            reused = False
         else:
-            mode = current_mode(model, ctx.mode_weights)
-            pred = self._prediction(mode)
-            check = pred.fast_check
+            blend, w = self._blend, ctx.mode_weights.tolist()
+            if (blend is not None and blend.probed and self._reblend_tol > 0
+                    and _close(w, blend.weights, self._reblend_tol)):  # the common case
+                self._blended_steps += blend.blended
+                reused = True
+            else:
+                blend, reused = self._blended_prediction(ctx.mode_weights, w)
+            mode, pred = blend.mode, blend.pred
         m = pred.m
         preview = ctx.reference_preview
         if preview is None or len(preview) == 0:
             preview = np.atleast_2d(ctx.reference)
         z = ctx.x_hist.ravel() if self._delayed else ctx.x_hat
         sq = _step_vectors(pred, model, mode, z, ctx.fa_hat, preview, ctx.u_prev)
-        problem = _problem(pred, sq, self.sparse)
+        problem = pred.step_problem(sq.f, sq.h, self.sparse)
+        check = pred.step_check(sq.h)
         plan = self._plan
         initvals = None
         if self.warm_start and plan.U is not None:  # the shifted previous plan
@@ -690,16 +836,34 @@ class QPMPC:
             return ControlResult(self._clip(U[:m]), "optimal", out.solve_time_s,
                                  out.iterations, None, failed=False, vertex_set=pred.mode_name,
                                  info={"objective": J, "fallback": None,
-                                       "warm_started": initvals is not None})
+                                       "warm_started": initvals is not None,
+                                       "prediction_reused": reused})
         u, how = self._fallback(ctx, m)
         info = {"objective": float("nan"), "fallback": how, "error": out.error,
-                "backend_status": out.backend_status, "warm_started": initvals is not None}
+                "backend_status": out.backend_status, "warm_started": initvals is not None,
+                "prediction_reused": reused}
         return ControlResult(u, out.status, out.solve_time_s, out.iterations, None,
                              failed=True, vertex_set=pred.mode_name, info=info)
 
     def reset(self) -> None:
-        """Forget the previous plan (a new run)."""
+        """Forget the previous plan and the last blended prediction (a new run)."""
         self._plan = _PlanState()
+        self._blend = None
+
+    def _model_update_text(self) -> str:
+        tol = self._reblend_tol
+        if tol == 0:
+            return "blended T-S model rebuilt each step (reblend_tolerance 0: exact)"
+        return (f"blended T-S model rebuilt when a membership has moved by more than {tol:g} "
+                "since the last rebuild, reused as a whole (matrices, offsets, target) "
+                "otherwise")
+
+    def _conditions(self) -> dict[str, float]:
+        """cond(H) per mode: fixed after construction, computed once (describe is called
+        again after the run for the counters)."""
+        if self._cond is None:
+            self._cond = {pr.mode_name: float(np.linalg.cond(pr.H)) for pr in self._preds}
+        return self._cond
 
     def describe(self) -> dict:
         s = self.settings
@@ -720,6 +884,8 @@ class QPMPC:
                                    if pr.terminal_note},
             "blended_dare_failures": self._blended_dare_failures,
             "blended_steps": self._blended_steps,
+            "blended_rebuilds": self._blended_rebuilds,
+            "reblend_tolerance": self._reblend_tol,
             "warm_start_requested": bool(s.warm_start),
             "warm_start": self.warm_start,
             "warm_start_note": None if self.warm_start or not s.warm_start else
@@ -730,13 +896,11 @@ class QPMPC:
             "delay_model": ({"kind": "augmented (exact)", "d_nom": p0.d_nom, "d_max": d_max,
                              "state_dim": p0.nz} if d_max > 0 else {"kind": "none"}),
             "fault_in_prediction": "E fa_hat + c held constant over the horizon",
-            "model_update": ("blended T-S model rebuilt each step"
-                             if self.model.switching.kind == "fuzzy"
+            "model_update": (self._model_update_text() if self.model.switching.kind == "fuzzy"
                              else "matrices built once per mode"),
             "cost_scale_per_mode": {pr.mode_name: pr.scale for pr in self._preds},
             # condensing an unstable model over a long horizon is ill-conditioned
-            "hessian_condition_per_mode": {pr.mode_name: float(np.linalg.cond(pr.H))
-                                           for pr in self._preds},
+            "hessian_condition_per_mode": self._conditions(),
             "n_variables": p0.m * p0.N,
             "n_inequalities_per_mode": {pr.mode_name: 0 if pr.G is None else pr.G.shape[0]
                                         for pr in self._preds},
