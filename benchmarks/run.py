@@ -212,17 +212,34 @@ def bench_replay(name: str, n_naive: int, steps: int | None) -> tuple[dict, dict
         contexts = list(_RECORDED)
         # (1) wall and CPU time of every step, replayed
         ctrl = HFTPC(sc)
-        wall, cpu = [], []
+        wall, cpu, solved = [], [], []
         for ctx in contexts:
             c0, t0 = time.thread_time(), time.perf_counter()
-            ctrl.step(ctx)
+            r = ctrl.step(ctx)
             wall.append(1e3 * (time.perf_counter() - t0))
             cpu.append(1e3 * (time.thread_time() - c0))
+            solved.append(bool(np.isfinite(r.solve_time_s) and r.solve_time_s > 0))
         wall_a, cpu_a = np.array(wall[1:]), np.array(cpu[1:])
         Ts_ms = sc.Ts * 1e3
         cpu_out = {"steps": int(wall_a.size), "wall_ms": _q(wall_a), "cpu_ms": _q(cpu_a),
                    "misses_wall": int(np.sum(wall_a > Ts_ms)),
                    "misses_cpu": int(np.sum(cpu_a > Ts_ms))}
+        # (1b) the noise floor: one solved step of median length, stepped again and again
+        # (same data, same work): the spread of its times is the machine's alone
+        idx = [i for i in range(1, len(contexts)) if solved[i]]
+        if idx:
+            times = np.array([wall[i] for i in idx])
+            pick = idx[int(np.argsort(times)[len(times) // 2])]
+            reps = int(min(300, max(50, 3000.0 / max(wall[pick], 1e-3))))
+            same = np.empty(reps)
+            for j in range(reps):
+                t0 = time.perf_counter()
+                ctrl.step(contexts[pick])
+                same[j] = 1e3 * (time.perf_counter() - t0)
+            q = _q(same)
+            cpu_out["same_step"] = {"k": int(pick), "repeats": reps, "ms": q,
+                                    "p99_over_median": q["p99"] / q["median"],
+                                    "misses": int(np.sum(same > Ts_ms))}
         log(f"  {name:17s} replay of {wall_a.size} hftpc steps: wall p99 "
             f"{cpu_out['wall_ms']['p99']:.2f} ms, thread CPU p99 {cpu_out['cpu_ms']['p99']:.2f}"
             f" ms (Ts {Ts_ms:g}); misses wall {cpu_out['misses_wall']}, CPU "
@@ -256,6 +273,35 @@ def bench_replay(name: str, n_naive: int, steps: int | None) -> tuple[dict, dict
         f"{out['hftpc_step_ms']['median'] or 0:7.2f} ms per step: x{out['ratio_median']:.1f}"
         f"  (gamma agree to {out['gamma_rel_diff_max']})")
     return out, cpu_out
+
+
+def bench_deadline(name: str, steps: int | None, fraction: float = 0.8) -> dict:
+    """hftpc with a solve budget per step (`time_limit_s` = fraction * Ts): the real-time
+    variant. Its results depend on the machine's speed (never used by a shipped scenario);
+    the report counts the steps that ran out of time and kept the previous gain."""
+    from dataclasses import replace
+
+    from hftpc_bench.metrics import iae
+    from hftpc_bench.runner import single_threaded_blas
+    from hftpc_bench.scenario import load_scenario
+    from hftpc_bench.simulate import simulate_controller
+
+    sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
+    limit = fraction * sc.Ts
+    sc = replace(sc, hftpc=replace(sc.hftpc, time_limit_s=limit))
+    with single_threaded_blas():
+        run = simulate_controller(sc, "hftpc", steps=steps)
+    t = timing_of(run, sc.Ts)
+    df = run.frame()
+    words = df["solver_status"].astype(str)
+    out_of_time = int(np.sum(words.str.contains("user_limit").to_numpy()))
+    e = (df["ytrue_0"] - df["r_0"]).to_numpy(float)
+    res = {"time_limit_s": limit, "fraction": fraction, "timing": t,
+           "out_of_time_steps": out_of_time, "iae": iae(e, sc.Ts)}
+    log(f"  {name:17s} time_limit_s {limit * 1e3:.0f} ms: step p99 "
+        f"{t['step_ms']['p99'] or 0:.2f} ms, max {t['step_ms']['max'] or 0:.2f} ms, misses "
+        f"{t['deadline_misses']}/{t['steps']}, out of time {out_of_time}")
+    return res
 
 
 # ----------------------------------------------------------------------------------------
@@ -296,7 +342,10 @@ def targets(bench: dict) -> list[tuple[str, str, str, bool | None]]:
                      None if qo is None else qo <= TARGETS["qp_overhead"]))
         for key in ("hftpc", "hftpc-offline", "qp-mpc/daqp"):
             w = (c.get(key) or {}).get("wall")
-            if w:
+            if w and not (c.get(key) or {}).get("steps"):  # design failed: no loop to share
+                rows.append((f"harness share <= 10 % of the wall time without design ({key})",
+                             name, "— (no closed loop: design failed)", None))
+            elif w:
                 share = w["harness_share"]
                 rows.append((f"harness share <= 10 % of the wall time without design ({key})",
                              name, f"{100 * share:.1f} % ({w['harness_ms_per_step']:.4f} ms/step;"
@@ -379,6 +428,41 @@ def write_report(bench: dict, out: Path, figures: list[str]) -> None:
             L.append(f"| {name} | {r['steps']} | {_f(w['median'])} | {_f(w['p99'])} | "
                      f"{_f(w['max'])} | {_f(c['median'])} | {_f(c['p99'])} | {_f(c['max'])} | "
                      f"{r['misses_wall']} | {r['misses_cpu']} |")
+        L += ["", "The same step again and again: one recorded step of median length (a solved "
+              "one) stepped repeatedly by the same controller — the same data and the same "
+              "work each time, so the spread of its times is the machine's alone. Where its "
+              "p99 / median is as large as the run's, the run's tail is machine noise, not a "
+              "slow step of the controller (a virtual machine's neighbours slow a running "
+              "thread without descheduling it, so the thread CPU time above does not remove "
+              "it either).", "",
+              "| scenario | step k | repeats | median | p99 | max | p99 / median | misses |",
+              "|---|---|---|---|---|---|---|---|"]
+        for name, r in (bench.get("replay") or {}).items():
+            ss = r.get("same_step")
+            if ss:
+                q = ss["ms"]
+                L.append(f"| {name} | {ss['k']} | {ss['repeats']} | {_f(q['median'])} | "
+                         f"{_f(q['p99'])} | {_f(q['max'])} | {_f(ss['p99_over_median'])} | "
+                         f"{ss['misses']} |")
+        L.append("")
+    dl = bench.get("deadline")
+    if dl:
+        L += ["## hftpc with a step budget (`time_limit_s`)", "",
+              "The real-time variant: the Clarabel solve of a step (and any fallback attempt) "
+              "gets at most the budget; a step that runs out keeps the previous certified gain "
+              "(`failed_kept_previous`, solver status `user_limit`). Results then depend on "
+              "the machine's speed, so no shipped scenario uses it. IAE: tracked-output error "
+              "of this run against the run without a budget above.", "",
+              "| scenario | budget | step median | p99 | max | misses | out-of-time steps | "
+              "IAE (budget) | IAE (none) |", "|---|---|---|---|---|---|---|---|---|"]
+        for name, d in dl.items():
+            st = d["timing"]["step_ms"]
+            ref = ((bench["scenarios"].get(name, {}).get("controllers", {}).get("hftpc") or {})
+                   .get("metrics") or {}).get("iae")
+            L.append(f"| {name} | {d['time_limit_s'] * 1e3:.0f} ms | {_f(st['median'])} | "
+                     f"{_f(st['p99'])} | {_f(st['max'])} | {d['timing']['deadline_misses']}/"
+                     f"{d['timing']['steps']} | {d['out_of_time_steps']} | {_f(d['iae'], 6)} | "
+                     f"{_f(ref, 6)} |")
         L.append("")
     L += ["## hftpc against the naive baseline (cvxpy problem rebuilt every step)", "",
           "Both controllers stepped alternately on the same recorded contexts of an hftpc run "
@@ -519,6 +603,13 @@ def main(argv: list[str] | None = None) -> int:
         for name in names:
             bench["naive"][name], bench["replay"][name] = bench_replay(
                 name, 6 if args.quick else 20, QUICK_STEPS[name] if args.quick else None)
+        log("hftpc with a step budget of 0.8 Ts (the scenarios with Ts below 50 ms)")
+        bench["deadline"] = {}
+        for name in names:
+            Ts = bench["scenarios"][name]["Ts"]
+            if Ts < 0.05:
+                bench["deadline"][name] = bench_deadline(
+                    name, QUICK_STEPS[name] if args.quick else None)
         bench["noise_after"] = noise_probe()
     figures = plot_scenarios(bench, traces, out)
     if not args.no_growth:

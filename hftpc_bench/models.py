@@ -309,8 +309,9 @@ class HFTPCSettings:
     compensate: bool = True  # add u_comp from the fault estimate
     certificate_tol: float = 1e-6  # relative smallest eigenvalue accepted
     per_mode_remedy: bool = True  # if the all-modes set is infeasible, solve per active mode
-    time_limit_s: float | None = None
+    time_limit_s: float | None = None  # the step's solve budget (all attempts together)
     backend: Literal["auto", "direct", "cvxpy"] = "auto"  # auto: direct for clarabel, else cvxpy
+    reblend_tolerance: float = 1e-2  # T-S: keep the blended model (target) within this
 
 
 @dataclass(frozen=True)
@@ -318,6 +319,7 @@ class OfflineSettings:
     n_ellipsoids: int = 40
     ratio: float = 0.9  # x_i = ratio**i x_0 along the initial state direction
     sdp_solver: str = "clarabel"
+    reblend_tolerance: float = 1e-2  # T-S: keep the blended model (target) within this
 
 
 @dataclass(frozen=True)

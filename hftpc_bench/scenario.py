@@ -251,26 +251,32 @@ class ObserverIn(_Strict):
     detection_hold: int = Field(3, ge=1)
 
 
-class QPMPCIn(_Strict):
-    horizon: int = Field(20, ge=1, le=500)
-    qp_solver: str = "daqp"
-    du_weight: FiniteFloat = Field(0.0, ge=0)
-    terminal: Literal["dare", "none"] = "dare"
-    warm_start: bool = True
-    time_limit_s: FiniteFloat | None = Field(None, gt=0)
-    reblend_tolerance: FiniteFloat = 1e-2  # models.QPMPCSettings
+class _ReblendIn(_Strict):
+    """T-S models: the largest membership change for which a controller keeps what it
+    computed from the blended model (qp-mpc: the prediction; hftpc: the target)."""
+
+    reblend_tolerance: FiniteFloat = 1e-2  # models.*Settings
 
     @field_validator("reblend_tolerance")
     @classmethod
     def _non_negative_tolerance(cls, v: float) -> float:
         if v < 0:
             raise ValueError("reblend_tolerance must be >= 0 (the largest membership change "
-                             "for which the blended T-S prediction is reused; 0 rebuilds it "
-                             "every step)")
+                             "for which what was computed from the blended T-S model is "
+                             "reused; 0 recomputes it every step)")
         return v
 
 
-class HFTPCIn(_Strict):
+class QPMPCIn(_ReblendIn):
+    horizon: int = Field(20, ge=1, le=500)
+    qp_solver: str = "daqp"
+    du_weight: FiniteFloat = Field(0.0, ge=0)
+    terminal: Literal["dare", "none"] = "dare"
+    warm_start: bool = True
+    time_limit_s: FiniteFloat | None = Field(None, gt=0)
+
+
+class HFTPCIn(_ReblendIn):
     sdp_solver: str = "clarabel"
     fallback_solver: str | None = None
     delay_method: Literal["augmented", "lk"] = "augmented"
@@ -284,7 +290,7 @@ class HFTPCIn(_Strict):
     backend: Literal["auto", "direct", "cvxpy"] = "auto"
 
 
-class OfflineIn(_Strict):
+class OfflineIn(_ReblendIn):
     n_ellipsoids: int = Field(40, ge=2, le=500)
     ratio: float = Field(0.9, gt=0, lt=1)
     sdp_solver: str = "clarabel"

@@ -42,11 +42,12 @@ class ControllerRun:
     * `observer_s`: the fault-estimation part of the control scheme, per step: the mode
       selection for the observer and the controller, the observer step, the fault detector;
     * `controller_s`: the controller steps (`controller.step`, as the `step_ms` column);
-    * `plant_s`: the plant side: true output, sensor faults and measurement noise, the true
-      mode weights, actuator faults and the plant step (before the partition existed it
-      covered only the last two, which the `plant_ms` column still records per step);
-    * the rest, `harness_s`, is the harness: setup (noise, plant, reference table), building
-      each step's context, recording, the progress callback, the divergence check.
+    * `plant_s`: the plant side: building the plant, its fault injector and the random
+      streams (delays, parameters, measurement noise), then per step the true output, sensor
+      faults and measurement noise, the true mode weights, actuator faults and the plant
+      step (the `plant_ms` column records the last two per step);
+    * the rest, `harness_s`, is the harness: setup (columns, reference table), building each
+      step's context, recording, the progress callback, the divergence check.
 
     `wall_s` runs from the call to the return, so it includes all of these.
     """
@@ -144,6 +145,7 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
     plant_ss, noise_ss = np.random.SeedSequence(seed).spawn(2)
     plant_rng = np.random.default_rng(plant_ss)
     meas_noise = np.random.default_rng(noise_ss).normal(size=(steps, p)) * sc.noise.measurement_std
+    plant_setup_s = perf() - t_start  # the simulated world's random streams: plant side
     cols = _allocate(sc, steps)
     t_design = perf()
     try:
@@ -162,9 +164,11 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
                              wall_s=t_end - t_start, design_s=t_end - t_design)
     describe = controller.describe() if hasattr(controller, "describe") else {}
     design_s = perf() - t_design
+    t_plant = perf()
     plant = make_plant(sc, plant_rng)
     plant.reset(np.asarray(sc.x0))
     injector = FaultInjector(sc.faults, m, p)
+    plant_setup_s += perf() - t_plant
     selector = ModeSelector(model.switching, len(model.modes))
     est_kind = sc.observer.estimate
     watch_fa = est_kind == "actuator"
@@ -202,7 +206,8 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
     ndarray, float64 = np.ndarray, np.dtype(np.float64)
     events: list[dict] = []
     status, message = "ok", ""
-    ctrl_total = plant_total = obs_total = 0.0
+    ctrl_total = obs_total = 0.0
+    plant_total = plant_setup_s
     was_detected = False
     k = 0
     for k in range(steps):

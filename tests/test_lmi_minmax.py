@@ -432,7 +432,37 @@ def test_time_limit_is_passed_as_the_solvers_own_option(monkeypatch) -> None:
             sc.hftpc, sdp_solver=solver, time_limit_s=0.5))
         seen.clear()
         HFTPC(sc2, design=False).step(ctx([0.05, 0.0]))
-        assert seen and seen[0][key] == 0.5 and seen[0]["solver"] == solver.upper()
+        assert seen and 0.45 < seen[0][key] <= 0.5 and seen[0]["solver"] == solver.upper()
+
+
+def test_time_limit_is_one_budget_for_the_step(monkeypatch) -> None:
+    """The fallback attempt gets what the first left of the budget, none once it is spent."""
+    from hftpc_bench.controllers import lmi_minmax as lm
+    from hftpc_bench.controllers.lmi_problem import SolveOutcome
+
+    clock = [0.0]
+    monkeypatch.setattr(lm.time, "perf_counter", lambda: clock[0])
+    limits: list[float] = []
+
+    class Slow:
+        struct = None
+
+        def solve(self, data, name, limit, opts, warm_start=True, backend="auto"):
+            limits.append(limit)
+            clock[0] += 0.3  # every attempt spends 0.3 s and fails
+            return SolveOutcome(name, "user_limit", None, 0.3, 5, float("nan"), 0.0, 0.3)
+
+    attempts = [("clarabel", {}, True, False), ("scs", {}, True, True)]
+    res = lm.certified_solve(Slow(), None, attempts, 1e-6, time_limit_s=0.5)
+    assert limits == pytest.approx([0.5, 0.2]) and not res.accepted
+    assert res.outcome.solve_time_s == pytest.approx(0.6)
+    limits.clear()
+    res = lm.certified_solve(Slow(), None, attempts, 1e-6, time_limit_s=0.25)
+    assert limits == pytest.approx([0.25])
+    assert res.tried == ["clarabel:user_limit", "scs:skipped_no_time_left"]
+    limits.clear()
+    lm.certified_solve(Slow(), None, attempts, 1e-6, time_limit_s=None)
+    assert limits == [None, None]  # no limit: every attempt runs
 
 
 # ----------------------------------------------------------------------------- solving paths
@@ -569,3 +599,30 @@ def test_shipped_pendulum_and_arm_use_lyapunov_krasovskii() -> None:
     for name in ("fuzzy_pendulum", "hybrid_arm", "hybrid_arm_1hz", "hybrid_arm_case_b"):
         sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
         assert sc.hftpc.delay_method == "lk" and sc.hftpc.accept_certified_inaccurate
+
+
+def test_target_cache_keeps_the_blend_within_the_tolerance() -> None:
+    from hftpc_bench.controllers.common import current_mode, tracking_target
+    from hftpc_bench.controllers.lmi_minmax import TargetCache
+
+    model = load_scenario(PENDULUM).model
+    r = np.array([0.0])
+    exact = TargetCache(model, 0.0)
+    kept = TargetCache(model, 1e-2)
+    ws = [np.array([0.30, 0.70]), np.array([0.305, 0.695]), np.array([0.309, 0.691]),
+          np.array([0.32, 0.68]), np.array([1.0, 0.0])]
+    modes = [kept.mode_for(w) for w in ws]
+    assert modes[1] is modes[0] and modes[2] is modes[0]  # moved <= 0.01 from the blend
+    assert modes[3] is not modes[0] and modes[4] is model.modes[0]  # a rule is the rule
+    assert kept.blends == 2
+    for w, md in zip(ws, modes, strict=True):
+        e = exact.mode_for(w)
+        ref = current_mode(model, w)
+        assert np.array_equal(e.A, ref.A) and np.array_equal(e.B, ref.B)  # 0: exact blend
+        x_ss, u_ss = kept(md, r)
+        xr, ur = tracking_target(model, md, r, None)
+        assert np.array_equal(x_ss, xr) and np.array_equal(u_ss, ur)
+        assert np.array_equal(kept.pinv_B(md), np.linalg.pinv(md.B))
+    assert exact.blends == 4
+    sc = load_scenario(PENDULUM)
+    assert sc.hftpc.reblend_tolerance == sc.offline.reblend_tolerance == 1e-2

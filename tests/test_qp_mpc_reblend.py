@@ -251,6 +251,18 @@ def test_scenario_key_default_value_and_negative_value() -> None:
         load_scenario_text(MINIMAL + "controllers:\n  qp-mpc: {reblend_tolerance: .nan}\n")
 
 
+@pytest.mark.parametrize("section", ["hftpc", "hftpc-offline"])
+def test_the_lmi_controllers_take_the_same_key(section: str) -> None:
+    sc = load_scenario_text(MINIMAL + f"controllers:\n  {section}: {{reblend_tolerance: 0}}\n")
+    settings = sc.hftpc if section == "hftpc" else sc.offline
+    assert settings.reblend_tolerance == 0.0
+    text = MINIMAL + f"controllers:\n  {section}: {{reblend_tolerance: -0.5}}\n"
+    with pytest.raises(InputError) as info:
+        load_scenario_text(text, file="bad.yaml")
+    assert info.value.key == f"controllers.{section}.reblend_tolerance"
+    assert "must be >= 0" in str(info.value)
+
+
 def test_cli_validate_rejects_a_negative_tolerance(tmp_path) -> None:
     bad = tmp_path / "bad.yaml"
     bad.write_text(MINIMAL + "controllers:\n  qp-mpc:\n    reblend_tolerance: -1\n")

@@ -133,13 +133,24 @@ def certified_solve(prob: KothareProblem, data: LMIData,
 
     The outcome's times and iterations add up every attempt. Without an acceptable solve,
     the first attempt's outcome is returned (the configured solver's own answer).
+    `time_limit_s` is the budget of the whole step: each attempt gets what is left of it,
+    and none is started once it is spent (a real-time step has one deadline, not one per
+    attempt).
     """
     first: tuple[SolveOutcome, Certificate | None] | None = None
     spent = [0.0, 0.0, 0]
     tried: list[str] = []
     chosen, fell_back = None, False
+    t_start = time.perf_counter()
     for name, opts, warm, is_fallback in attempts:
-        out = prob.solve(data, name, time_limit_s, opts, warm_start=warm, backend=backend)
+        budget = None
+        if time_limit_s is not None:
+            budget = time_limit_s - (time.perf_counter() - t_start)
+            if budget <= 0 and first is not None:
+                tried.append(f"{name}:skipped_no_time_left")
+                break
+            budget = max(budget, 1e-4)
+        out = prob.solve(data, name, budget, opts, warm_start=warm, backend=backend)
         cert = certify(prob.struct, out.solution, data, tol, radii="rejected") \
             if out.solution else None
         spent[0] += out.solve_time_s
@@ -223,16 +234,40 @@ class TargetCache:
     """tracking_target(mode, r) without a least-squares solve per step.
 
     The target is affine in r for a given mode, so for the model's own modes (switched
-    systems; not a T-S blend, which changes every step) it is probed once and checked at a
-    random point; a map that is not affine is evaluated every step. Also caches pinv(B) of
-    each mode for the fault compensation.
+    systems) it is probed once and checked at a random point; a map that is not affine is
+    evaluated every step. Also caches pinv(B) of each mode for the fault compensation.
+
+    T-S models: `mode_for(weights)` blends the rules, and keeps that blend while no
+    membership has moved by more than `reblend_tolerance` since it was made (0: a new blend
+    every step), as qp-mpc keeps its blended prediction; the target of the kept blend at the
+    last reference, and its pinv(B), are reused with it.
     """
 
-    def __init__(self, model: ControllerModel) -> None:
+    def __init__(self, model: ControllerModel, reblend_tolerance: float = 0.0) -> None:
         self.model = model
+        self.reblend_tolerance = float(reblend_tolerance)
         self._maps: dict[int, tuple | bool] = {}
         self._pinv: dict[int, np.ndarray] = {}
         self._index = {id(md): i for i, md in enumerate(model.modes)}
+        self._blend: Mode | None = None
+        self._blend_w: np.ndarray | None = None
+        self._blend_target: tuple[bytes, tuple[np.ndarray, np.ndarray]] | None = None
+        self._blend_pinv: np.ndarray | None = None
+        self.blends = 0  # blended models made (for describe)
+
+    def mode_for(self, weights: np.ndarray) -> Mode:
+        """current_mode(model, weights), with the blend kept within the tolerance."""
+        w = np.asarray(weights, float)
+        kept = self._blend_w
+        if (kept is not None and kept.shape == w.shape
+                and float(np.max(np.abs(w - kept))) <= self.reblend_tolerance):
+            return self._blend  # type: ignore[return-value]
+        mode = current_mode(self.model, w)
+        if self._key(mode) is None:  # a blend, not one of the rules
+            self._blend, self._blend_w = mode, w.copy()
+            self._blend_target = self._blend_pinv = None
+            self.blends += 1
+        return mode
 
     def _key(self, mode: Mode) -> int | None:
         i = self._index.get(id(mode))  # identity, not equality: a blend is never cached
@@ -241,7 +276,14 @@ class TargetCache:
     def __call__(self, mode: Mode, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         key = self._key(mode)
         if key is None:
-            return tracking_target(self.model, mode, r, None)
+            if mode is not self._blend:
+                return tracking_target(self.model, mode, r, None)
+            rb = np.asarray(r, float).tobytes()
+            got = self._blend_target
+            if got is None or got[0] != rb:
+                got = self._blend_target = (rb, tracking_target(self.model, mode, r, None))
+            x_ss, u_ss = got[1]
+            return x_ss.copy(), u_ss.copy()
         aff = self._maps.get(key)
         if aff is None:
             q = len(self.model.tracked)
@@ -262,7 +304,11 @@ class TargetCache:
     def pinv_B(self, mode: Mode) -> np.ndarray:
         key = self._key(mode)
         if key is None:
-            return np.linalg.pinv(mode.B)
+            if mode is not self._blend:
+                return np.linalg.pinv(mode.B)
+            if self._blend_pinv is None:
+                self._blend_pinv = np.linalg.pinv(mode.B)
+            return self._blend_pinv
         if key not in self._pinv:
             self._pinv[key] = np.linalg.pinv(mode.B)
         return self._pinv[key]
@@ -305,7 +351,7 @@ class HFTPC:
         self._last_faulty = False  # Algorithm 3.2 starts on the healthy set
         self._design_at_x0 = True
         self.counts = {"steps": 0, "solves": 0, "failed": 0, "uncertified": 0, "fallback": 0}
-        self._targets = TargetCache(self.model)
+        self._targets = TargetCache(self.model, st.reblend_tolerance)
         self._one_hot = self.model.switching.kind != "fuzzy" or len(self.model.modes) == 1
         if design:
             self.design_check()
@@ -487,7 +533,7 @@ class HFTPC:
         mode_i = ctx.mode
         # switched systems: one-hot weights name the mode (what blend_modes would return)
         mode = (self.model.modes[mode_i] if self._one_hot
-                else current_mode(self.model, ctx.mode_weights))
+                else self._targets.mode_for(ctx.mode_weights))
         x_ss, u_ss = self._targets(mode, np.asarray(ctx.reference, float))
         u_comp = self._compensation(mode, ctx)
         center = u_ss + u_comp
@@ -586,6 +632,8 @@ class HFTPC:
             "vertex_sets": sets,
             "design_s": self.design_s,
             "counts": dict(self.counts),
+            "reblend_tolerance": self._targets.reblend_tolerance,
+            "blended_models": self._targets.blends,
         }
 
 

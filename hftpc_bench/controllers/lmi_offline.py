@@ -30,7 +30,6 @@ from ..errors import DesignError
 from ..models import Scenario
 from ..solvers import check_sdp_solver
 from .base import ControlContext, ControlResult, register
-from .common import current_mode
 from .lmi_minmax import (
     AT_TARGET_NORM,
     KothareProblem,
@@ -118,7 +117,7 @@ class HFTPCOffline:
             self.table_source = "cache"
         self.cache_file = str(path) if use_cache else None
         self._set_table(table)
-        self._targets = TargetCache(self.model)
+        self._targets = TargetCache(self.model, self.settings.reblend_tolerance)
         self._u_min, self._u_max = self.model.bounds.u_min, self.model.bounds.u_max
         self._zero_u = np.zeros(self.model.m)
         self._zero_u.setflags(write=False)
@@ -244,7 +243,7 @@ class HFTPCOffline:
         return alpha * self.F[lo] + (1 - alpha) * self.F[lo + 1], lo, alpha, N
 
     def step(self, ctx: ControlContext) -> ControlResult:
-        mode = current_mode(self.model, ctx.mode_weights)
+        mode = self._targets.mode_for(ctx.mode_weights)
         x_ss, u_ss = self._targets(mode, np.asarray(ctx.reference, float))
         u_center = u_ss
         fa = np.asarray(ctx.fa_hat, float).reshape(-1)
@@ -294,6 +293,8 @@ class HFTPCOffline:
             "condition14_min": float(np.nanmin(self.cond14)) if self.cond14.size
             else float("nan"),
             "certified": self.certified,
+            "reblend_tolerance": self._targets.reblend_tolerance,
+            "blended_models": self._targets.blends,
             "notes": list(self.notes) + [
                 "table designed for the bounds around the target at t = 0 and the healthy "
                 "vertex set over all modes; LOE corners are not used after a fault"],
