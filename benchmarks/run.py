@@ -212,18 +212,29 @@ def bench_replay(name: str, n_naive: int, steps: int | None) -> tuple[dict, dict
         contexts = list(_RECORDED)
         # (1) wall and CPU time of every step, replayed
         ctrl = HFTPC(sc)
-        wall, cpu, solved = [], [], []
+        wall, cpu, solved, parts = [], [], [], []
         for ctx in contexts:
             c0, t0 = time.thread_time(), time.perf_counter()
             r = ctrl.step(ctx)
             wall.append(1e3 * (time.perf_counter() - t0))
             cpu.append(1e3 * (time.thread_time() - c0))
             solved.append(bool(np.isfinite(r.solve_time_s) and r.solve_time_s > 0))
+            if solved[-1]:  # step, solver, certificate (ms)
+                parts.append((wall[-1], 1e3 * r.solve_time_s,
+                              1e3 * float(r.info.get("certify_s", np.nan))))
         wall_a, cpu_a = np.array(wall[1:]), np.array(cpu[1:])
         Ts_ms = sc.Ts * 1e3
         cpu_out = {"steps": int(wall_a.size), "wall_ms": _q(wall_a), "cpu_ms": _q(cpu_a),
                    "misses_wall": int(np.sum(wall_a > Ts_ms)),
                    "misses_cpu": int(np.sum(cpu_a > Ts_ms))}
+        if len(parts) > 1:  # where a solved step's time goes (first step dropped)
+            P = np.array(parts[1:])
+            st, so, ce = (float(np.median(P[:, i])) for i in range(3))
+            cpu_out["breakdown"] = {
+                "solved_steps": int(len(P)), "step_ms": st, "solver_ms": so,
+                "certificate_ms": ce, "rest_ms": float(np.median(P[:, 0] - P[:, 1] - P[:, 2])),
+                "overhead": st / so,
+                "overhead_without_certificate": float(np.median(P[:, 0] - P[:, 2])) / so}
         # (1b) the noise floor: one solved step of median length, stepped again and again
         # (same data, same work): the spread of its times is the machine's alone
         idx = [i for i in range(1, len(contexts)) if solved[i]]
@@ -428,6 +439,19 @@ def write_report(bench: dict, out: Path, figures: list[str]) -> None:
             L.append(f"| {name} | {r['steps']} | {_f(w['median'])} | {_f(w['p99'])} | "
                      f"{_f(w['max'])} | {_f(c['median'])} | {_f(c['p99'])} | {_f(c['max'])} | "
                      f"{r['misses_wall']} | {r['misses_cpu']} |")
+        L += ["", "Where a solved hftpc step's time goes (the same replay; medians over the solved "
+              "steps): the solver call, the numpy certificate of every solution (the standards "
+              "require it before a gain is applied), and the rest (target, problem data, "
+              "reading the solution back, the gain).", "",
+              "| scenario | solved steps | step | solver | certificate | rest | overhead | "
+              "overhead without the certificate |", "|---|---|---|---|---|---|---|---|"]
+        for name, r in (bench.get("replay") or {}).items():
+            b = r.get("breakdown")
+            if b:
+                L.append(f"| {name} | {b['solved_steps']} | {_f(b['step_ms'], 3)} | "
+                         f"{_f(b['solver_ms'], 3)} | {_f(b['certificate_ms'], 3)} | "
+                         f"{_f(b['rest_ms'], 3)} | {_f(b['overhead'])} | "
+                         f"{_f(b['overhead_without_certificate'])} |")
         L += ["", "The same step again and again: one recorded step of median length (a solved "
               "one) stepped repeatedly by the same controller — the same data and the same "
               "work each time, so the spread of its times is the machine's alone. Where its "

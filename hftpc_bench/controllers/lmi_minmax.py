@@ -111,6 +111,7 @@ class CertifiedSolve:
     accepted: bool  # a certified solve that may be applied
     fell_back: bool  # it came from the fallback solver
     tried: list[str]  # "solver:status" of every attempt
+    certify_s: float = 0.0  # time spent in the numpy certificate (all attempts)
 
     @property
     def inaccurate(self) -> bool:
@@ -142,6 +143,7 @@ def certified_solve(prob: KothareProblem, data: LMIData,
     tried: list[str] = []
     chosen, fell_back = None, False
     t_start = time.perf_counter()
+    certify_s = 0.0
     for name, opts, warm, is_fallback in attempts:
         budget = None
         if time_limit_s is not None:
@@ -151,8 +153,10 @@ def certified_solve(prob: KothareProblem, data: LMIData,
                 break
             budget = max(budget, 1e-4)
         out = prob.solve(data, name, budget, opts, warm_start=warm, backend=backend)
+        t_cert = time.perf_counter()
         cert = certify(prob.struct, out.solution, data, tol, radii="rejected") \
             if out.solution else None
+        certify_s += time.perf_counter() - t_cert
         spent[0] += out.solve_time_s
         spent[1] += out.wall_s
         spent[2] += max(out.iterations, 0)
@@ -164,7 +168,7 @@ def certified_solve(prob: KothareProblem, data: LMIData,
             break
     out, cert = chosen or first  # type: ignore[misc]
     out.solve_time_s, out.wall_s, out.iterations = spent[0], spent[1], spent[2]
-    return CertifiedSolve(out, cert, chosen is not None, fell_back, tried)
+    return CertifiedSolve(out, cert, chosen is not None, fell_back, tried, certify_s)
 
 
 # ----------------------------------------------------------------------------------------
@@ -571,7 +575,8 @@ class HFTPC:
         res = self.solve_certified(prob, data)
         out, cert = res.outcome, res.cert
         info.update(solver=out.solver, solver_status=out.status, compile_s=out.compile_s,
-                    setup_s=out.setup_s, solve_wall_s=out.wall_s, scale=s, attempts=res.tried)
+                    setup_s=out.setup_s, solve_wall_s=out.wall_s, scale=s, attempts=res.tried,
+                    certify_s=res.certify_s)
         if out.error:
             info["error"] = out.error
         if cert is not None:
