@@ -12,6 +12,7 @@ check, so both see the same blocks; the blocks here are written out again in num
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -419,12 +420,19 @@ class _Plan:
                 d = np.arange(start, start + count)
                 dst.append(bi * k * k + d * k + d)
                 src.append(np.full(count, offset["g"]))
+        # a block smaller than k is padded on the diagonal with its own (0, 0) entry: a
+        # Rayleigh quotient, so it lies between the block's smallest and largest eigenvalue
+        # and leaves both unchanged (an entry that is not placed is 0, equally so)
+        corner = {int(d): int(c) for d, c in zip(np.concatenate(dst), np.concatenate(src),
+                                                 strict=True)}
+        for bi, ki in enumerate(sizes):
+            c = corner.get(bi * k * k)
+            if ki < k and c is not None:
+                d = np.arange(ki, k)
+                dst.append(bi * k * k + d * k + d)
+                src.append(np.full(k - ki, c))
         self.dst = np.concatenate(dst).astype(np.intp)
         self.src = np.concatenate(src).astype(np.intp)
-        self.sizes = np.array(sizes, float)
-        pad_b = [b for b, ki in enumerate(sizes) for _ in range(ki, k)]
-        pad_i = [i for ki in sizes for i in range(ki, k)]
-        self.pad_b, self.pad_i = np.array(pad_b, np.intp), np.array(pad_i, np.intp)
 
 
 _ONE = np.ones(1)
@@ -461,38 +469,46 @@ def _fill(p: _Plan, sol: LMISolution, data: LMIData) -> np.ndarray:
         if data.Q_prev is None:
             raise ValueError("a nested problem needs Q_prev")
         parts += [data.Q_prev - Q, data.Q_prev]
-    vec = np.concatenate([a.reshape(-1) for a in parts])
+    vec = np.concatenate(parts, axis=None)
     if vec.size != p.vec_size:
         raise ValueError("the solution's shapes do not match the problem structure")
     k = p.k
     S = np.zeros(p.N * k * k)
-    S[p.dst] = vec[p.src]
+    S[p.dst] = vec[p.src]  # every block, and the padding of the smaller ones
     S = S.reshape(p.N, k, k)
     S += np.swapaxes(S, 1, 2)
     S *= 0.5
-    if p.pad_b.size:  # a smaller block padded on the diagonal with its mean eigenvalue
-        tr = np.einsum("ijj->i", S) / p.sizes
-        S[p.pad_b, p.pad_i, p.pad_i] = tr[p.pad_b]
     return S
 
 
-def _relative_min_eigs(p: _Plan, S: np.ndarray) -> np.ndarray:
-    """Relative smallest eigenvalue of every row (scale: the block's norm, or for a
-    difference of two terms the sum of their norms, as in `lmi_blocks`)."""
-    if np.isfinite(S).all():
-        ev = np.linalg.eigvalsh(S)
-    else:
-        ev = np.full((p.N, p.k), -np.inf)
-        finite = np.isfinite(S).all(axis=(1, 2))
-        if finite.any():
-            ev[finite] = np.linalg.eigvalsh(S[finite])
-    lo = ev[:, 0]
-    sc = np.maximum(np.abs(lo), np.abs(ev[:, -1]))  # the block's own norm by default
-    if p.i_cap >= 0:  # a difference of two terms: the sum of the terms' norms
+def _scales(p: _Plan, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Each row's reference scale: its norm max(-lo, hi) = max |eigenvalue|, except for a
+    difference of two terms (the sum of the terms' norms) and Q (1: absolute)."""
+    sc = np.maximum(-lo, hi)
+    if p.i_cap >= 0:
         sc[p.i_cap] = p.cap * sc[p.i_Q] + sc[p.i_W]
     if p.i_nested >= 0:
         sc[p.i_nested] = sc[p.i_Qp] + sc[p.i_Q]
     sc[p.i_Q] = 1.0
+    return sc
+
+
+def _relative_min_eigs(p: _Plan, S: np.ndarray) -> np.ndarray:
+    """Relative smallest eigenvalue of every row (scale: the block's norm, or for a
+    difference of two terms the sum of their norms, as in `lmi_blocks`); -inf for a row
+    with a non-finite entry."""
+    if np.isfinite(S.sum()):  # a NaN or an infinity anywhere makes the sum non-finite
+        ev = np.linalg.eigvalsh(S)
+        lo = ev[:, 0]
+        sc = _scales(p, lo, ev[:, -1])
+        return lo / np.where(sc > 0, sc, 1.0)  # sc = 0: a zero block, lo = 0 too
+    ev = np.full((p.N, p.k), -np.inf)
+    finite = np.isfinite(S).all(axis=(1, 2))
+    if finite.any():
+        ev[finite] = np.linalg.eigvalsh(S[finite])
+    lo = ev[:, 0]
+    with np.errstate(invalid="ignore"):
+        sc = _scales(p, lo, ev[:, -1])
     with np.errstate(invalid="ignore", divide="ignore"):
         rel = np.where(sc > 0, lo / np.where(sc > 0, sc, 1.0), 0.0)
     rel[~(np.isfinite(lo) & np.isfinite(sc))] = -np.inf
@@ -507,7 +523,7 @@ def certify(struct: LMIStructure, sol: LMISolution, data: LMIData,
     True, False, or "rejected" (only when the check fails, to report the rejected gain).
     The blocks are those of `lmi_blocks`, filled into one stack (`_Plan`).
     """
-    if not np.isfinite(sol.gamma):
+    if not math.isfinite(sol.gamma):
         return Certificate(False, -np.inf, "values", -np.inf, False, np.inf, (),
                            "non-finite values")
     p = struct.certify_plan
