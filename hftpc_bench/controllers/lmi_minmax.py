@@ -16,6 +16,7 @@ gamma_scaled), and inside lmi_problem also per state component and in gamma.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -197,7 +198,7 @@ def scaled_data(struct: LMIStructure, dev_hist: np.ndarray, v_max: np.ndarray,
         s = float(np.linalg.norm(np.concatenate([x, G.ravel()])))
     else:
         G = None
-        s = float(np.linalg.norm(x))
+        s = math.sqrt(float(x.dot(x)))  # = np.linalg.norm(x), without its dispatch
     sd = max(s, 1e-300)
     u_inv = sd / np.asarray(v_max, float)
     y_inv = sd / np.asarray(w_max, float)

@@ -34,6 +34,7 @@ the direct backend reads them straight from Clarabel's x by column offsets.
 from __future__ import annotations
 
 import gc
+import math
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -371,12 +372,12 @@ class KothareProblem:
         d = self.d
         x = np.asarray(data.x, float).reshape(-1) / d
         G = None if self.G is None else np.asarray(data.G, float) / d[:, None]
-        s = float(np.sqrt(x @ x + (0.0 if G is None else float(np.sum(G * G)))))
-        s = s if s > 0 and np.isfinite(s) else 1.0
+        s = math.sqrt(float(x @ x) + (0.0 if G is None else float(np.sum(G * G))))
+        s = s if s > 0 and math.isfinite(s) else 1.0
         self._s = s
-        h = self.gamma_hint
-        h = h if (np.isfinite(h) and h > 0) else 1.0
-        vals: dict[str, Any] = {"x": (x / s).reshape(-1, 1), "om": 1.0 / np.sqrt(h)}
+        h = float(self.gamma_hint)
+        h = h if (math.isfinite(h) and h > 0) else 1.0
+        vals: dict[str, Any] = {"x": (x / s).reshape(-1, 1), "om": 1.0 / math.sqrt(h)}
         if self.u_inv is not None:
             vals["u_inv"] = np.asarray(data.u_inv, float) * s
         if self.y_inv is not None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -62,6 +63,11 @@ class VertexSet:
     @property
     def m(self) -> int:
         return int(self.B[0].shape[1])
+
+    @cached_property
+    def keep_index(self) -> np.ndarray:
+        """delay_keep as an index array (what a step indexes the history with)."""
+        return np.array(self.delay_keep if self.delay_keep is not None else (), dtype=np.intp)
 
     @property
     def dbar(self) -> int:
@@ -117,7 +123,7 @@ def lmi_state(vs: VertexSet, dev_hist: np.ndarray) -> np.ndarray:
         return hist[0].copy()
     past = hist[1:vs.d_max + 1]
     if vs.delay_keep is not None:
-        past = past[:, list(vs.delay_keep)]
+        past = past[:, vs.keep_index]
     return np.concatenate([hist[0], past.ravel()])
 
 
