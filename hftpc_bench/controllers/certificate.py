@@ -115,15 +115,6 @@ def _sym(M: np.ndarray) -> np.ndarray:
     return 0.5 * (M + np.swapaxes(M, -1, -2))
 
 
-def _rel_min_eig(M: np.ndarray, scale: float | None = None) -> float:
-    ev = np.linalg.eigvalsh(_sym(M))
-    if scale is None:
-        scale = float(np.max(np.abs(ev)))
-    if not np.isfinite(scale) or not np.all(np.isfinite(ev)):
-        return -np.inf
-    return float(ev[0] / scale) if scale > 0 else 0.0
-
-
 def _sym_norm(M: np.ndarray) -> float:
     """Spectral norm of the symmetric part (largest |eigenvalue|)."""
     ev = np.linalg.eigvalsh(_sym(M))
