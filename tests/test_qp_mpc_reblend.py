@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import textwrap
 
 import numpy as np
 import pytest
@@ -19,20 +18,7 @@ from hftpc_bench.systems import augment_cols, blend_modes, delay_augment
 
 from .conftest import SCENARIOS
 from .qp_problems import context, make_mode, make_model, scenario_with
-
-MINIMAL = textwrap.dedent("""\
-    name: tiny
-    Ts: 0.1
-    steps: 20
-    model:
-      modes:
-        - A: [[1.0, 0.1], [0.0, 0.9]]
-          B: [[0.0], [0.1]]
-          C: [[1.0, 0.0]]
-      weights:
-        Q0: [[1.0, 0.0], [0.0, 1.0]]
-        R0: 1.0
-    """)
+from .test_scenario import MINIMAL
 
 # ------------------------------------------------------------------ prediction matrices
 
