@@ -31,7 +31,7 @@ from ..switching import ModeSelector
 from ..systems import uncontrollable_modes, unobservable_modes
 from .base import ControlContext, ControlResult, register
 from .certificate import Certificate, LMIData, LMIStructure, certify
-from .common import current_mode, tracking_target
+from .common import BlendKeeper, current_mode, tracking_target
 from .lmi_problem import SOLVER_TIME_LIMIT_KEY, KothareProblem, SolveOutcome, settle_gc
 from .polytope import VertexSet, build_vertex_set, has_fault_corners, lmi_state, resolve_method
 
@@ -250,28 +250,29 @@ class TargetCache:
 
     def __init__(self, model: ControllerModel, reblend_tolerance: float = 0.0) -> None:
         self.model = model
-        self.reblend_tolerance = float(reblend_tolerance)
         self._maps: dict[int, tuple | bool] = {}
         self._pinv: dict[int, np.ndarray] = {}
         self._index = {id(md): i for i, md in enumerate(model.modes)}
-        self._blend: Mode | None = None
-        self._blend_w: np.ndarray | None = None
+        self._keeper = BlendKeeper(model, reblend_tolerance)
+        self._blend: Mode | None = None  # the kept blend the two caches below belong to
         self._blend_target: tuple[bytes, tuple[np.ndarray, np.ndarray]] | None = None
         self._blend_pinv: np.ndarray | None = None
-        self.blends = 0  # blended models made (for describe)
+
+    @property
+    def reblend_tolerance(self) -> float:
+        return self._keeper.tolerance
+
+    @property
+    def blends(self) -> int:
+        """Blended models made (for describe)."""
+        return self._keeper.blends
 
     def mode_for(self, weights: np.ndarray) -> Mode:
         """current_mode(model, weights), with the blend kept within the tolerance."""
-        w = np.asarray(weights, float)
-        kept = self._blend_w
-        if (kept is not None and kept.shape == w.shape
-                and float(np.max(np.abs(w - kept))) <= self.reblend_tolerance):
-            return self._blend  # type: ignore[return-value]
-        mode = current_mode(self.model, w)
-        if self._key(mode) is None:  # a blend, not one of the rules
-            self._blend, self._blend_w = mode, w.copy()
+        mode, _ = self._keeper.mode_for(weights)
+        if mode is not self._blend and self._key(mode) is None:  # a new blend
+            self._blend = mode
             self._blend_target = self._blend_pinv = None
-            self.blends += 1
         return mode
 
     def _key(self, mode: Mode) -> int | None:

@@ -558,15 +558,15 @@ class ClarabelDirect:
         data, _chain, _inv = prob.get_problem_data(cp.CLARABEL)
         pp = data["param_prob"]
         pp.reduced_A.cache()
-        self.tensor = spa.csr_matrix(pp.reduced_A.reduced_mat)
+        tensor = spa.csr_matrix(pp.reduced_A.reduced_mat)
         indices, indptr, shape = pp.reduced_A.problem_data_index
         self.m, self.n = int(shape[0]), int(shape[1]) - 1
         self.a_nnz = int(indptr[self.n])
         # the map as Clarabel wants it (A x + s = b: cvxpy's tensor holds -A), dense when
         # small: a dense product of a few thousand entries beats a scipy.sparse call
-        sign = np.ones(self.tensor.shape[0])
+        sign = np.ones(tensor.shape[0])
         sign[:self.a_nnz] = -1.0
-        signed = spa.diags(sign) @ self.tensor
+        signed = spa.diags(sign) @ tensor
         small = signed.shape[0] * signed.shape[1] <= DENSE_MAP_MAX
         self._map = signed.toarray() if small else spa.csr_matrix(signed)
         self.A_indices = np.asarray(indices[:self.a_nnz], np.int64)

@@ -46,7 +46,7 @@ from ..models import ControllerModel, Mode, QPMPCSettings, Scenario
 from ..solvers import QP_WARM_START, check_qp_solver
 from ..systems import augment_cols, delay_augment
 from .base import ControlContext, ControlResult, register
-from .common import current_mode, tracking_target
+from .common import BlendKeeper, tracking_target
 
 __all__ = ["DEFAULT_OPTIONS", "Prediction", "QPMPC", "QPOutcome", "as_sparse", "build",
            "build_qp", "max_violation", "plan_cost", "prediction_matrices", "solve_qp"]
@@ -682,20 +682,11 @@ class _PlanState:
     age: int = 0  # shifts since it was fresh
 
 
-def _close(a: list[float], b: list[float], tol: float) -> bool:
-    """max_i |a_i - b_i| <= tol (False if any is NaN); floats: ~5x faster than numpy here."""
-    for x, y in zip(a, b, strict=True):
-        if not abs(x - y) <= tol:
-            return False
-    return True
-
-
 @dataclass(slots=True)
 class _Blend:
     """The T-S prediction built for the memberships `weights`, reused while they stay close."""
 
-    weights: list[float]  # memberships at the (re)build
-    mode: Mode  # current_mode(model, weights): the blended model, or one rule's own
+    mode: Mode  # the kept mode (BlendKeeper): the blended model, or one rule's own
     pred: Prediction
     probed: bool  # the affine probe of the target was tried (at the first reuse)
     blended: bool  # False: one rule's constant prediction (weights at a vertex)
@@ -734,27 +725,23 @@ class QPMPC:
         self._blended_dare_failures = 0
         self._blended_steps = 0  # steps on a blended T-S model (rebuilt or reused)
         self._blended_rebuilds = 0  # blended predictions built
-        self._reblend_tol = float(self.settings.reblend_tolerance)
-        if not self._reblend_tol >= 0:
-            raise ValueError("qp-mpc reblend_tolerance must be >= 0; found "
-                             f"{self.settings.reblend_tolerance}")
-        self._blend: _Blend | None = None
+        self._keeper = BlendKeeper(self.model, self.settings.reblend_tolerance)
+        self._reblend_tol = self._keeper.tolerance
+        self._blend: _Blend | None = None  # the prediction of the keeper's mode
         b = self.model.bounds
         self._u_lo, self._u_hi = np.asarray(b.u_min, float), np.asarray(b.u_max, float)
 
     # -- helpers ------------------------------------------------------------------------
 
-    def _blended_prediction(self, weights: np.ndarray,
-                            w: list[float]) -> tuple[_Blend, bool]:
-        """The T-S prediction for memberships `weights` (`w`: the same as a list) and
-        whether an earlier one was reused.
-
-        Reused while max_i |h_i - h_i(last rebuild)| <= reblend_tolerance (> 0); the reused
-        prediction keeps its own model (matrices, offsets, target) as a whole. At its first
-        reuse the target is probed for its affine map, so later reuses are one product.
+    def _blended_prediction(self, weights: np.ndarray) -> tuple[_Blend, bool]:
+        """The T-S prediction for memberships `weights` and whether an earlier one was
+        reused: the one of the mode BlendKeeper keeps, as a whole (matrices, offsets,
+        target). At its first reuse the target is probed for its affine map, so later
+        reuses are one product.
         """
+        mode, kept = self._keeper.mode_for(weights)
         b = self._blend
-        if b is not None and self._reblend_tol > 0 and _close(w, b.weights, self._reblend_tol):
+        if kept and b is not None and b.mode is mode:
             if not b.probed:
                 b.probed = True
                 target = _probe_target(self.model, b.mode)
@@ -762,10 +749,9 @@ class QPMPC:
                     b.pred = replace(b.pred, target=target, maps={})
             self._blended_steps += b.blended
             return b, True
-        mode = current_mode(self.model, weights)
         for md, pred in zip(self.model.modes, self._preds, strict=True):
             if mode is md:
-                b = _Blend(w, md, pred, True, False)
+                b = _Blend(md, pred, True, False)
                 break
         else:
             pred = prediction_matrices(self.model, mode, self.settings, probe_target=False)
@@ -773,7 +759,7 @@ class QPMPC:
             self._blended_rebuilds += 1
             if pred.terminal_note is not None and self.settings.terminal == "dare":
                 self._blended_dare_failures += 1
-            b = _Blend(w, mode, pred, False, True)
+            b = _Blend(mode, pred, False, True)
         self._blend = b
         return b, False
 
@@ -800,13 +786,7 @@ class QPMPC:
             mode, pred = model.modes[idx], self._preds[idx]
             reused = False
         else:
-            blend, w = self._blend, ctx.mode_weights.tolist()
-            if (blend is not None and blend.probed and self._reblend_tol > 0
-                    and _close(w, blend.weights, self._reblend_tol)):  # the common case
-                self._blended_steps += blend.blended
-                reused = True
-            else:
-                blend, reused = self._blended_prediction(ctx.mode_weights, w)
+            blend, reused = self._blended_prediction(ctx.mode_weights)
             mode, pred = blend.mode, blend.pred
         m = pred.m
         preview = ctx.reference_preview
@@ -849,6 +829,7 @@ class QPMPC:
         """Forget the previous plan and the last blended prediction (a new run)."""
         self._plan = _PlanState()
         self._blend = None
+        self._keeper.reset()
 
     def _model_update_text(self) -> str:
         tol = self._reblend_tol
