@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .report import fmt_value
 from .results import read_json
 
 ROWS = (
@@ -30,14 +31,6 @@ def _get(d, path):
     return d
 
 
-def _fmt(v) -> str:
-    if v is None:
-        return "—"
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    return str(v)
-
-
 def compare_runs(run_a: Path | str, run_b: Path | str) -> str:
     a = read_json(Path(run_a) / "summary.json")
     b = read_json(Path(run_b) / "summary.json")
@@ -51,7 +44,7 @@ def compare_runs(run_a: Path | str, run_b: Path | str) -> str:
             va, vb = _get(a["controllers"][n], path), _get(b["controllers"][n], path)
             ratio = (vb / va) if isinstance(va, (int, float)) and isinstance(vb, (int, float)) \
                 and va not in (0, None) else None
-            cells += [_fmt(va), _fmt(vb), _fmt(ratio)]
+            cells += [fmt_value(va), fmt_value(vb), fmt_value(ratio)]
         lines.append("| " + " | ".join(cells) + " |")
     only = sorted(set(a["controllers"]) ^ set(b["controllers"]))
     if only:

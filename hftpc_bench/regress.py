@@ -37,6 +37,7 @@ import numpy as np
 
 from .errors import HftpcError, InputError, NoBaselineError, RunFailedError
 from .metrics import json_safe, timing_stats
+from .report import fmt_value
 from .results import environment, read_json, utc_now, write_atomic
 
 SCHEMA = "hftpc-bench/regress-baseline"
@@ -528,11 +529,7 @@ def load_baseline(path: Path | str) -> dict:
 
 
 def _fmt(v: Any) -> str:
-    if v is None:
-        return "—"
-    if isinstance(v, float):
-        return f"{v:.6g}"
-    return str(v)
+    return fmt_value(v, 6)
 
 
 def _fmt_counts(d: Mapping[str, int]) -> str:

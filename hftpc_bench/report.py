@@ -89,6 +89,15 @@ _DEFINITION_KEYS = (
 # --------------------------------------------------------------------------- formatting
 
 
+def fmt_value(v: Any, digits: int = 4) -> str:
+    """A table cell: "—" for a missing value, floats to `digits` significant digits."""
+    if v is None:
+        return "—"
+    if isinstance(v, float):
+        return f"{v:.{digits}g}"
+    return str(v)
+
+
 def _num(x: Any) -> float:
     """A float from a summary value; None, NaN and non-numbers all become NaN."""
     if x is None or isinstance(x, bool):

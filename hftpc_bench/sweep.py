@@ -62,6 +62,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .errors import InputError, RunFailedError
+from .report import fmt_value
 from .yaml_source import SourceDoc, format_path
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
@@ -1103,14 +1104,6 @@ def build_report(out_dir: str | Path, tasks: pd.DataFrame | None = None, *,
     return agg
 
 
-def _fmt(v: Any) -> str:
-    if v is None:
-        return "—"
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    return str(v)
-
-
 def _markdown(agg: dict, tasks: pd.DataFrame | None, plan: dict) -> str:
     ctrls = list(agg["controllers"])
     lines = [f"# Sweep `{agg['sweep']}`", "",
@@ -1134,15 +1127,16 @@ def _markdown(agg: dict, tasks: pd.DataFrame | None, plan: dict) -> str:
         for c in ctrls:
             s = (agg["controllers"][c].get("metrics") or {}).get(m)
             cells.append("—" if not s or not s["n"] else
-                         f"{_fmt(s['median'])} [{_fmt(s['p10'])}, {_fmt(s['p90'])}] ({s['n']})")
+                         f"{fmt_value(s['median'])} [{fmt_value(s['p10'])}, "
+                         f"{fmt_value(s['p90'])}] ({s['n']})")
         lines.append(f"| {m} | " + " | ".join(cells) + " |")
     lines += ["", f"Shifted geometric mean (shift {SGM_SHIFT_MS:g} ms) of the per-task median "
               "controller step time:", ""]
     for c in ctrls:
-        lines.append(f"* {c}: {_fmt(agg['controllers'][c].get('step_ms_median_sgm'))} ms")
+        lines.append(f"* {c}: {fmt_value(agg['controllers'][c].get('step_ms_median_sgm'))} ms")
     if agg.get("step_time_sgm_ratio_hftpc_over_qp_mpc") is not None:
         lines.append(f"* ratio hftpc / qp-mpc: "
-                     f"{_fmt(agg['step_time_sgm_ratio_hftpc_over_qp_mpc'])}")
+                     f"{fmt_value(agg['step_time_sgm_ratio_hftpc_over_qp_mpc'])}")
     if agg["figures"]:
         lines += ["", "## Figures", ""] + [f"![{f}]({f})" for f in agg["figures"]]
     if tasks is not None and len(tasks):
