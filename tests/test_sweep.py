@@ -371,3 +371,11 @@ axes:
     res = CliRunner().invoke(app, args + ["--resume"])
     assert res.exit_code == 0
     assert json.loads((out / "manifest.json").read_text())["sessions"][-1]["tasks_run"] == 0
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "sweeps").glob("*.yaml")), ids=lambda p: p.name)
+def test_shipped_sweeps_load(path: Path):
+    sweep = load_sweep(path)
+    assert sweep.points and sweep.controllers
+    if path.name == "pendulum_reblend.yaml":  # the tolerance study: one seed for all points
+        assert {pt.seed for pt in sweep.points} == {0} and len(sweep.points) == 4
