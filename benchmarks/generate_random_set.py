@@ -1,7 +1,7 @@
 """Write the problems of a generated test set (scenarios/sets/random) as scenario files.
 
 The set's problems are rebuilt from its `generate:` block (seed, count, size ranges) each
-time the set is loaded (hftpc_bench/testsets.py, `random_problem`); this script writes them
+time the set is loaded (hftpc_bench/spec/testsets.py, `random_problem`); this script writes them
 out so that one can be read, validated or run alone:
 
     python benchmarks/generate_random_set.py                     # -> results/random-set/
@@ -16,9 +16,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hftpc_bench.results import write_atomic
-from hftpc_bench.testsets import GenerateIn, SetIn, generate_random_set, resolve_set
-from hftpc_bench.yaml_source import SourceDoc
+from hftpc_bench.spec.testsets import GenerateIn, SetIn, generate_random_set, resolve_set
+from hftpc_bench.spec.yaml_source import SourceDoc
+from hftpc_bench.storage.run_dir import write_atomic
 
 
 def main() -> None:

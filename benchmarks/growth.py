@@ -34,7 +34,7 @@ def _mat(M: np.ndarray) -> str:
 
 def random_system(n: int, L: int, d_max: int, seed: int) -> dict:
     """A (L vertices), B, Ad of a random stabilizable system (checked by the ctrb rank)."""
-    from hftpc_bench.systems import ctrb_rank
+    from hftpc_bench.model.systems import ctrb_rank
 
     rng = np.random.default_rng(seed)
     for _ in range(100):
@@ -84,8 +84,8 @@ controllers:
 
 def measure(text: str, controller: str) -> dict:
     """Median step / solve time (ms) of a short closed loop, without the first step."""
-    from hftpc_bench.scenario import load_scenario_text
-    from hftpc_bench.simulate import simulate_controller
+    from hftpc_bench.loop.closed_loop import simulate_controller
+    from hftpc_bench.spec.scenario import load_scenario_text
 
     sc = load_scenario_text(text)
     t0 = time.perf_counter()
@@ -180,7 +180,7 @@ def plot_growth(growth: dict, out: Path) -> list[str]:
     import matplotlib.pyplot as plt
     from matplotlib.ticker import NullLocator
 
-    from hftpc_bench.plots import log_ticks
+    from hftpc_bench.reporting.plots import log_ticks
 
     files = []
     for var, label in (("n", "state dimension n"), ("L", "number of vertices L"),

@@ -81,8 +81,8 @@ def run_cli(args: list[str], cwd: Path, timeout: float, env: dict | None = None)
 
 def _done_run(root: Path, name: str) -> None:
     """A finished run to spoil (in process: the setup needs no second interpreter)."""
-    from hftpc_bench.runner import run_scenario
-    from hftpc_bench.scenario import load_scenario
+    from hftpc_bench.spec.scenario import load_scenario
+    from hftpc_bench.studies.run import run_scenario
 
     os.environ.setdefault("MPLBACKEND", "Agg")
     run_scenario(load_scenario(root / w(root, "ok.yaml", tiny())), out=root / name)

@@ -29,14 +29,14 @@ import warnings
 import cvxpy as cp
 import numpy as np
 
-from hftpc_bench.controllers.certificate import LMIData, LMISolution, LMIStructure, certify
-from hftpc_bench.controllers.lmi_minmax import (
+from hftpc_bench.controllers.hftpc.certificate import LMIData, LMISolution, LMIStructure, certify
+from hftpc_bench.controllers.hftpc.lmi_problem import KothareProblem, SolveOutcome, state_scaling
+from hftpc_bench.controllers.hftpc.online import (
     HFTPC,
     SOLVER_ATTEMPTS,
     CertifiedSolve,
     acceptable,
 )
-from hftpc_bench.controllers.lmi_problem import KothareProblem, SolveOutcome, state_scaling
 
 
 def _psd(M) -> cp.Constraint:

@@ -72,7 +72,7 @@ def timing_of(run, Ts: float) -> dict:
     """Timing figures of one ControllerRun over the step sets of metrics.step_set_timing:
     step and solver times over the solver steps (headline), step time over every timed
     step, the counts; the warm-up row excluded."""
-    from hftpc_bench.metrics import step_set_timing
+    from hftpc_bench.evaluation.metrics import step_set_timing
 
     df = run.frame()
     warm = df["warmup"].to_numpy(bool) if "warmup" in df else np.arange(len(df)) == 0
@@ -100,7 +100,7 @@ def timing_of(run, Ts: float) -> dict:
         out["solver_status_counts"] = {k: int(v) for k, v in words.value_counts().items()}
     # the runner's partition: total = design + controller + observer + plant + harness;
     # harness_share = harness / (total - design), observer_share likewise
-    from hftpc_bench.runner import wall_partition
+    from hftpc_bench.studies.run import wall_partition
 
     out["wall"] = wall_partition(run)
     out["run_status"] = run.status
@@ -114,9 +114,9 @@ def timing_of(run, Ts: float) -> dict:
 
 
 def bench_scenario(name: str, steps: int | None, backends: list[str], work: Path) -> dict:
-    from hftpc_bench.runner import run_scenario, single_threaded_blas
-    from hftpc_bench.scenario import load_scenario
-    from hftpc_bench.simulate import simulate_controller
+    from hftpc_bench.loop.closed_loop import simulate_controller
+    from hftpc_bench.spec.scenario import load_scenario
+    from hftpc_bench.studies.run import run_scenario, single_threaded_blas
 
     sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
     if steps is not None:
@@ -172,7 +172,7 @@ _RECORDED: list = []
 
 
 def _recorder(sc):
-    from hftpc_bench.controllers.lmi_minmax import HFTPC
+    from hftpc_bench.controllers.hftpc.online import HFTPC
 
     ctrl = HFTPC(sc)
     real = ctrl.step
@@ -189,7 +189,7 @@ def noise_probe(n: int = 600) -> dict:
     """A fixed CPU workload (~0.5 ms: eigenvalues of one 60 x 60 matrix, 3 times) timed n
     times: its p99 / median shows how much this machine stretches an unchanged computation
     at the moment (other processes, frequency changes)."""
-    from hftpc_bench.runner import single_threaded_blas
+    from hftpc_bench.studies.run import single_threaded_blas
 
     rng = np.random.default_rng(0)
     M = rng.standard_normal((60, 60))
@@ -212,10 +212,10 @@ def bench_replay(name: str, n_naive: int, steps: int | None) -> tuple[dict, dict
     through the first n_naive of them."""
     from benchmarks.naive import NaiveHFTPC
     from hftpc_bench.controllers.base import _REGISTRY, controller_names
-    from hftpc_bench.controllers.lmi_minmax import HFTPC
-    from hftpc_bench.runner import single_threaded_blas
-    from hftpc_bench.scenario import load_scenario
-    from hftpc_bench.simulate import simulate_controller
+    from hftpc_bench.controllers.hftpc.online import HFTPC
+    from hftpc_bench.loop.closed_loop import simulate_controller
+    from hftpc_bench.spec.scenario import load_scenario
+    from hftpc_bench.studies.run import single_threaded_blas
 
     sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
     controller_names()
@@ -329,10 +329,10 @@ def bench_deadline(name: str, steps: int | None, fraction: float = 0.8) -> dict:
     the report counts the steps that ran out of time and kept the previous gain."""
     from dataclasses import replace
 
-    from hftpc_bench.metrics import iae
-    from hftpc_bench.runner import single_threaded_blas
-    from hftpc_bench.scenario import load_scenario
-    from hftpc_bench.simulate import simulate_controller
+    from hftpc_bench.evaluation.metrics import iae
+    from hftpc_bench.loop.closed_loop import simulate_controller
+    from hftpc_bench.spec.scenario import load_scenario
+    from hftpc_bench.studies.run import single_threaded_blas
 
     sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
     limit = fraction * sc.Ts
@@ -591,7 +591,7 @@ def plot_scenarios(bench: dict, traces: dict, out: Path) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from hftpc_bench.plots import log_ticks
+    from hftpc_bench.reporting.plots import log_ticks
 
     files = []
     for name, tr in traces.items():
@@ -648,8 +648,8 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
-    from hftpc_bench.results import environment, utc_now
-    from hftpc_bench.solvers import installed_qp_solvers
+    from hftpc_bench.backends.solvers import installed_qp_solvers
+    from hftpc_bench.storage.run_dir import environment, utc_now
 
     have = set(installed_qp_solvers())
     backends = [b for b in (QUICK_BACKENDS if args.quick else QP_BACKENDS) if b in have]

@@ -1,5 +1,5 @@
 """`python -m hftpc_bench`: the same command as `hftpc-bench`."""
 
-from .cli import main
+from hftpc_bench.cli import main
 
 main()

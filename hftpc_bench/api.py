@@ -21,9 +21,9 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
-from .errors import InputError, UnknownNameError
-from .models import CONTROLLER_NAMES, Scenario
-from .scenario import load_scenario, shipped_names
+from hftpc_bench.errors import InputError, UnknownNameError
+from hftpc_bench.model.records import CONTROLLER_NAMES, Scenario
+from hftpc_bench.spec.scenario import load_scenario, shipped_names
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import pandas as pd
@@ -92,7 +92,7 @@ class Result:
     @property
     def table(self) -> list[tuple[str, dict[str, str]]]:
         """The comparison rows: (row name, {controller: cell}), as table.md prints them."""
-        from .report import row_label, table_rows
+        from hftpc_bench.reporting.report import row_label, table_rows
 
         meta = self.summary.get("meta") or {}
         names = list(self.controllers)
@@ -101,7 +101,7 @@ class Result:
 
     def table_markdown(self) -> str:
         """table.md's text (table, findings, definitions)."""
-        from .report import table_markdown
+        from hftpc_bench.reporting.report import table_markdown
 
         return table_markdown(self.summary, self.summary.get("meta") or {})
 
@@ -127,7 +127,7 @@ def run(scenario: Scenario | str | Path, controllers: Sequence[str] | None = Non
     sc = scenario if isinstance(scenario, Scenario) else load(scenario)
     names = list(controllers or sc.controllers)
     if out is not None:
-        from .runner import run_scenario
+        from hftpc_bench.studies.run import run_scenario
 
         outcome = run_scenario(sc, names, out=out, steps=steps, seed=seed, plots=plots,
                                force=force, argv=["hftpc_bench.api.run"])
@@ -146,9 +146,9 @@ def run(scenario: Scenario | str | Path, controllers: Sequence[str] | None = Non
         if not 0 <= int(seed) < 2**63:
             raise InputError(f"seed must be an integer >= 0; got {seed}", key="seed")
         sc = replace(sc, seed=int(seed))
-    from .metrics import json_safe
-    from .runner import build_summary, single_threaded_blas
-    from .simulate import simulate_controller
+    from hftpc_bench.evaluation.metrics import json_safe
+    from hftpc_bench.loop.closed_loop import simulate_controller
+    from hftpc_bench.studies.run import build_summary, single_threaded_blas
 
     with single_threaded_blas():
         runs = [simulate_controller(sc, name) for name in names]

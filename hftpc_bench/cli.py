@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from .errors import HftpcError, InputError
+from hftpc_bench.errors import HftpcError, InputError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Benchmark fault-tolerant predictive controllers (HFTPC vs QP-MPC).")
@@ -106,7 +106,7 @@ _flags_without_type()
 
 def _version(value: bool) -> None:
     if value:
-        from . import __version__
+        from hftpc_bench import __version__
 
         typer.echo(f"hftpc-bench {__version__}")
         raise typer.Exit()
@@ -123,7 +123,7 @@ def _summary_table(outcome) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from .report import row_label, table_rows
+    from hftpc_bench.reporting.report import row_label, table_rows
 
     summary = outcome.summary
     meta = summary.get("meta") or {}
@@ -147,7 +147,7 @@ def _summary_table(outcome) -> None:
 
 def _json_document(outcome) -> dict:
     """What `run --json` prints: the table rows as printed, and the full summary."""
-    from .report import row_label, table_rows
+    from hftpc_bench.reporting.report import row_label, table_rows
 
     summary = outcome.summary
     meta = summary.get("meta") or {}
@@ -189,8 +189,8 @@ def run(
     the full definitions."""
     import json
 
-    from .runner import run_scenario
-    from .scenario import load_scenario, override_settings
+    from hftpc_bench.spec.scenario import load_scenario, override_settings
+    from hftpc_bench.studies.run import run_scenario
 
     try:
         sc = load_scenario(scenario)
@@ -227,8 +227,8 @@ def validate(
     design: bool = typer.Option(True, help="also check design-time LMI feasibility"),
 ) -> None:
     """Check scenario files: schema, dimensions, weights, controllability, detectability."""
-    from .diagnostics import diagnose
-    from .scenario import load_scenario
+    from hftpc_bench.model.diagnostics import diagnose
+    from hftpc_bench.spec.scenario import load_scenario
 
     worst = 0
     for f in files:
@@ -246,7 +246,7 @@ def validate(
             radius, notes = "spectral radius unknown", [
                 f"the structural checks could not be computed ({type(exc).__name__}: {exc})"]
         if design:
-            from .design import design_notes
+            from hftpc_bench.controllers.design import design_notes
 
             try:
                 notes.extend(design_notes(sc))
@@ -266,17 +266,17 @@ def validate(
 @app.command(name="list")
 def list_cmd() -> None:
     """Shipped scenarios, controllers and the solvers installed here."""
-    from .controllers import controller_names
-    from .scenario import shipped_scenarios
-    from .solvers import installed_qp_solvers, installed_sdp_solvers
+    from hftpc_bench.backends.solvers import installed_qp_solvers, installed_sdp_solvers
+    from hftpc_bench.controllers import controller_names
+    from hftpc_bench.spec.scenario import shipped_scenarios
 
     typer.echo("scenarios (run by name or path):")
     paths = shipped_scenarios()
     width = max((len(p.with_suffix("").name) for p in paths), default=0)
     for path in paths:
         typer.echo(f"  {path.with_suffix('').name:{width}s}  {path}")
-    from .scenario import shipped_names
-    from .testsets import set_names
+    from hftpc_bench.spec.scenario import shipped_names
+    from hftpc_bench.spec.testsets import set_names
 
     sweeps = list(shipped_names("sweeps"))
     typer.echo("sweeps (hftpc-bench sweep NAME): " + (", ".join(sweeps) or "none"))
@@ -291,11 +291,11 @@ def report(run_dir: Path = typer.Argument(..., help="A run directory"),
            no_plots: bool = typer.Option(False, "--no-plots")) -> None:
     """Rebuild table.md, figures/ and report.html from a run directory's stored data
     (or a sweep directory's aggregate report from its finished tasks)."""
-    from .report import rebuild
+    from hftpc_bench.reporting.report import rebuild
 
     try:
         if (run_dir / "plan.json").is_file():  # a sweep directory
-            from .sweep import build_report
+            from hftpc_bench.studies.sweep.driver import build_report
 
             agg = build_report(run_dir, figures=not no_plots)
             typer.echo(f"rebuilt the sweep report in {run_dir} ({len(agg)} sections)")
@@ -310,7 +310,7 @@ def report(run_dir: Path = typer.Argument(..., help="A run directory"),
 @app.command()
 def compare(run_a: Path, run_b: Path) -> None:
     """Two runs side by side with ratios B/A."""
-    from .compare import compare_runs
+    from hftpc_bench.reporting.compare import compare_runs
 
     try:
         typer.echo(compare_runs(run_a, run_b))
@@ -335,7 +335,7 @@ def sweep(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar, no summary"),
 ) -> None:
     """Grid / Monte Carlo robustness study: every axis point x controller, in parallel."""
-    from .sweep import load_sweep, run_sweep
+    from hftpc_bench.studies.sweep.driver import load_sweep, run_sweep
 
     try:
         sw = load_sweep(sweep_file, steps=steps)
@@ -376,8 +376,8 @@ def suite(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar, no table"),
 ) -> None:
     """Every controller on every problem of a test set; qpbenchmark-style report."""
-    from .suite import run_suite
-    from .testsets import load_testset
+    from hftpc_bench.spec.testsets import load_testset
+    from hftpc_bench.studies.suite import run_suite
 
     names = [c.strip() for item in controllers or [] for c in item.split(",") if c.strip()]
     try:
@@ -433,8 +433,8 @@ def regress(
                                  help="per-run progress lines and the gates' full definitions"),
 ) -> None:
     """CI regression gate: deterministic signals vs the baseline, and same-run timing ratios."""
-    from .errors import RegressionFound
-    from .regress import run_regress
+    from hftpc_bench.errors import RegressionFound
+    from hftpc_bench.studies.regress.gate import run_regress
 
     progress = (lambda line: typer.echo(line, err=True)) if verbose else None
     try:

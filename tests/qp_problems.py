@@ -16,7 +16,7 @@ import scipy.linalg as sla
 
 from hftpc_bench.controllers.base import ControlContext
 from hftpc_bench.controllers.common import tracking_target
-from hftpc_bench.models import (
+from hftpc_bench.model.records import (
     Bounds,
     ControllerModel,
     DelayBounds,
@@ -27,8 +27,8 @@ from hftpc_bench.models import (
     Vertex,
     frozen_array,
 )
-from hftpc_bench.scenario import load_scenario
-from hftpc_bench.systems import delay_augment
+from hftpc_bench.model.systems import delay_augment
+from hftpc_bench.spec.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 KOTHARE = ROOT / "scenarios" / "validation" / "kothare1996_constrained.yaml"

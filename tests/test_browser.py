@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from hftpc_bench.runner import run_scenario
-from hftpc_bench.scenario import load_scenario
+from hftpc_bench.spec.scenario import load_scenario
+from hftpc_bench.studies.run import run_scenario
 
 from .conftest import SCENARIOS
 

@@ -7,8 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hftpc_bench.controllers.certificate import LMIData, LMISolution, certify, lmi_blocks
-from hftpc_bench.controllers.lmi_minmax import CLARABEL_FIRST, KothareProblem
+from hftpc_bench.controllers.hftpc.certificate import LMIData, LMISolution, certify, lmi_blocks
+from hftpc_bench.controllers.hftpc.online import CLARABEL_FIRST, KothareProblem
 
 from .test_lmi_minmax import VALIDATION, _pendulum_step_data
 
@@ -37,13 +37,13 @@ def _perturbed(sol: LMISolution, rng: np.random.Generator, size: float) -> LMISo
 
 
 def _cases():
-    from hftpc_bench.controllers.lmi_minmax import build
-    from hftpc_bench.scenario import load_scenario
+    from hftpc_bench.controllers.hftpc.online import build
+    from hftpc_bench.spec.scenario import load_scenario
 
     for method in ("lk", "augmented"):  # input and output bounds, 4 vertices
         struct, data, _ = _pendulum_step_data(method)
         yield method, struct, data
-    from hftpc_bench.controllers.lmi_minmax import lmi_structure
+    from hftpc_bench.controllers.hftpc.online import lmi_structure
 
     ctrl = build(load_scenario(VALIDATION / "kothare1996_constrained.yaml"))
     struct = ctrl.problem(False, None).struct
@@ -151,8 +151,8 @@ def test_scaled_check_equals_the_block_by_block_congruence(case) -> None:
 
 
 def _cuzzola_problem():
-    from hftpc_bench.controllers.lmi_minmax import build, scaled_data
-    from hftpc_bench.scenario import load_scenario
+    from hftpc_bench.controllers.hftpc.online import build, scaled_data
+    from hftpc_bench.spec.scenario import load_scenario
 
     ctrl = build(load_scenario(CUZZOLA))
     struct = ctrl.problem(False, None).struct
@@ -164,7 +164,7 @@ def _cuzzola_problem():
 def test_cuzzola_cold_inaccurate_point_is_rejected_in_the_scale_of_q(monkeypatch) -> None:
     """The design's cold solve (gamma ~275.4) passes a check relative to each block's norm
     (the gamma-sized vertex blocks) but violates the Q-sized part: rejected."""
-    import hftpc_bench.controllers.lmi_minmax as LM
+    import hftpc_bench.controllers.hftpc.online as LM
 
     seen = []
     real = LM.certify
@@ -201,8 +201,8 @@ def test_violation_relative_to_q_is_rejected_at_1e_9() -> None:
     """x'Q^-1 x = 1 + 4e-9 on a strictly feasible point otherwise (Kothare ex. 1, where Q's
     scale is ~1e-3 of the initial block's norm): in Q's scale its eigenvalue is -2e-9,
     rejected at tolerance 1e-9; the norm-relative figure alone reads ~1e-12 and passes."""
-    from hftpc_bench.controllers.lmi_minmax import build
-    from hftpc_bench.scenario import load_scenario
+    from hftpc_bench.controllers.hftpc.online import build
+    from hftpc_bench.spec.scenario import load_scenario
 
     ctrl = build(load_scenario(VALIDATION / "kothare1996_angular.yaml"))
     struct = ctrl.problem(False, None).struct

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hftpc_bench.faults import FaultInjector
-from hftpc_bench.models import FaultEvent
+from hftpc_bench.model.records import FaultEvent
+from hftpc_bench.world.faults import FaultInjector
 
 
 def inj(*events, m=2, p=2):

@@ -10,12 +10,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import hftpc_bench.simulate as simulate
-from hftpc_bench.faults import FaultInjector
-from hftpc_bench.models import FaultEvent
-from hftpc_bench.runner import ThrottledProgress, run_scenario, wall_partition
-from hftpc_bench.scenario import load_scenario
-from hftpc_bench.simulate import StopFlag, simulate_controller
+import hftpc_bench.loop.closed_loop as simulate
+from hftpc_bench.loop.closed_loop import StopFlag, simulate_controller
+from hftpc_bench.model.records import FaultEvent
+from hftpc_bench.spec.scenario import load_scenario
+from hftpc_bench.studies.run import ThrottledProgress, run_scenario, wall_partition
+from hftpc_bench.world.faults import FaultInjector
 
 from .conftest import SCENARIOS
 

@@ -8,11 +8,12 @@ import pandas as pd
 import pytest
 
 from benchmarks import hostile
-from hftpc_bench import runner, simulate
 from hftpc_bench.errors import InputError
-from hftpc_bench.results import DirLock, writer_state
-from hftpc_bench.runner import run_scenario
-from hftpc_bench.scenario import load_scenario_text
+from hftpc_bench.loop import closed_loop as simulate
+from hftpc_bench.spec.scenario import load_scenario_text
+from hftpc_bench.storage.run_dir import DirLock, writer_state
+from hftpc_bench.studies import run as runner
+from hftpc_bench.studies.run import run_scenario
 
 
 @pytest.mark.hostile
@@ -91,7 +92,7 @@ def test_a_full_disk_while_drawing_leaves_no_half_figure(tmp_path, monkeypatch):
     import errno
     import json
 
-    from hftpc_bench import results
+    from hftpc_bench.storage import run_dir as results
 
     real = results.write_atomic
 
@@ -112,7 +113,7 @@ def test_a_full_disk_while_drawing_leaves_no_half_figure(tmp_path, monkeypatch):
 def test_a_failed_sweep_session_is_not_left_running(tmp_path, monkeypatch):
     import json
 
-    from hftpc_bench import sweep as sweep_mod
+    from hftpc_bench.studies.sweep import driver as sweep_mod
 
     (tmp_path / "base.yaml").write_text(hostile.tiny(steps=6))
     (tmp_path / "sw.yaml").write_text("name: sw\nbase: base.yaml\ncontrollers: [qp-mpc]\n"
@@ -139,7 +140,7 @@ def test_an_unforeseen_error_is_one_line_and_exit_3(monkeypatch, capsys):
     def boom(*a, **k):
         raise RuntimeError("unforeseen")
 
-    monkeypatch.setattr("hftpc_bench.scenario.load_scenario", boom)
+    monkeypatch.setattr("hftpc_bench.spec.scenario.load_scenario", boom)
     monkeypatch.setattr(sys, "argv", ["hftpc-bench", "validate", "x.yaml"])
     with pytest.raises(SystemExit) as exc:
         cli.main()

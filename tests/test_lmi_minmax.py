@@ -12,10 +12,10 @@ import pytest
 from scipy.linalg import solve_discrete_are
 
 from hftpc_bench.controllers.base import ControlContext
-from hftpc_bench.controllers.certificate import LMIData, certify
-from hftpc_bench.controllers.lmi_minmax import HFTPC, KothareProblem, build, weight_factor
+from hftpc_bench.controllers.hftpc.certificate import LMIData, certify
+from hftpc_bench.controllers.hftpc.online import HFTPC, KothareProblem, build, weight_factor
 from hftpc_bench.errors import DesignError
-from hftpc_bench.scenario import load_scenario, load_scenario_text
+from hftpc_bench.spec.scenario import load_scenario, load_scenario_text
 
 ROOT = Path(__file__).resolve().parents[1]
 VALIDATION = ROOT / "scenarios" / "validation"
@@ -441,8 +441,8 @@ def test_time_limit_is_passed_as_the_solvers_own_option(monkeypatch) -> None:
 
 def test_time_limit_is_one_budget_for_the_step(monkeypatch) -> None:
     """The fallback attempt gets what the first left of the budget, none once it is spent."""
-    from hftpc_bench.controllers import lmi_minmax as lm
-    from hftpc_bench.controllers.lmi_problem import SolveOutcome
+    from hftpc_bench.controllers.hftpc import online as lm
+    from hftpc_bench.controllers.hftpc.lmi_problem import SolveOutcome
 
     clock = [0.0]
     monkeypatch.setattr(lm.time, "perf_counter", lambda: clock[0])
@@ -506,8 +506,8 @@ def test_time_limit_keeps_one_solver_object_over_the_steps() -> None:
 
 
 def test_solver_objects_per_problem_are_bounded() -> None:
-    from hftpc_bench.controllers.lmi_minmax import CLARABEL_FIRST, scaled_data
-    from hftpc_bench.controllers.lmi_problem import MAX_SOLVER_OBJECTS
+    from hftpc_bench.controllers.hftpc.lmi_problem import MAX_SOLVER_OBJECTS
+    from hftpc_bench.controllers.hftpc.online import CLARABEL_FIRST, scaled_data
 
     sc = load_scenario(VALIDATION / "kothare1996_angular.yaml")
     ctrl = build(sc)
@@ -547,7 +547,7 @@ def test_a_design_solve_out_of_time_is_not_called_infeasible() -> None:
     sc = load_scenario(VALIDATION / "kothare1996_angular.yaml")
     sc = dataclasses.replace(sc, hftpc=dataclasses.replace(sc.hftpc, time_limit_s=30.0))
     ctrl = HFTPC(sc, design=False)
-    from hftpc_bench.controllers.lmi_problem import SolveOutcome
+    from hftpc_bench.controllers.hftpc.lmi_problem import SolveOutcome
 
     out = SolveOutcome("clarabel", "user_limit", None, 34.0, 1, float("nan"), 2.0, 34.5)
     words = ctrl.out_of_time_words(out)
@@ -565,8 +565,8 @@ PENDULUM = ROOT / "scenarios" / "fuzzy_pendulum.yaml"
 
 def _pendulum_step_data(method: str = "lk"):
     """The pendulum's faulty vertex set and its data at x(0) (what step 0 would solve)."""
-    from hftpc_bench.controllers.lmi_minmax import deviation_bounds, lmi_structure, scaled_data
-    from hftpc_bench.controllers.polytope import build_vertex_set
+    from hftpc_bench.controllers.hftpc.online import deviation_bounds, lmi_structure, scaled_data
+    from hftpc_bench.controllers.hftpc.polytope import build_vertex_set
 
     sc = load_scenario(PENDULUM)
     sc = dataclasses.replace(sc, hftpc=dataclasses.replace(sc.hftpc, delay_method=method))
@@ -583,7 +583,7 @@ def _pendulum_step_data(method: str = "lk"):
 @pytest.mark.slow
 def test_direct_and_cvxpy_backends_agree() -> None:
     """The direct Clarabel path solves the very cone program cvxpy builds: same gamma and F."""
-    from hftpc_bench.controllers.lmi_minmax import CLARABEL_FIRST
+    from hftpc_bench.controllers.hftpc.online import CLARABEL_FIRST
 
     sc = load_scenario(VALIDATION / "kothare1996_angular.yaml")
     x = [0.05, 0.0]
@@ -637,7 +637,7 @@ def test_direct_data_equal_cvxpy_problem_data_at_any_parameters() -> None:
 def test_split_form_and_scaling_give_the_textbook_optimum(method: str) -> None:
     """The split LMIs (shared cost block + order-2nz vertex blocks) and the internal scaling
     are exact reformulations: the textbook problem's gamma, and a certified gain."""
-    from hftpc_bench.controllers.lmi_minmax import CLARABEL_FIRST
+    from hftpc_bench.controllers.hftpc.online import CLARABEL_FIRST
 
     struct, data, s = _pendulum_step_data(method)
     gammas = {}
@@ -679,9 +679,9 @@ def test_solver_time_is_this_solves_own_and_within_the_step() -> None:
 
 
 def test_state_scaling_falls_back_to_ones_when_the_dare_has_no_solution() -> None:
-    from hftpc_bench.controllers.lmi_minmax import lmi_structure
-    from hftpc_bench.controllers.lmi_problem import state_scaling
-    from hftpc_bench.controllers.polytope import build_vertex_set
+    from hftpc_bench.controllers.hftpc.lmi_problem import state_scaling
+    from hftpc_bench.controllers.hftpc.online import lmi_structure
+    from hftpc_bench.controllers.hftpc.polytope import build_vertex_set
 
     ctrl = HFTPC(load_scenario_text(SERVO_LIKE.replace("REMEDY", "true")), design=False)
     bad = build_vertex_set(ctrl.model, (1,))  # servo2: eigenvalue 1 uncontrollable
@@ -701,7 +701,7 @@ def test_shipped_pendulum_and_arm_use_lyapunov_krasovskii() -> None:
 @pytest.mark.slow
 def test_target_cache_keeps_the_blend_within_the_tolerance() -> None:
     from hftpc_bench.controllers.common import current_mode, tracking_target
-    from hftpc_bench.controllers.lmi_minmax import TargetCache
+    from hftpc_bench.controllers.hftpc.online import TargetCache
 
     model = load_scenario(PENDULUM).model
     r = np.array([0.0])

@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hftpc_bench.controllers import lmi_offline
 from hftpc_bench.controllers.base import ControlContext
-from hftpc_bench.controllers.lmi_offline import HFTPCOffline, build, cache_path
-from hftpc_bench.scenario import load_scenario
+from hftpc_bench.controllers.hftpc import offline as lmi_offline
+from hftpc_bench.controllers.hftpc.offline import HFTPCOffline, build, cache_path
+from hftpc_bench.spec.scenario import load_scenario
 
 CONSTRAINED = Path(__file__).resolve().parents[1] / "scenarios" / "validation" / \
     "kothare1996_constrained.yaml"

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hftpc_bench import metrics as M
+from hftpc_bench.evaluation import metrics as M
 
 # --------------------------------------------------------------------------- band
 

@@ -11,9 +11,9 @@ import pytest
 
 from benchmarks.naive import NaiveHFTPC
 from benchmarks.run import naive_comparison
-from hftpc_bench.controllers.lmi_minmax import HFTPC
-from hftpc_bench.scenario import load_scenario
-from hftpc_bench.simulate import simulate_controller
+from hftpc_bench.controllers.hftpc.online import HFTPC
+from hftpc_bench.loop.closed_loop import simulate_controller
+from hftpc_bench.spec.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_naive_baseline_solves_the_same_problem(name: str, monkeypatch) -> None:
     """Both stepped on the same recorded contexts: the same gamma to 1e-3 on every step
     both solve, and the naive one solves the steps hftpc solves."""
-    from hftpc_bench import simulate
+    from hftpc_bench.loop import closed_loop as simulate
 
     sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
     contexts = []

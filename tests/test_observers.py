@@ -6,9 +6,13 @@ import numpy as np
 import pytest
 
 from hftpc_bench.errors import DesignError
-from hftpc_bench.models import ObserverSettings
-from hftpc_bench.observers import AugmentedFaultObserver, FaultDetector, detectability_report
-from hftpc_bench.scenario import load_scenario_text
+from hftpc_bench.estimation.observer import (
+    AugmentedFaultObserver,
+    FaultDetector,
+    detectability_report,
+)
+from hftpc_bench.model.records import ObserverSettings
+from hftpc_bench.spec.scenario import load_scenario_text
 
 DOC = """
 name: bias

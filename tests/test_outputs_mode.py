@@ -7,7 +7,7 @@ import stat
 
 import pandas as pd
 
-from hftpc_bench.results import write_atomic, write_json, write_parquet
+from hftpc_bench.storage.run_dir import write_atomic, write_json, write_parquet
 
 
 def _mode(p) -> int:

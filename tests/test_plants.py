@@ -7,11 +7,11 @@ from dataclasses import replace
 import numpy as np
 from scipy.linalg import expm
 
-from hftpc_bench.models import DelaySequence
-from hftpc_bench.plants import make_plant
-from hftpc_bench.plants.base import draw_delays
-from hftpc_bench.scenario import load_scenario
-from hftpc_bench.systems import delay_augment, zoh
+from hftpc_bench.model.records import DelaySequence
+from hftpc_bench.model.systems import delay_augment, zoh
+from hftpc_bench.spec.scenario import load_scenario
+from hftpc_bench.world.plants import make_plant
+from hftpc_bench.world.plants.base import draw_delays
 
 from .conftest import SCENARIOS
 

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hftpc_bench import plots
+from hftpc_bench.reporting import plots
 
 
 def _df(modes: list[int], fault_scale: dict[str, float]) -> pd.DataFrame:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hftpc_bench.controllers.polytope import (
+from hftpc_bench.controllers.hftpc.polytope import (
     build_vertex_set,
     delay_augment_reduced,
     delayed_components,
@@ -15,8 +15,8 @@ from hftpc_bench.controllers.polytope import (
     loe_corners,
 )
 from hftpc_bench.errors import DesignError
-from hftpc_bench.scenario import load_scenario_text
-from hftpc_bench.systems import delay_augment
+from hftpc_bench.model.systems import delay_augment
+from hftpc_bench.spec.scenario import load_scenario_text
 
 TWO_MODES = """
 name: polytope_counts

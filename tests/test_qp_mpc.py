@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 import qpsolvers
 
-from hftpc_bench.controllers import qp_mpc as Q
+from hftpc_bench.backends.solvers import QP_WARM_START, installed_qp_solvers
 from hftpc_bench.controllers.base import _REGISTRY
 from hftpc_bench.controllers.common import tracking_target
+from hftpc_bench.controllers.qp_mpc import controller as Q
 from hftpc_bench.errors import InputError, UnknownNameError
-from hftpc_bench.models import QPMPCSettings, Switching
-from hftpc_bench.scenario import load_scenario
-from hftpc_bench.solvers import QP_WARM_START, installed_qp_solvers
-from hftpc_bench.systems import blend_modes
+from hftpc_bench.model.records import QPMPCSettings, Switching
+from hftpc_bench.model.systems import blend_modes
+from hftpc_bench.spec.scenario import load_scenario
 
 from .qp_problems import (
     ROOT,

@@ -10,11 +10,11 @@ import scipy.linalg as sla
 from typer.testing import CliRunner
 
 from hftpc_bench.cli import app
-from hftpc_bench.controllers import qp_mpc as Q
+from hftpc_bench.controllers.qp_mpc import controller as Q
 from hftpc_bench.errors import InputError
-from hftpc_bench.models import QPMPCSettings, Switching
-from hftpc_bench.scenario import load_scenario, load_scenario_text
-from hftpc_bench.systems import augment_cols, blend_modes, delay_augment
+from hftpc_bench.model.records import QPMPCSettings, Switching
+from hftpc_bench.model.systems import augment_cols, blend_modes, delay_augment
+from hftpc_bench.spec.scenario import load_scenario, load_scenario_text
 
 from .conftest import SCENARIOS
 from .qp_problems import context, make_mode, make_model, scenario_with
@@ -262,7 +262,7 @@ def test_cli_validate_rejects_a_negative_tolerance(tmp_path) -> None:
 
 @pytest.mark.slow
 def test_pendulum_default_reuses_most_steps(monkeypatch) -> None:
-    from hftpc_bench.simulate import simulate_controller
+    from hftpc_bench.loop.closed_loop import simulate_controller
 
     sc = dataclasses.replace(load_scenario(SCENARIOS / "fuzzy_pendulum.yaml"), steps=120)
     made = []

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hftpc_bench.models import ReferenceSpec, SchedulePhase, Switching
-from hftpc_bench.references import reference_table, reference_value
-from hftpc_bench.switching import schedule_phase, schedule_phases
+from hftpc_bench.model.records import ReferenceSpec, SchedulePhase, Switching
+from hftpc_bench.model.references import reference_table, reference_value
+from hftpc_bench.model.switching import schedule_phase, schedule_phases
 
 SCHEDULE = (SchedulePhase(0, 1.3), SchedulePhase(1, 0.7), SchedulePhase(0, 2.0))
 

@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from hftpc_bench import regress as rg
-from hftpc_bench import timing_gate as tg
 from hftpc_bench.cli import app
 from hftpc_bench.errors import InputError, NoBaselineError, RunFailedError
-from hftpc_bench.simulate import SLEEP_HOOK_ENV
+from hftpc_bench.loop.closed_loop import SLEEP_HOOK_ENV
+from hftpc_bench.studies.regress import gate as rg
+from hftpc_bench.studies.regress import timing_gate as tg
 
 SCEN = "kothare1996_angular"
 STEPS = 30
@@ -198,7 +198,7 @@ def test_change_column_is_the_ratio_of_the_medians() -> None:
 
 def _scale_qp_mpc_inputs(monkeypatch, factor: float) -> None:
     """A deterministic change: every qp-mpc input scaled by `factor`."""
-    from hftpc_bench.controllers import qp_mpc
+    from hftpc_bench.controllers.qp_mpc import controller as qp_mpc
 
     original = qp_mpc.QPMPC.step
 
@@ -303,7 +303,7 @@ def test_bad_options_exit_2(baseline: Path) -> None:
 
 
 def test_a_crashing_closed_loop_exits_3(baseline: Path, monkeypatch) -> None:
-    import hftpc_bench.simulate as sim
+    import hftpc_bench.loop.closed_loop as sim
 
     def crash(*_args, **_kwargs):
         raise ValueError("bug inside a controller")

@@ -20,9 +20,9 @@ from typer.testing import CliRunner
 
 from hftpc_bench.cli import app
 from hftpc_bench.errors import InputError
-from hftpc_bench.results import write_json, write_parquet
-from hftpc_bench.runner import RunOutcome, run_scenario
-from hftpc_bench.scenario import load_scenario
+from hftpc_bench.spec.scenario import load_scenario
+from hftpc_bench.storage.run_dir import write_json, write_parquet
+from hftpc_bench.studies.run import RunOutcome, run_scenario
 
 TINY = """\
 name: tiny
@@ -267,8 +267,8 @@ def test_bad_command_line_options_exit_2_before_writing(tmp_path, args, fragment
 
 
 def test_validate_reports_a_failing_check_instead_of_a_traceback(tmp_path, monkeypatch):
-    import hftpc_bench.design as design
-    import hftpc_bench.diagnostics as diagnostics
+    import hftpc_bench.controllers.design as design
+    import hftpc_bench.model.diagnostics as diagnostics
 
     def broken(sc):
         raise np.linalg.LinAlgError("SVD did not converge")
@@ -328,7 +328,7 @@ def test_infeasible_sdp_is_recorded(tmp_path):
 
 
 def test_uncertified_lmi_solution_is_counted_and_not_applied(tmp_path, monkeypatch):
-    from hftpc_bench.controllers import lmi_minmax
+    from hftpc_bench.controllers.hftpc import online as lmi_minmax
 
     real = lmi_minmax.certify
     calls = {"n": 0}
@@ -381,7 +381,7 @@ def test_an_sdp_solver_that_raises_is_recorded(tmp_path, monkeypatch):
 
 
 def test_a_controller_that_raises_keeps_the_steps_before(tmp_path, monkeypatch):
-    from hftpc_bench.controllers.qp_mpc import QPMPC
+    from hftpc_bench.controllers.qp_mpc.controller import QPMPC
 
     real = QPMPC.step
 
@@ -399,7 +399,7 @@ def test_a_controller_that_raises_keeps_the_steps_before(tmp_path, monkeypatch):
 
 
 def test_nan_state_from_the_plant_is_recorded_as_divergence(tmp_path, monkeypatch):
-    from hftpc_bench.plants.linear import LinearPlant
+    from hftpc_bench.world.plants.linear import LinearPlant
 
     real = LinearPlant.step
 
@@ -417,7 +417,7 @@ def test_nan_state_from_the_plant_is_recorded_as_divergence(tmp_path, monkeypatc
 
 
 def test_infinite_input_from_the_controller_is_recorded_as_divergence(tmp_path, monkeypatch):
-    from hftpc_bench.controllers.qp_mpc import QPMPC
+    from hftpc_bench.controllers.qp_mpc.controller import QPMPC
 
     real = QPMPC.step
 
@@ -497,7 +497,7 @@ def test_run_level_wall_clock_limit(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("writer", ["json", "parquet"])
 def test_failed_write_leaves_the_previous_file_intact(tmp_path, monkeypatch, writer):
-    import hftpc_bench.results as results
+    import hftpc_bench.storage.run_dir as results
 
     path = tmp_path / ("f.json" if writer == "json" else "f.parquet")
     old, new = ({"a": 1}, {"a": 2}) if writer == "json" else (
@@ -517,7 +517,7 @@ def test_failed_write_leaves_the_previous_file_intact(tmp_path, monkeypatch, wri
 
 
 def test_a_failure_while_writing_marks_the_manifest_failed(tmp_path, monkeypatch):
-    import hftpc_bench.runner as runner
+    import hftpc_bench.studies.run as runner
 
     def broken(path, df):
         raise OSError("disk full")

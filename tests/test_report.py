@@ -10,9 +10,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hftpc_bench import plots, report
 from hftpc_bench.errors import InputError
-from hftpc_bench.metrics import json_safe, summarize_controller
+from hftpc_bench.evaluation.metrics import json_safe, summarize_controller
+from hftpc_bench.reporting import plots, report
 
 Ts = 0.01
 ONSET = 0.5

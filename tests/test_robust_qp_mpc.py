@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from hftpc_bench.errors import InputError
-from hftpc_bench.scenario import load_scenario_text
-from hftpc_bench.simulate import simulate_controller
+from hftpc_bench.loop.closed_loop import simulate_controller
+from hftpc_bench.spec.scenario import load_scenario_text
 
 # one vertex (the nominal model), state delay, input and output bounds, a step reference
 ONE_VERTEX = textwrap.dedent("""\
@@ -101,7 +101,7 @@ def test_robust_keeps_two_vertex_system_stable_where_nominal_qp_mpc_diverges():
 
 
 def test_tree_size_and_non_anticipativity():
-    from hftpc_bench.controllers.robust_qp_mpc import branches_of, build_tree
+    from hftpc_bench.controllers.qp_mpc.robust import branches_of, build_tree
 
     sc = load_scenario_text(TWO_VERTEX)
     s = sc.robust_qp.__class__(horizon=5, robust_horizon=2)
@@ -137,7 +137,7 @@ POLY4 = textwrap.dedent("""\
 
 
 def _plant(unc: str):
-    from hftpc_bench.plants import make_plant
+    from hftpc_bench.world.plants import make_plant
 
     sc = load_scenario_text(POLY4.replace("UNC", unc))
     plant = make_plant(sc, np.random.default_rng(0))

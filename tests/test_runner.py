@@ -11,8 +11,8 @@ import pytest
 from typer.testing import CliRunner
 
 from hftpc_bench.cli import app
-from hftpc_bench.runner import run_scenario
-from hftpc_bench.scenario import load_scenario
+from hftpc_bench.spec.scenario import load_scenario
+from hftpc_bench.studies.run import run_scenario
 
 from .conftest import SCENARIOS, SEED_SCENARIOS
 

@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 
 from hftpc_bench.cli import app
 from hftpc_bench.errors import DimensionError, InputError
-from hftpc_bench.scenario import load_scenario, load_scenario_text
+from hftpc_bench.spec.scenario import load_scenario, load_scenario_text
 
 from .conftest import SCENARIOS
 
@@ -171,7 +171,7 @@ def test_cli_validate_exit_codes(tmp_path):
 
 
 def test_servo_uncontrollable_mode_reported_in_plain_words():
-    from hftpc_bench.diagnostics import diagnose
+    from hftpc_bench.model.diagnostics import diagnose
 
     d = diagnose(load_scenario(SCENARIOS / "servo_network.yaml"))
     text = " ".join(d.warnings)
@@ -207,7 +207,7 @@ def test_signal_names_and_units_are_checked_and_leave_the_hash_alone():
 
 
 def test_shipped_scenarios_by_name(tmp_path, monkeypatch):
-    from hftpc_bench.scenario import resolve_shipped, shipped_names
+    from hftpc_bench.spec.scenario import resolve_shipped, shipped_names
 
     monkeypatch.chdir(tmp_path)  # names work from anywhere, not only the checkout
     names = shipped_names()

@@ -21,7 +21,7 @@ from typer.testing import CliRunner
 
 from hftpc_bench.cli import app
 from hftpc_bench.errors import InputError
-from hftpc_bench.scenario import load_scenario_text
+from hftpc_bench.spec.scenario import load_scenario_text
 
 from .conftest import SCENARIOS
 

@@ -12,10 +12,10 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from hftpc_bench import metrics as M
-from hftpc_bench import report
 from hftpc_bench.cli import app
-from hftpc_bench.compare import compare_runs
+from hftpc_bench.evaluation import metrics as M
+from hftpc_bench.reporting import report
+from hftpc_bench.reporting.compare import compare_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 VALIDATION = ROOT / "scenarios" / "validation"
@@ -187,9 +187,9 @@ def test_every_step_gets_a_reference_preview_of_the_horizon_length(monkeypatch) 
     r(k+N)), the last steps included."""
     from dataclasses import replace
 
-    from hftpc_bench import simulate
-    from hftpc_bench.references import reference_table
-    from hftpc_bench.scenario import load_scenario
+    from hftpc_bench.loop import closed_loop as simulate
+    from hftpc_bench.model.references import reference_table
+    from hftpc_bench.spec.scenario import load_scenario
 
     sc = load_scenario(ROOT / "scenarios" / "switched_process.yaml")
     sc = replace(sc, steps=30, qp_mpc=replace(sc.qp_mpc, horizon=7))

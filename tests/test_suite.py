@@ -12,8 +12,8 @@ from typer.testing import CliRunner
 
 from hftpc_bench.cli import app
 from hftpc_bench.errors import InputError
-from hftpc_bench.suite import build_report, run_suite
-from hftpc_bench.testsets import Known, load_testset, set_names
+from hftpc_bench.spec.testsets import Known, load_testset, set_names
+from hftpc_bench.studies.suite import build_report, run_suite
 
 from .conftest import SCENARIOS
 
@@ -35,7 +35,7 @@ def test_shipped_sets_load():
 
 
 def test_random_problems_are_open_loop_unstable():
-    from hftpc_bench.scenario import load_scenario_text
+    from hftpc_bench.spec.scenario import load_scenario_text
 
     for p in load_testset("random").problems[:9]:
         sc = load_scenario_text(p.text)
@@ -111,7 +111,7 @@ def test_suite_on_two_tiny_problems(tmp_path):
 
 
 def test_failures_are_listed_with_reasons():
-    from hftpc_bench.testsets import Problem, TestSet
+    from hftpc_bench.spec.testsets import Problem, TestSet
 
     ts = TestSet("t", "", "t.yaml", ("a", "b"), (Problem("p", "", "f", "x", ("a", "b")),))
     rows = [{"problem": "p", "controller": "a", "success": True, "step_ms_median": 2.0,

@@ -21,7 +21,7 @@ from typer.testing import CliRunner
 
 from hftpc_bench.cli import app
 from hftpc_bench.errors import InputError
-from hftpc_bench.sweep import (
+from hftpc_bench.studies.sweep.driver import (
     TIMING_PREFIXES,
     Axis,
     apply_override,

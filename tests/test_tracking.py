@@ -9,14 +9,14 @@ import math
 import numpy as np
 import pytest
 
-import hftpc_bench.controllers.qp_mpc as Q
-from hftpc_bench import metrics as M
-from hftpc_bench import tracking_metrics as T
-from hftpc_bench.models import ReferenceSpec, Switching
-from hftpc_bench.references import setpoint_steps
-from hftpc_bench.scenario import load_scenario, load_scenario_text
-from hftpc_bench.simulate import simulate_controller
-from hftpc_bench.trajectory import resolve_target, trajectory_map
+import hftpc_bench.controllers.qp_mpc.controller as Q
+from hftpc_bench.controllers.trajectory import resolve_target, trajectory_map
+from hftpc_bench.evaluation import metrics as M
+from hftpc_bench.evaluation import tracking as T
+from hftpc_bench.loop.closed_loop import simulate_controller
+from hftpc_bench.model.records import ReferenceSpec, Switching
+from hftpc_bench.model.references import setpoint_steps
+from hftpc_bench.spec.scenario import load_scenario, load_scenario_text
 
 from .conftest import scenario_path
 from .qp_problems import make_mode, make_model
@@ -275,7 +275,7 @@ def test_summary_has_per_onset_rows_and_the_output_interval() -> None:
 
 def test_measurement_cov_per_output_is_the_kalman_filters_v() -> None:
     from hftpc_bench.errors import InputError
-    from hftpc_bench.observers import _filter_gain
+    from hftpc_bench.estimation.observer import _filter_gain
 
     two = MINIMAL.replace("C: [[1.0, 0.0]]", "C: [[1.0, 0.0], [0.0, 1.0]]")
     sc = load_scenario_text(two + "observer: {measurement_cov: [1.0e-6, 1.0e-2]}\n")

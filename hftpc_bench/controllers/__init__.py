@@ -1,5 +1,10 @@
 """Controllers behind a small registry: `make_controller(name, scenario)`."""
 
-from .base import ControlContext, ControlResult, controller_names, make_controller
+from hftpc_bench.controllers.base import (
+    ControlContext,
+    ControlResult,
+    controller_names,
+    make_controller,
+)
 
 __all__ = ["ControlContext", "ControlResult", "controller_names", "make_controller"]

@@ -1,3 +1,4 @@
 """Import every controller module so that each registers itself."""
 
-from . import lmi_minmax, lmi_offline, qp_mpc, robust_qp_mpc  # noqa: F401
+from hftpc_bench.controllers.hftpc import offline, online  # noqa: F401
+from hftpc_bench.controllers.qp_mpc import controller, robust  # noqa: F401

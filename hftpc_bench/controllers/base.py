@@ -13,9 +13,9 @@ from typing import Protocol
 
 import numpy as np
 
-from ..errors import UnknownNameError
-from ..metrics import STATUS_GROUPS
-from ..models import Scenario
+from hftpc_bench.errors import UnknownNameError
+from hftpc_bench.evaluation.metrics import STATUS_GROUPS
+from hftpc_bench.model.records import Scenario
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,7 +81,7 @@ def register(name: str):
 
 
 def controller_names() -> list[str]:
-    from . import _load_all  # noqa: F401  (fills the registry)
+    from hftpc_bench.controllers import _load_all  # noqa: F401  (fills the registry)
 
     return sorted(_REGISTRY)
 

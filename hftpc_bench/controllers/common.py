@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..models import ControllerModel, Mode
-from ..systems import blend_modes
-from ..trajectory import static_target
-from .base import ControlContext
+from hftpc_bench.controllers.base import ControlContext
+from hftpc_bench.controllers.trajectory import static_target
+from hftpc_bench.model.records import ControllerModel, Mode
+from hftpc_bench.model.systems import blend_modes
 
 
 def current_mode(model: ControllerModel, weights: np.ndarray) -> Mode:

@@ -1,0 +1,740 @@
+"""The min-gamma LMI problem of one vertex set, and the two ways it is solved.
+
+docs/formulations.md sections 2 and 4. `KothareProblem` builds the problem once as a cvxpy Problem
+with Parameters (DPP) and solves it either through cvxpy (`backend="cvxpy"`, any SDP solver)
+or, for Clarabel, directly (`backend="direct"`): the cone program is taken from cvxpy once
+(`get_problem_data`), and each step only applies the parameters to its parameter-affine map
+(one sparse mat-vec), then hands the numbers to the Clarabel solver object kept from the
+previous step (`update`, same sparsity; no re-canonicalization, no symbolic re-analysis).
+
+Form of the LMIs ("split", the default). Clarabel's interior-point method factors, every
+iteration, a dense block of size k(k+1)/2 per PSD cone of order k: the cost grows like k^6.
+The textbook vertex LMI of Kothare (order 2 nz + r + m) repeats, in every vertex, the cost
+terms Q Wx^1/2 and Y'R^1/2, which do not depend on the vertex. With one more symmetric
+variable S they are moved into a single shared block, exactly:
+
+    [S  (Wx^1/2 Q)'  (R^1/2 Y)'  ]                  [Q - S        (A_j Q + B_j Y)'      ]
+    [*   gamma I      0           ] >= 0,  and       [A_j Q + B_j Y  Q - Ad_j W Ad_j'    ] >= 0
+    [*   0            gamma I     ]                   for every vertex j (order 2 nz)
+
+(for L-K the shared block also carries [.. Q; .. W/dbar] and the vertex block the delayed term
+Ad_j W Ad_j', a Schur complement on the W block of the L-K LMI; for augmented/no delay that
+term is absent). Both directions hold: given a solution of the textbook LMIs take
+S = (Q Wx Q + Y'RY)/gamma (+ dbar Q W^-1 Q for L-K); given a split solution the Schur
+complements of the textbook blocks are >= the split vertex blocks. So gamma, Q, Y (hence F)
+are those of the textbook problem; the numpy certificate (certificate.py) keeps checking the
+textbook blocks themselves. On the pendulum the vertex cones shrink from order 19 to 14
+(augmented) or from 21 to 8 (L-K), i.e. from 190 to 105 or 36 entries: per-iteration work
+drops ~6x and ~100x. `form="kothare"` builds the textbook blocks (tests, benchmarks).
+
+Symmetric matrix variables are built from plain vector variables (Q = reshape(E q)), so that
+the direct backend reads them straight from Clarabel's x by column offsets.
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Any
+
+import cvxpy as cp
+import numpy as np
+import scipy.sparse as spa
+
+from hftpc_bench.controllers.hftpc.certificate import LMIData, LMISolution, LMIStructure
+from hftpc_bench.errors import DesignError
+
+Form = str  # "split" | "kothare"
+BACKENDS = ("auto", "direct", "cvxpy")
+SOLVER_TIME_LIMIT_KEY = {"clarabel": "time_limit", "scs": "time_limit_secs"}
+Y_BOUND2_CAP = 1e6  # cap of the squared scaled output bound of the L-K split form
+DIRECT_METHOD = "hftpc_clarabel_direct"  # name of the registered cvxpy solve method
+# Clarabel settings of the direct backend unless overridden: one thread (the harness pins
+# BLAS to one thread; Clarabel's faer factorization would otherwise start its own pool on a
+# machine whose cores are shared) and no presolve (it only drops infinite bounds, of which
+# these problems have none, and it would forbid data updates)
+DIRECT_DEFAULTS: dict[str, Any] = {"max_threads": 1, "presolve_enable": False}
+TIME_LIMIT_SETTING = SOLVER_TIME_LIMIT_KEY["clarabel"]
+# Clarabel solver objects kept per problem (one per option set: SOLVER_ATTEMPTS has two)
+MAX_SOLVER_OBJECTS = 4
+DENSE_MAP_MAX = 200_000  # entries of the parameter -> (A, b) map kept dense
+# cvxpy's word for each Clarabel status (as cvxpy's own Clarabel interface maps them)
+CLARABEL_STATUS = {"Solved": "optimal", "AlmostSolved": "optimal_inaccurate",
+                   "PrimalInfeasible": "infeasible", "DualInfeasible": "unbounded",
+                   "AlmostPrimalInfeasible": "infeasible_inaccurate",
+                   "AlmostDualInfeasible": "unbounded_inaccurate",
+                   "MaxIterations": "user_limit", "MaxTime": "user_limit",
+                   "NumericalError": "solver_error", "InsufficientProgress": "solver_error"}
+
+
+@dataclass
+class SolveOutcome:
+    """What one solve returned, and what it cost.
+
+    solve_time_s: the solver's own time for the work done in this call (direct backend: the
+    Clarabel calls, data update + solve, by perf_counter; cvxpy backend: the solver's
+    self-reported time, from a fresh solver object so that no earlier setup is included).
+    wall_s: the whole call including cvxpy or our data preparation. compile_s: cvxpy's
+    canonicalization (nan for the direct backend, which does none per step).
+    """
+
+    solver: str
+    status: str
+    solution: LMISolution | None
+    solve_time_s: float
+    iterations: int
+    compile_s: float
+    setup_s: float
+    wall_s: float
+    error: str = ""
+    backend: str = "cvxpy"
+    reported_s: float = float("nan")  # the solver's self-reported time (Clarabel: setup+solve)
+
+
+def _psd(M: Any) -> cp.Constraint:
+    return 0.5 * (M + M.T) >> 0
+
+
+def _sym_basis(k: int) -> np.ndarray:
+    """E (k*k, k(k+1)/2) with vec_F(Q) = E q for the upper-triangle vector q of Q."""
+    t = k * (k + 1) // 2
+    E = np.zeros((k * k, t))
+    c = 0
+    for j in range(k):
+        for i in range(j + 1):
+            E[i + k * j, c] = 1.0
+            E[j + k * i, c] = 1.0
+            c += 1
+    return E
+
+
+def _zero(M: np.ndarray) -> bool:
+    return not np.any(np.asarray(M) != 0.0)
+
+
+def output_rows_unique(struct: LMIStructure) -> list[int]:
+    """Vertices whose output-constraint block differs (same C A_j, C B_j, C Ad_j: same block)."""
+    vs = struct.vset
+    rows = list(struct.y_rows)
+    keep: list[int] = []
+    seen: list[tuple[np.ndarray, ...]] = []
+    for j in range(vs.size):
+        Cb = vs.C[j][rows]
+        key = (Cb @ vs.A[j], Cb @ vs.B[j], Cb @ vs.Ad[j])
+        if not any(all(np.array_equal(a, b) for a, b in zip(key, s, strict=True))
+                   for s in seen):
+            seen.append(key)
+            keep.append(j)
+    return keep
+
+
+def state_scaling(struct: LMIStructure, clip: float = 1e3) -> np.ndarray:
+    """Diagonal scaling d of the LMI state: x' = x / d with d_i = P_ii^-1/2 (normalised).
+
+    P solves the DARE of the first vertex's delay-free model (A_0 + Ad_0) with the problem's
+    weights, so a unit step of every scaled coordinate costs about the same; a delayed copy
+    (augmented state) gets the scale of its component. Physical units (rad, m,
+    bar, ...) otherwise make the invariant ellipsoid Q very elongated and the interior point
+    path long (pendulum: 24-34 iterations, or a numerical failure, instead of ~20). The ratio
+    of the largest to the smallest d is capped at clip^2; ones if the DARE has no solution
+    (e.g. a mode that is not stabilizable).
+    """
+    from scipy.linalg import solve_discrete_are
+
+    vs = struct.vset
+    nz = vs.nz
+    n = vs.n if vs.method == "augmented" else nz
+    keep = list(vs.delay_keep) if vs.delay_keep is not None else list(range(n))
+    A0 = vs.A[0]
+    if vs.method == "augmented":  # the delay-free x model: A + Ad of the first realization
+        A = A0[:n, :n].copy()
+        q = len(keep)
+        for i in range(vs.d_max):
+            A[:, keep] += A0[:n, n + i * q:n + (i + 1) * q]
+    else:
+        A = A0 + (vs.Ad[0] if vs.method == "lk" else 0.0)
+    B = vs.B[0][:n]
+    Wh = struct.Wh[:, :n]
+    Wx = Wh.T @ Wh
+    R = struct.Rh.T @ struct.Rh
+    eps = 1e-9 * max(float(np.trace(Wx)), 1e-12)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            P = solve_discrete_are(A, B, Wx + eps * np.eye(n), R)
+        p = np.diag(P)
+    except (np.linalg.LinAlgError, ValueError):
+        return np.ones(nz)
+    if not np.all(np.isfinite(p)) or np.any(p <= 0):
+        return np.ones(nz)
+    d = 1.0 / np.sqrt(p)
+    d = np.clip(d / np.exp(np.mean(np.log(d))), 1.0 / clip, clip)
+    if vs.method == "augmented":  # a delayed copy of x_i has the units of x_i
+        d = np.concatenate([d] + [d[keep]] * vs.d_max)
+    return d
+
+
+class KothareProblem:
+    """The min-gamma LMI problem of one vertex set, built once with cvxpy Parameters.
+
+    Parameters: scaled state x (nz, 1), inverse scaled bounds u_inv, y_inv, the LK history factor
+    G (n, d_max), and Q_prev for nested (offline) tables. Raises DesignError if not DPP.
+    """
+
+    def __init__(self, struct: LMIStructure, form: Form = "split",
+                 scaling: str = "dare") -> None:
+        if form not in ("split", "kothare"):
+            raise ValueError(f"unknown LMI form '{form}'; known: split, kothare")
+        if scaling not in ("dare", "none"):
+            raise ValueError(f"unknown LMI scaling '{scaling}'; known: dare, none")
+        self.struct, self.form, self.scaling = struct, form, scaling
+        vs = struct.vset
+        nz, m = vs.nz, vs.m
+        # the problem is solved in coordinates x' = x / d (diagonal), see state_scaling;
+        # set_data and _solution translate, so callers only see the model's coordinates
+        d = state_scaling(struct) if scaling == "dare" else np.ones(nz)
+        self.d = d
+        self._dd = np.outer(d, d)
+        Avs = [a * d[None, :] / d[:, None] for a in vs.A]
+        Bvs = [b / d[:, None] for b in vs.B]
+        Advs = [a * d[None, :] / d[:, None] for a in vs.Ad]
+        Cvs = [c * d[None, :] for c in vs.C]
+        Wh, Rh = struct.Wh * d[None, :], struct.Rh
+        r = Wh.shape[0]
+        self._s = 1.0  # the norm the current data were divided by (param_values)
+        self._om = 1.0
+        self._vars: dict[str, tuple[cp.Variable, tuple[int, ...], np.ndarray | None]] = {}
+        Q = self._sym("Q", nz)
+        Y = self._plain("Y", (m, nz))
+        # gamma = gt / om^2 with the congruence diag(I, om I) on the cost rows:
+        # [S, om K'; om K, gt I] >= 0 is [S, K'; K, gamma I] >= 0. With om^2 = 1/(expected
+        # gamma) the solver's variable gt is ~1 and the block's entries O(1), instead of an
+        # interior-point path that has to climb from 1 to gamma ~ 1e3..1e4 (pendulum).
+        g = self._plain("gt", ())
+        x = cp.Parameter((nz, 1), name="x")
+        om = cp.Parameter(nonneg=True, name="om", value=1.0)
+        self.om = om
+        self.Q, self.Y, self.gamma, self.x = Q, Y, g, x
+        self.X = self.Z = self.W = self.T = self.S = None
+        self.G = self.u_inv = self.y_inv = self.Q_prev = None
+        cons: list[cp.Constraint] = []
+        z = np.zeros
+        W = None
+        if struct.lk:
+            dm = vs.d_max
+            W = self._sym("W", nz)
+            T = self._sym("T", dm)
+            G = cp.Parameter((nz, dm), name="G")
+            self.W, self.T, self.G = W, T, G
+            cons.append(_psd(cp.bmat([[cp.reshape(1 - cp.trace(T), (1, 1), order="F"), x.T],
+                                      [x, Q]])))
+            cons.append(_psd(cp.bmat([[T, G.T], [G, W]])))
+            # With a rank-deficient Ad, W can grow without bound along ker Ad (S = gamma W^-1
+            # -> 0 there) and the optimum is not attained: solvers then stop "inaccurate".
+            # Capping W relative to Q keeps it attained; it is a sound restriction (it only
+            # removes candidates) and costs < 1 % of gamma in the tests.
+            cons.append(_psd(struct.lk_w_cap * vs.dbar * Q - W))
+        else:
+            cons.append(_psd(cp.bmat([[np.ones((1, 1)), x.T], [x, Q]])))
+        if form == "split":
+            S = self._sym("S", nz)
+            self.S = S
+            # (r + m, nz): the vertex-independent cost terms, om-scaled
+            K = om * cp.vstack([Wh @ Q, Rh @ Y])
+            rm = r + m
+            cons.append(_psd(cp.bmat([[S, K.T], [K, g * np.eye(rm)]])))
+            if struct.lk:
+                # S + S2 >= (Q Wx Q + Y'RY)/gamma + dbar Q W^-1 Q in two cones (orders
+                # nz + r + m and 2 nz) rather than one of order 2 nz + r + m: exact, cheaper
+                S2 = self._sym("S2", nz)
+                cons.append(_psd(cp.bmat([[S2, Q], [Q, W / vs.dbar]])))
+                S = S + S2
+            for j in range(vs.size):
+                A, B, Ad = Avs[j], Bvs[j], Advs[j]
+                AQBY = A @ Q + B @ Y
+                low = Q - Ad @ W @ Ad.T if (struct.lk and not _zero(Ad)) else Q
+                cons.append(_psd(cp.bmat([[Q - S, AQBY.T], [AQBY, low]])))
+        else:
+            for j in range(vs.size):
+                A, B, Ad = Avs[j], Bvs[j], Advs[j]
+                AQBY = A @ Q + B @ Y
+                if struct.lk:
+                    n = nz
+                    M = cp.bmat([
+                        [Q, z((n, n)), AQBY.T, om * (Q @ Wh.T), om * (Y.T @ Rh.T), Q],
+                        [z((n, n)), W, W @ Ad.T, z((n, r)), z((n, m)), z((n, n))],
+                        [AQBY, Ad @ W, Q, z((n, r)), z((n, m)), z((n, n))],
+                        [om * (Wh @ Q), z((r, n)), z((r, n)), g * np.eye(r), z((r, m)),
+                         z((r, n))],
+                        [om * (Rh @ Y), z((m, n)), z((m, n)), z((m, r)), g * np.eye(m),
+                         z((m, n))],
+                        [Q, z((n, n)), z((n, n)), z((n, r)), z((n, m)), W / vs.dbar],
+                    ])
+                else:
+                    M = cp.bmat([
+                        [Q, AQBY.T, om * (Q @ Wh.T), om * (Y.T @ Rh.T)],
+                        [AQBY, Q, z((nz, r)), z((nz, m))],
+                        [om * (Wh @ Q), z((r, nz)), g * np.eye(r), z((r, m))],
+                        [om * (Rh @ Y), z((m, nz)), z((m, r)), g * np.eye(m)],
+                    ])
+                cons.append(_psd(M))
+        if struct.u_rows:
+            mb = len(struct.u_rows)
+            X = self._sym("X", mb)
+            u_inv = cp.Parameter(mb, nonneg=True, name="u_inv")
+            self.X, self.u_inv = X, u_inv
+            DY = cp.diag(u_inv) @ Y[list(struct.u_rows), :]
+            cons += [_psd(cp.bmat([[X, DY], [DY.T, Q]])), cp.diag(X) <= 1]
+        self.y_bound2 = None
+        self._z_unnormalized = bool(struct.y_rows and struct.lk and form == "split")
+        if struct.y_rows:
+            pb = len(struct.y_rows)
+            Z = self._sym("Z", pb)
+            self.Z = Z
+            # identical blocks (vertices differing only where C does not look) once
+            rows = output_rows_unique(struct) if form == "split" else range(vs.size)
+            if self._z_unnormalized:
+                # L-K: Z_u = Dy^-1 Z Dy^-1 (the congruence diag(Dy^-1, I) of the normalised
+                # block) lets the delayed term C Ad W Ad'C' enter by a Schur complement on W
+                # (order p + n instead of p + 2n; with Dy inside it would not be DPP). The
+                # bound moves into b: diag(Z_u) <= 1/y_inv^2, capped at Y_BOUND2_CAP, which
+                # only tightens it (sound).
+                yb2 = cp.Parameter(pb, nonneg=True, name="y_bound2")
+                self.y_bound2 = yb2
+                for j in rows:
+                    Cb = Cvs[j][list(struct.y_rows)]
+                    CAQBY = Cb @ (Avs[j] @ Q + Bvs[j] @ Y)
+                    CAd = Cb @ Advs[j]
+                    top = Z - CAd @ W @ CAd.T if not _zero(CAd) else Z
+                    cons.append(_psd(cp.bmat([[top, CAQBY], [CAQBY.T, Q]])))
+                cons.append(cp.diag(Z) <= yb2)
+            else:
+                y_inv = cp.Parameter(pb, nonneg=True, name="y_inv")
+                self.y_inv = y_inv
+                Dy = cp.diag(y_inv)
+                for j in rows:
+                    Cb = Cvs[j][list(struct.y_rows)]
+                    CAQBY = Dy @ (Cb @ (Avs[j] @ Q + Bvs[j] @ Y))
+                    CAd = Cb @ Advs[j]
+                    if struct.lk:
+                        CAdW = Dy @ (CAd @ W)
+                        M = cp.bmat([[Z, CAQBY, CAdW], [CAQBY.T, Q, z((nz, nz))],
+                                     [CAdW.T, z((nz, nz)), W]])
+                    else:
+                        M = cp.bmat([[Z, CAQBY], [CAQBY.T, Q]])
+                    cons.append(_psd(M))
+                cons.append(cp.diag(Z) <= 1)
+        if struct.nested:
+            Qp = cp.Parameter((nz, nz), name="Q_prev")
+            self.Q_prev = Qp
+            cons.append(_psd(Qp - Q))
+        self.problem = cp.Problem(cp.Minimize(g), cons)
+        if not self.problem.is_dcp(dpp=True):
+            raise DesignError(f"the LMI problem of vertex set '{vs.name}' is not DPP; it would "
+                              "be recompiled at every step")
+        self.n_solves = 0
+        # expected (scaled) gamma: om^2 = 1/gamma_hint; the last solution's gamma after each
+        # solve, so the cost rows stay O(1) as gamma moves with the operating point
+        self.gamma_hint = 1.0
+        self.last_scaled_gamma = float("nan")
+        self._direct: ClarabelDirect | None = None
+
+    # -- variables -------------------------------------------------------------------
+
+    def _plain(self, name: str, shape: tuple[int, ...]) -> cp.Variable:
+        v = cp.Variable(shape, name=name)
+        self._vars[name] = (v, shape, None)
+        return v
+
+    def _sym(self, name: str, k: int) -> cp.Expression:
+        E = _sym_basis(k)
+        v = cp.Variable(E.shape[1], name=name)
+        self._vars[name] = (v, (k, k), E)
+        return cp.reshape(E @ v, (k, k), order="F")
+
+    def _value(self, name: str) -> np.ndarray | None:
+        """Value of a (symmetric) matrix variable after a cvxpy solve."""
+        v, shape, E = self._vars[name]
+        if v.value is None:
+            return None
+        val = np.asarray(v.value, float)
+        return (E @ val).reshape(shape, order="F") if E is not None else val.reshape(shape)
+
+    # -- data --------------------------------------------------------------------------
+
+    def param_values(self, data: LMIData) -> dict[str, Any]:
+        """Parameter values at `data` (model coordinates), in the solver's scaled coordinates.
+
+        x' = x / d, G' = G / d, renormalised to unit norm by s (the LMIs are homogeneous: Q, Y,
+        W, gamma scale by s^2, X, Z, T do not, the inverse bounds by s). Keyed by parameter
+        name; also records s (and the scaled inverse output bounds) for `_solution`.
+        """
+        d = self.d
+        x = np.asarray(data.x, float).reshape(-1) / d
+        G = None if self.G is None else np.asarray(data.G, float) / d[:, None]
+        s = math.sqrt(float(x @ x) + (0.0 if G is None else float(np.sum(G * G))))
+        s = s if s > 0 and math.isfinite(s) else 1.0
+        self._s = s
+        h = float(self.gamma_hint)
+        h = h if (math.isfinite(h) and h > 0) else 1.0
+        vals: dict[str, Any] = {"x": (x / s).reshape(-1, 1), "om": 1.0 / math.sqrt(h)}
+        if self.u_inv is not None:
+            vals["u_inv"] = np.asarray(data.u_inv, float) * s
+        if self.y_inv is not None:
+            vals["y_inv"] = np.asarray(data.y_inv, float) * s
+        if self.y_bound2 is not None:
+            self._y_inv_s = np.asarray(data.y_inv, float) * s
+            with np.errstate(divide="ignore"):
+                vals["y_bound2"] = np.minimum(1.0 / self._y_inv_s ** 2, Y_BOUND2_CAP)
+        if self.G is not None:
+            vals["G"] = G / s
+        if self.Q_prev is not None:
+            vals["Q_prev"] = np.asarray(data.Q_prev, float) / np.outer(d, d) / s ** 2
+        self._om = vals["om"]
+        return vals
+
+    def set_data(self, data: LMIData) -> None:
+        """Set the cvxpy Parameters from `data` (see param_values)."""
+        by_name = {p.name(): p for p in self.problem.parameters()}
+        for name, val in self.param_values(data).items():
+            by_name[name].value = val
+
+    def _solution(self, get) -> LMISolution | None:
+        """The solution in model coordinates (undoing d, s and om)."""
+        Q, Y, gt = get("Q"), get("Y"), get("gt")
+        if Q is None or Y is None or gt is None:
+            return None
+        d, s2 = self.d, self._s ** 2
+        om2 = float(self._om) ** 2
+        self.last_scaled_gamma = float(np.asarray(gt).reshape(-1)[0]) / om2
+        W = get("W") if "W" in self._vars else None
+        dd = self._dd
+        return LMISolution(s2 * Q * dd, s2 * Y * d[None, :],
+                           s2 * self.last_scaled_gamma,
+                           get("X") if "X" in self._vars else None,
+                           self._z_value(get),
+                           None if W is None else s2 * W * dd,
+                           get("T") if "T" in self._vars else None)
+
+    def _z_value(self, get) -> np.ndarray | None:
+        """The normalised Z~ (diag <= 1 is the bound) that the certificate checks."""
+        if "Z" not in self._vars:
+            return None
+        Z = get("Z")
+        if Z is None or not self._z_unnormalized:
+            return Z
+        return Z * np.outer(self._y_inv_s, self._y_inv_s)
+
+    # -- solving -----------------------------------------------------------------------
+
+    @staticmethod
+    def backend_for(solver: str, backend: str = "auto") -> str:
+        """The backend a solve with `solver` uses: direct exists for Clarabel only."""
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown backend '{backend}'; known: {', '.join(BACKENDS)}")
+        return "direct" if (backend in ("auto", "direct") and solver == "clarabel") else "cvxpy"
+
+    def direct(self) -> ClarabelDirect:
+        if self._direct is None:
+            self._direct = ClarabelDirect(self)
+        return self._direct
+
+    def solve(self, data: LMIData, solver: str, time_limit_s: float | None = None,
+              options: dict | None = None, warm_start: bool = True,
+              backend: str = "auto") -> SolveOutcome:
+        """Solve at `data`; failure is an outcome (status 'solver_error'), never an exception.
+
+        Both backends go through `self.problem.solve` (the direct one as a registered cvxpy
+        solve method), so there is one entry point to observe or replace.
+        """
+        which = self.backend_for(solver, backend)
+        opts = dict(options or {})
+        key = SOLVER_TIME_LIMIT_KEY.get(solver)
+        if time_limit_s is not None and key:
+            opts[key] = float(time_limit_s)
+        t0 = time.perf_counter()
+        if which == "direct":
+            out = self._solve_direct(data, opts, t0)
+        else:
+            out = self._solve_cvxpy(data, solver, opts, warm_start, t0)
+        self.n_solves += 1
+        g = getattr(self, "last_scaled_gamma", float("nan"))
+        if out.solution is not None and np.isfinite(g) and g > 0:
+            self.gamma_hint = g
+        return out
+
+    def _solve_cvxpy(self, data: LMIData, solver: str, opts: dict, warm_start: bool,
+                     t0: float) -> SolveOutcome:
+        self.set_data(data)
+        # Clarabel is an interior-point method: cvxpy's warm start only re-uses the solver
+        # object through update(), and Clarabel then reports the *earlier* setup time again
+        # in every solve_time. A fresh object makes its reported time this call's own.
+        warm = bool(warm_start and solver != "clarabel")
+        try:
+            with warnings.catch_warnings():  # the status is recorded; no console noise
+                warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+                self.problem.solve(solver=solver.upper(), warm_start=warm, **opts)
+            status, err = str(self.problem.status), ""
+        except Exception as exc:  # cvxpy.SolverError, numerical errors inside a backend
+            status, err = "solver_error", f"{type(exc).__name__}: {exc}"
+        wall = time.perf_counter() - t0
+        stats = getattr(self.problem, "solver_stats", None) if not err else None  # not stale
+        st = getattr(stats, "solve_time", None) if stats is not None else None
+        it = getattr(stats, "num_iters", None) if stats is not None else None
+        setup = getattr(stats, "setup_time", None) if stats is not None else None
+        comp = getattr(self.problem, "compilation_time", None) if not err else None
+        sol = self._solution(self._value) if err == "" else None
+        solve_s = min(float(st), wall) if st is not None else wall
+        return SolveOutcome(solver, status, sol, solve_s,
+                            int(it) if it is not None else -1,
+                            float(comp) if comp is not None else float("nan"),
+                            float(setup) if setup is not None else float("nan"), wall, err,
+                            "cvxpy", float(st) if st is not None else float("nan"))
+
+    def _solve_direct(self, data: LMIData, opts: dict, t0: float) -> SolveOutcome:
+        _register_direct()
+        try:
+            direct = self.direct()
+            res: DirectResult = self.problem.solve(method=DIRECT_METHOD, solver="CLARABEL",
+                                                   direct=direct, data=data, **opts)
+            err = ""
+        except Exception as exc:  # a crash inside Clarabel or in the data preparation
+            res, err = None, f"{type(exc).__name__}: {exc}"
+        wall = time.perf_counter() - t0
+        if res is None:
+            return SolveOutcome("clarabel", "solver_error", None, wall, -1, float("nan"),
+                                float("nan"), wall, err, "direct")
+        sol = self._solution(res.value) if res.has_solution else None
+        return SolveOutcome("clarabel", res.status, sol, res.solver_s, res.iterations,
+                            float("nan"), res.setup_s, wall, "", "direct", res.reported_s)
+
+
+# ----------------------------------------------------------------------------------------
+# the direct Clarabel backend
+# ----------------------------------------------------------------------------------------
+
+
+@dataclass
+class DirectResult:
+    status: str
+    x: np.ndarray | None
+    iterations: int
+    solver_s: float  # perf_counter around the Clarabel calls of this solve
+    setup_s: float  # the part spent building a new solver object (0 after an update)
+    reported_s: float  # Clarabel's solve_time (includes the object's original setup)
+    gather: dict = field(default_factory=dict)  # variable name -> index array into x
+
+    @property
+    def has_solution(self) -> bool:
+        return self.x is not None and self.status in ("optimal", "optimal_inaccurate")
+
+    def value(self, name: str) -> np.ndarray | None:
+        if self.x is None or name not in self.gather:
+            return None
+        return self.x[self.gather[name]]
+
+
+class ClarabelDirect:
+    """Clarabel fed with the cone program of a KothareProblem, parameters applied by hand.
+
+    Built once from `problem.get_problem_data(cp.CLARABEL)`: the map from the parameter vector
+    (values in Fortran order at cvxpy's column offsets, then a 1) to the nonzeros of [A b] is
+    a fixed sparse matrix (cvxpy's reduced tensor), the sparsity pattern of A is fixed, and
+    the objective does not depend on the parameters. A step fills the parameter vector,
+    multiplies, and either updates the solver object of the same settings (`update(A=, b=)`)
+    or, when Clarabel does not allow updates for those settings (chordal decomposition,
+    presolve), builds a new one.
+    """
+
+    def __init__(self, kp: KothareProblem) -> None:
+        import clarabel
+
+        self._clarabel = clarabel
+        self.kp = kp
+        prob = kp.problem
+        for p in prob.parameters():  # get_problem_data needs values; any will do
+            if p.value is None:
+                p.value = np.ones(p.shape)
+        data, _chain, _inv = prob.get_problem_data(cp.CLARABEL)
+        pp = data["param_prob"]
+        pp.reduced_A.cache()
+        tensor = spa.csr_matrix(pp.reduced_A.reduced_mat)
+        indices, indptr, shape = pp.reduced_A.problem_data_index
+        self.m, self.n = int(shape[0]), int(shape[1]) - 1
+        self.a_nnz = int(indptr[self.n])
+        # the map as Clarabel wants it (A x + s = b: cvxpy's tensor holds -A), dense when
+        # small: a dense product of a few thousand entries beats a scipy.sparse call
+        sign = np.ones(tensor.shape[0])
+        sign[:self.a_nnz] = -1.0
+        signed = spa.diags(sign) @ tensor
+        small = signed.shape[0] * signed.shape[1] <= DENSE_MAP_MAX
+        self._map = signed.toarray() if small else spa.csr_matrix(signed)
+        self.A_indices = np.asarray(indices[:self.a_nnz], np.int64)
+        self.A_indptr = np.asarray(indptr[:self.n + 1], np.int64)
+        self.b_rows = np.asarray(indices[self.a_nnz:], np.int64)
+        self.c = np.asarray(data["c"], float)
+        q_tensor = spa.csc_matrix(pp.q)
+        if q_tensor.shape[1] > 1 and q_tensor[:, :-1].nnz:
+            raise DesignError("the LMI objective depends on parameters; the direct backend "
+                              "assumes it does not")
+        self.cones = self._cones(data["dims"])
+        self.P = spa.csc_matrix((self.n, self.n))
+        # parameter vector layout: (parameter, column offset, size)
+        self.theta = np.zeros(pp.total_param_size + 1)
+        self.layout = []
+        for p in pp.parameters:
+            col = pp.param_id_to_col[p.id]
+            self.layout.append((p, col, int(np.prod(p.shape)) if p.shape else 1))
+        self.theta[pp.param_id_to_col[-1] if -1 in pp.param_id_to_col else -1] = 1.0
+        # each variable's entries in Clarabel's x, as an index array of the variable's shape:
+        # cvxpy stacks a matrix column by column (Fortran order), a symmetric one as its
+        # triangle (E has exactly one 1 per row), so one fancy index reads it
+        self.gather = {}
+        for name, (v, vshape, E) in kp._vars.items():
+            col, size = int(pp.var_id_to_col[v.id]), int(v.size)
+            flat = col + (np.argmax(E, axis=1) if E is not None else np.arange(size))
+            self.gather[name] = np.asarray(flat, np.intp).reshape(vshape, order="F")
+        # options without the time limit -> (object, its time limit in effect, its build time)
+        self._solvers: dict[tuple, tuple[Any, float | None, float]] = {}
+        self._check_against_cvxpy(data)
+
+    def _cones(self, dims) -> list:
+        cl = self._clarabel
+        if dims.soc or dims.exp or dims.p3d or getattr(dims, "pnd", None):
+            raise DesignError("unexpected cone types in the LMI problem")
+        cones = []
+        if dims.zero:
+            cones.append(cl.ZeroConeT(dims.zero))
+        if dims.nonneg:
+            cones.append(cl.NonnegativeConeT(dims.nonneg))
+        cones += [cl.PSDTriangleConeT(k) for k in dims.psd]
+        return cones
+
+    def _check_against_cvxpy(self, data: dict) -> None:
+        """The hand-applied parameters give cvxpy's own A and b (once, at build)."""
+        A, b = self.apply(None)
+        ref_A = spa.csc_matrix(data["A"])
+        if A.shape != ref_A.shape or abs(A - ref_A).max() > 1e-12 * max(1.0, abs(ref_A).max()) \
+                or np.max(np.abs(b - data["b"]), initial=0.0) > 1e-12 * max(
+                    1.0, np.max(np.abs(data["b"]), initial=0.0)):
+            raise DesignError("the direct Clarabel data disagree with cvxpy's; use backend "
+                              "'cvxpy'")
+
+    def fill(self, data: LMIData | None) -> None:
+        """The parameter vector from `data` (None: the cvxpy Parameters' current values)."""
+        th = self.theta
+        if data is None:
+            vals = {p.name(): p.value for p, _, _ in self.layout}
+        else:
+            vals = self.kp.param_values(data)
+        for p, col, size in self.layout:
+            val = vals[p.name()]
+            if size == 1:
+                th[col] = float(np.asarray(val).reshape(-1)[0])
+            else:
+                th[col:col + size] = np.asarray(val, float).reshape(-1, order="F")
+
+    def values(self, data: LMIData | None) -> tuple[np.ndarray, np.ndarray]:
+        """(nonzeros of A in CSC order, b) at `data`, as Clarabel wants them: A x + s = b (cvxpy's
+        tensor holds -A and b)."""
+        self.fill(data)
+        flat = self._map @ self.theta
+        b = np.zeros(self.m)
+        b[self.b_rows] = flat[self.a_nnz:]
+        return flat[:self.a_nnz], b
+
+    def apply(self, data: LMIData | None) -> tuple[spa.csc_matrix, np.ndarray]:
+        a, b = self.values(data)
+        return spa.csc_matrix((a, self.A_indices, self.A_indptr), shape=(self.m, self.n)), b
+
+    def settings(self, opts: dict):
+        st = self._clarabel.DefaultSettings()
+        st.verbose = False
+        for k, v in {**DIRECT_DEFAULTS, **opts}.items():
+            try:
+                setattr(st, k, v)
+            except (AttributeError, TypeError) as exc:
+                raise ValueError(f"Clarabel: bad setting '{k}' = {v!r} ({exc})") from None
+        return st
+
+    def solve(self, data: LMIData, opts: dict) -> DirectResult:
+        """One solve; the solver object of these options is reused (data updated in place).
+
+        The object is keyed by the options *without* the time limit: the limit is what is
+        left of the step's budget, a new float every step, and an object per value would be a
+        new Clarabel solver (its KKT system: ~0.4 GB on an n = 8, L = 8 state-delay problem)
+        built, kept and never used again at every step. The limit is set on the kept object
+        through `update(settings=...)` instead; at most MAX_SOLVER_OBJECTS objects are kept.
+        Clarabel counts the time that built an object against the limit of every later solve
+        with it (measured: a 0.3 s limit returned after 0.297 s of solving, 0.343 s with the
+        object's 0.046 s setup), so a kept object gets the limit plus its own build time.
+        """
+        a, b = self.values(data)
+        limit = opts.get(TIME_LIMIT_SETTING)
+        base = {k: v for k, v in opts.items() if k != TIME_LIMIT_SETTING}
+        try:  # one solver object per option set (hashable values: no repr per step)
+            key = tuple(sorted(base.items()))
+        except TypeError:
+            key = tuple(sorted((k, repr(v)) for k, v in base.items()))
+        t0 = time.perf_counter()
+        got = self._solvers.get(key)
+        setup = 0.0
+        if got is not None:
+            solver, in_effect, build_s = got
+            want = None if limit is None else float(limit) + build_s
+            if want == in_effect:
+                solver.update(A=a, b=b)
+            else:  # these options with this step's limit (or none)
+                st = self.settings(base if want is None else {**base, TIME_LIMIT_SETTING: want})
+                solver.update(A=a, b=b, settings=st)
+                self._solvers[key] = (solver, want, build_s)
+        else:
+            A = spa.csc_matrix((a, self.A_indices, self.A_indptr), shape=(self.m, self.n))
+            st = self.settings(opts)
+            t_build = time.perf_counter()
+            solver = self._clarabel.DefaultSolver(self.P, self.c, A, b, self.cones, st)
+            build_s = time.perf_counter() - t_build
+            setup = time.perf_counter() - t0
+            if solver.is_data_update_allowed():
+                if len(self._solvers) >= MAX_SOLVER_OBJECTS:  # drop the oldest
+                    del self._solvers[next(iter(self._solvers))]
+                self._solvers[key] = (solver, limit, build_s)
+        res = solver.solve()
+        spent = time.perf_counter() - t0
+        status = CLARABEL_STATUS.get(str(res.status), "solver_error")
+        x = np.asarray(res.x, float) if status in ("optimal", "optimal_inaccurate") else None
+        return DirectResult(status, x, int(res.iterations), spent, setup,
+                            float(res.solve_time), self.gather)
+
+
+def settle_gc() -> None:
+    """Collect once, then move every live object out of the collector's reach (gc.freeze).
+
+    Building the cvxpy problems leaves ~10^5 long-lived Python objects; a full (generation 2)
+    collection traverses all of them and, when it fires inside a control step, costs that
+    step 35-50 ms (measured on the pendulum: p99 step 87 ms with, 56 ms without). Called at
+    the end of a controller's construction (design time), so the steps only pay for the few
+    objects they create themselves.
+    """
+    gc.collect()
+    gc.freeze()
+
+
+def _direct_solve_method(problem: cp.Problem, *, direct: ClarabelDirect, data: LMIData,
+                         solver: str = "CLARABEL", **opts) -> DirectResult:
+    """cvxpy solve method "hftpc_clarabel_direct" (cp.Problem.register_solve)."""
+    if solver.upper() != "CLARABEL":
+        raise ValueError("the direct backend solves with Clarabel only")
+    return direct.solve(data, opts)
+
+
+def _register_direct() -> None:
+    if DIRECT_METHOD not in cp.Problem.REGISTERED_SOLVE_METHODS:
+        cp.Problem.register_solve(DIRECT_METHOD, _direct_solve_method)
+
+
+__all__ = ["BACKENDS", "MAX_SOLVER_OBJECTS", "ClarabelDirect", "DirectResult", "KothareProblem",
+           "SolveOutcome", "output_rows_unique", "settle_gc", "state_scaling"]

@@ -1,0 +1,433 @@
+"""Multi-stage (scenario-tree) robust MPC over the polytope's vertices: `robust-qp-mpc`.
+
+The robust QP competitor of hftpc (docs/methods.md, "robust-qp-mpc"), in the form of do-mpc's
+multi-stage MPC (Lucia, Finkler, Engell 2013): the uncertainty branches once per vertex at
+each of the first `robust_horizon` stages and is held constant afterwards, so there are
+S = L**robust_horizon scenarios s, each a vertex sequence v_s(0..N-1). Every scenario has its
+own input sequence U_s, tied by non-anticipativity (u_i is shared by the scenarios whose
+vertices agree on stages 0..i-1; u_0 by all). The decision variable theta stacks one input per
+tree node, U_s = T_s theta, and
+
+    min  (1/S) sum_s J_s(U_s)      s.t. every scenario's inputs and outputs within bounds
+
+with J_s the qp-mpc cost (formulations §7: stage weights Q0, R0, the DARE of the scenario's
+last vertex as terminal weight, the optional du weight) along the scenario's own prediction.
+It is a QP (the mean over the scenarios, as do-mpc's default, not the max: a max over the
+scenario costs is a QCQP). With one vertex it is exactly qp-mpc's QP (tested).
+
+Vertex set: the current mode's vertices (switched models: the mode is known), or every
+rule's vertices (T-S models, whose blend lies in their hull); with `fault_corners` also each
+vertex with B diag(1 - loe_max). The delay is the nominal one of the augmented state, as in
+qp-mpc (no delay branches); the estimated fault E fa_hat + c is held over the horizon and the
+tracking target is the nominal (blended) model's, as in qp-mpc: its reference trajectory
+(`target: trajectory`, the default `auto` for smooth references) or static targets.
+
+Every solution is checked independently (qp_mpc.solve_qp) before it is applied; otherwise the
+previous plan along the first scenario is shifted, else the previous input saturated.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+import qpsolvers
+import scipy.linalg as sla
+import scipy.sparse as spa
+
+from hftpc_bench.backends.solvers import QP_WARM_START, check_qp_solver
+from hftpc_bench.controllers.base import ControlContext, ControlResult, register
+from hftpc_bench.controllers.common import BlendKeeper, tracking_target
+from hftpc_bench.controllers.qp_mpc.controller import (
+    DEFAULT_OPTIONS,
+    FEAS_TOL,
+    SPARSE_BACKENDS,
+    QPOutcome,
+    solve_qp,
+)
+from hftpc_bench.controllers.trajectory import TrajectoryMaps, resolve_target, static_target_map
+from hftpc_bench.model.records import ControllerModel, Mode, RobustQPSettings, Scenario
+from hftpc_bench.model.systems import augment_cols, delay_augment
+
+__all__ = ["Branch", "RobustQPMPC", "Tree", "build", "build_tree"]
+
+
+@dataclass(frozen=True, eq=False)
+class Branch:
+    """One vertex of the tree: augmented (Abar, Bbar) at the nominal delay, offset data."""
+
+    Abar: np.ndarray
+    Bbar: np.ndarray
+    E: np.ndarray
+    c: np.ndarray
+    P: np.ndarray  # terminal weight when a scenario ends on this vertex
+
+
+@dataclass(frozen=True, eq=False)
+class Tree:
+    """Everything of the robust QP that does not depend on the state, reference or fault."""
+
+    N: int
+    n: int
+    m: int
+    nz: int
+    S: int
+    n_theta: int
+    scen_branch: np.ndarray  # (S, N) branch index per stage
+    H: np.ndarray  # scaled Hessian (n_theta, n_theta)
+    scale: float
+    Phi: np.ndarray  # (S, N nz, nz)
+    Go: np.ndarray  # (S, N nz, n): response to the constant offset e on x+
+    M1: np.ndarray  # (n_theta, S N nz): (1/S) T_s' Gamma_s' Qbar_s, scenarios side by side
+    RT: np.ndarray  # (n_theta, N m): (1/S) sum_s T_s' Rbar
+    Qb: np.ndarray  # (S, N, nz, nz) stage weights of z_1..z_N
+    R0: np.ndarray
+    T0: np.ndarray  # (N m,) node index of scenario 0's inputs (its plan)
+    E: np.ndarray  # (S, n, m) per scenario (constant along it within one mode)
+    c: np.ndarray  # (S, n)
+    lb: np.ndarray | None
+    ub: np.ndarray | None
+    G: np.ndarray | None  # normalised rows: mixed input bounds, outputs of every scenario
+    h_parts: tuple = ()  # what forms each block of rows' right-hand side h (see _rhs)
+    du: float = 0.0
+
+
+def _terminal(Abar, Bbar, Qt, R0, wanted: str) -> np.ndarray:
+    if wanted != "dare":
+        return Qt
+    try:
+        P = sla.solve_discrete_are(Abar, Bbar, Qt, R0)
+    except (np.linalg.LinAlgError, ValueError):
+        return Qt
+    return 0.5 * (P + P.T) if np.all(np.isfinite(P)) else Qt
+
+
+def branches_of(model: ControllerModel, modes: tuple[Mode, ...],
+                settings: RobustQPSettings) -> list[Branch]:
+    """The vertices (x LOE corners) of `modes`, augmented at the nominal delay."""
+    d_max = int(model.delay.d_max)
+    d_nom = int(model.delay.nominal) if d_max > 0 else 0
+    n = model.n
+    Qt = np.zeros((n * (d_max + 1),) * 2)
+    Qt[:n, :n] = np.asarray(model.Q0, float)
+    R0 = np.asarray(model.R0, float)
+    loe = np.asarray(model.loe_max, float)
+    scales = [np.ones_like(loe)]
+    if settings.fault_corners and np.any(loe > 0):
+        scales.append(1.0 - loe)
+    out = []
+    for md in modes:
+        for v in md.vertices:
+            for sc in scales:
+                Bv = np.asarray(v.B, float) * sc
+                Abar, Bbar = delay_augment(np.asarray(v.A, float), np.asarray(v.Ad, float), Bv,
+                                           d_nom, d_max)
+                out.append(Branch(Abar, Bbar, np.asarray(md.E, float), np.asarray(md.c, float),
+                                  _terminal(Abar, Bbar, Qt, R0, settings.terminal)))
+    return out
+
+
+def build_tree(model: ControllerModel, branches: list[Branch],
+               settings: RobustQPSettings) -> Tree:
+    """Condense every scenario's prediction and tie the inputs by non-anticipativity."""
+    N, Nr = int(settings.horizon), int(settings.robust_horizon)
+    Nr = min(Nr, N)
+    L = len(branches)
+    n, m = model.n, model.m
+    nz = branches[0].Abar.shape[0]
+    S = L ** Nr
+    if S > settings.max_scenarios:
+        raise ValueError(f"robust-qp-mpc: {L} vertices ** robust_horizon {Nr} = {S} scenarios, "
+                         f"above max_scenarios {settings.max_scenarios}")
+    seqs = list(itertools.product(range(L), repeat=Nr))
+    scen_branch = np.array([[seq[min(i, Nr - 1)] for i in range(N)] for seq in seqs])
+    nodes: dict[tuple, int] = {}
+    T = np.zeros((S, N), dtype=int)  # node number of (scenario, stage)
+    for s, seq in enumerate(seqs):
+        for i in range(N):
+            key = (i, seq[:i]) if i < Nr else (i, seq)
+            T[s, i] = nodes.setdefault(key, len(nodes))
+    n_nodes = len(nodes)
+    n_theta = n_nodes * m
+    Phi = np.zeros((S, N * nz, nz))
+    Go = np.zeros((S, N * nz, n))
+    Gam = np.zeros((S, N * nz, N * m))
+    Qb = np.zeros((S, N, nz, nz))
+    Qt = np.zeros((nz, nz))
+    Qt[:n, :n] = np.asarray(model.Q0, float)
+    R0 = np.asarray(model.R0, float)
+    Sel = np.zeros((nz, n))
+    Sel[:n] = np.eye(n)
+    for s in range(S):
+        Pz, Po = np.eye(nz), np.zeros((nz, n))
+        Pu = np.zeros((nz, N * m))
+        for i in range(N):
+            br = branches[scen_branch[s, i]]
+            Pz = br.Abar @ Pz
+            Po = br.Abar @ Po + Sel
+            Pu = br.Abar @ Pu
+            Pu[:, i * m:(i + 1) * m] += br.Bbar
+            Phi[s, i * nz:(i + 1) * nz] = Pz
+            Go[s, i * nz:(i + 1) * nz] = Po
+            Gam[s, i * nz:(i + 1) * nz] = Pu
+        Qb[s, :] = Qt
+        Qb[s, -1] = branches[scen_branch[s, -1]].P
+    # T_s as an index map: column block of U_s's stage i is node T[s, i]
+    Tm = np.zeros((S, N * m, n_theta))
+    for s in range(S):
+        for i in range(N):
+            Tm[s, i * m:(i + 1) * m, T[s, i] * m:(T[s, i] + 1) * m] = np.eye(m)
+    Rbar = np.kron(np.eye(N), R0)
+    du = float(settings.du_weight)
+    D = np.eye(N * m) - np.eye(N * m, k=-m)
+    H = np.zeros((n_theta, n_theta))
+    M1 = np.zeros((n_theta, S * N * nz))
+    RT = np.zeros((n_theta, N * m))
+    for s in range(S):
+        GQ = np.matmul(Qb[s].transpose(0, 2, 1), Gam[s].reshape(N, nz, N * m)).reshape(
+            N * nz, N * m).T  # Gamma' Qbar
+        Hs = GQ @ Gam[s] + Rbar + (du * D.T @ D if du > 0 else 0.0)
+        H += Tm[s].T @ Hs @ Tm[s] / S
+        M1[:, s * N * nz:(s + 1) * N * nz] = Tm[s].T @ GQ / S
+        RT += Tm[s].T @ Rbar / S
+    H = 0.5 * (H + H.T)
+    scale = 1.0 / float(np.max(np.diag(H)))
+    b = model.bounds
+    u_lo = np.tile(np.asarray(b.u_min, float), n_nodes)
+    u_hi = np.tile(np.asarray(b.u_max, float), n_nodes)
+    lb = u_lo if np.all(np.isfinite(u_lo)) else None
+    ub = u_hi if np.all(np.isfinite(u_hi)) else None
+    g_rows, parts = [], []
+    for full, sign, used in ((u_lo, -1.0, lb), (u_hi, 1.0, ub)):
+        idx = np.flatnonzero(np.isfinite(full))
+        if used is None and idx.size:
+            g_rows.append(sign * np.eye(n_theta)[idx])
+            parts.append(("box", sign * full[idx]))
+    if b.has_output_bounds:
+        d_max = int(model.delay.d_max)
+        Cbar = augment_cols(np.asarray(model.modes[0].C, float), d_max)
+        CN = np.kron(np.eye(N), Cbar)
+        y_max = np.tile(np.asarray(b.y_max, float), N)
+        y_min = np.tile(np.asarray(b.y_min, float), N)
+        i_max, i_min = np.flatnonzero(np.isfinite(y_max)), np.flatnonzero(np.isfinite(y_min))
+        idx = np.concatenate([i_max, i_min])
+        sign = np.concatenate([np.ones(len(i_max)), -np.ones(len(i_min))])
+        bound = np.concatenate([y_max[i_max], y_min[i_min]])
+        for s in range(S):
+            g = sign[:, None] * (CN @ Gam[s] @ Tm[s])[idx]
+            norm = np.linalg.norm(g, axis=1)
+            norm = np.where(norm > 1e-12 * max(1.0, float(np.abs(g).max(initial=0.0))), norm, 0.0)
+            keep = norm > 0
+            g_rows.append(g[keep] / norm[keep, None])
+            parts.append(("out", s, (CN @ Phi[s])[idx], (CN @ Go[s])[idx], bound, sign, norm,
+                          keep))
+    G = np.concatenate(g_rows) if g_rows and sum(len(g) for g in g_rows) else None
+    E = np.array([branches[scen_branch[s, 0]].E for s in range(S)])
+    c = np.array([branches[scen_branch[s, 0]].c for s in range(S)])
+    T0 = T[0]
+    return Tree(N, n, m, nz, S, n_theta, scen_branch, H * scale, scale, Phi, Go, M1 * scale,
+                RT * scale, Qb, R0, T0, E, c, lb, ub, G, tuple(parts), du)
+
+
+def _rhs(tree: Tree, z: np.ndarray, e: np.ndarray) -> tuple[np.ndarray | None, float]:
+    """h of the rows of G for this step, and the largest violation of a row no input moves."""
+    hs, fixed = [], 0.0
+    for part in tree.h_parts:
+        if part[0] == "box":
+            hs.append(part[1])
+            continue
+        _, s, Cz, Ce, bound, sign, norm, keep = part
+        r = sign * (bound - Cz @ z - Ce @ e[s])
+        if np.any(~keep):
+            fixed = max(fixed, float(np.max(-r[~keep], initial=0.0)))
+        hs.append(r[keep] / norm[keep])
+    return (np.concatenate(hs) if hs else None), fixed
+
+
+class RobustQPMPC:
+    """Scenario-tree robust MPC over the vertices (module docstring)."""
+
+    name = "robust-qp-mpc"
+
+    def __init__(self, scenario: Scenario, settings: RobustQPSettings | None = None,
+                 solver_options: Mapping[str, Any] | None = None) -> None:
+        self.scenario = scenario
+        self.model: ControllerModel = scenario.model
+        settings = settings or scenario.robust_qp
+        # "auto" resolved against the scenario's references, as qp-mpc's (trajectory for
+        # smooth ones): the same dynamically consistent stage targets as qp-mpc's
+        self.target_setting = settings.target
+        self.target = resolve_target(settings.target, scenario.references)
+        self.settings = replace(settings, target=self.target)
+        # per (mode, preview length): the modes of a switched model, the kept T-S blends
+        self._trajectories = TrajectoryMaps(self.model, with_fault=True, max_maps=64)
+        self.backend = check_qp_solver(self.settings.qp_solver)
+        self.sparse = self.backend in SPARSE_BACKENDS
+        self.options = dict(DEFAULT_OPTIONS.get(self.backend, {}))
+        if solver_options:
+            self.options.update(solver_options)
+        self.warm_start = bool(self.settings.warm_start) and self.backend in QP_WARM_START
+        self._fuzzy = self.model.switching.kind == "fuzzy"
+        groups = ([self.model.modes] if self._fuzzy else [(md,) for md in self.model.modes])
+        self._trees = [build_tree(self.model, branches_of(self.model, g, self.settings),
+                                  self.settings) for g in groups]
+        # T-S: the nominal model (target) kept like qp-mpc's, within its reblend_tolerance
+        self._keeper = BlendKeeper(self.model, scenario.qp_mpc.reblend_tolerance)
+        self._delayed = self.model.delay.d_max > 0
+        b = self.model.bounds
+        self._u_lo, self._u_hi = np.asarray(b.u_min, float), np.asarray(b.u_max, float)
+        self._plan: np.ndarray | None = None
+        self._age = 0
+        self._theta: np.ndarray | None = None
+        self._target_cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+        self._target_mode: Mode | None = None
+
+    def _trajectory_targets(self, mode: Mode, preview: np.ndarray, fa_hat: np.ndarray,
+                            N: int, nz: int) -> tuple[np.ndarray, np.ndarray]:
+        """Zs (N, nz), Us (N m,): z_r(1..N) and u_r(0..N-1) of the nominal model's reference
+        trajectory (trajectory.py, the fault in its dynamics as in qp-mpc), for the preview
+        r(k..k+N) (a shorter preview holds its last row). The map is built once per mode and
+        preview length; the delayed copies are the trajectory's own past when the tree's
+        augmented state is the trajectory's, else x_r repeated."""
+        if preview.shape[0] < N + 1:
+            preview = np.vstack([preview, np.repeat(preview[-1:], N + 1 - preview.shape[0], 0)])
+        L = preview.shape[0]
+        tm = self._trajectories.get(mode, L)
+        tr = tm.at(preview, fa_hat)
+        Z = tr.z[1:N + 1] if tm.nz == nz else np.tile(tr.x[1:N + 1], (1, nz // tm.n))
+        return Z, tr.u[:N].ravel()
+
+    def _targets(self, mode: Mode, preview: np.ndarray, fa_hat: np.ndarray, N: int):
+        """Xs (N, n), Us (N m,): the nominal model's static targets at the preview rows
+        (through trajectory.static_target_map, probed once per kept mode, where it is
+        affine)."""
+        if mode is not self._target_mode:
+            self._target_cache, self._target_mode = {}, mode
+            self._affine = static_target_map(self.model, mode)
+        L = preview.shape[0]
+        ix = np.minimum(np.arange(1, N + 1), L - 1)
+        iu = np.minimum(np.arange(N), L - 1)
+        t = self._affine
+        if t.affine:
+            xs = t.x0 + preview @ t.Lxr.T + t.Lxf @ fa_hat  # (L, n)
+            us = t.u0 + preview @ t.Lur.T + t.Luf @ fa_hat  # (L, m)
+            return xs[ix], us[iu].ravel()
+        fkey = fa_hat.tobytes()
+        got = []
+        for r in preview:
+            key = r.tobytes() + fkey
+            t = self._target_cache.get(key)
+            if t is None:
+                if len(self._target_cache) > 4096:
+                    self._target_cache.clear()
+                t = self._target_cache[key] = tracking_target(self.model, mode, r, fa_hat)
+            got.append(t)
+        return (np.array([got[j][0] for j in ix]), np.concatenate([got[j][1] for j in iu]))
+
+    def _clip(self, u: np.ndarray) -> np.ndarray:
+        return np.minimum(np.maximum(u, self._u_lo), self._u_hi)
+
+    def step(self, ctx: ControlContext) -> ControlResult:
+        model = self.model
+        if self._fuzzy:
+            tree = self._trees[0]
+            mode, _ = self._keeper.mode_for(ctx.mode_weights)
+        else:
+            idx = int(np.argmax(ctx.mode_weights)) if len(model.modes) > 1 else 0
+            tree, mode = self._trees[idx], model.modes[idx]
+        N, m, nz, S = tree.N, tree.m, tree.nz, tree.S
+        preview = ctx.reference_preview
+        if preview is None or len(preview) == 0:
+            preview = np.atleast_2d(ctx.reference)
+        z = ctx.x_hist.ravel() if self._delayed else ctx.x_hat
+        fa = np.asarray(ctx.fa_hat, float)
+        if self.target == "trajectory":
+            Z, Us = self._trajectory_targets(mode, np.atleast_2d(preview), fa, N, nz)
+            Zs = Z.ravel()
+        else:
+            Xs, Us = self._targets(mode, np.atleast_2d(preview), fa, N)
+            Zs = np.tile(Xs, (1, nz // tree.n)).ravel()
+        e = np.einsum("snm,m->sn", tree.E, fa) + tree.c  # (S, n)
+        free = tree.Phi @ z + np.einsum("sij,sj->si", tree.Go, e) - Zs  # (S, N nz)
+        f = tree.M1 @ free.ravel() - tree.RT @ Us
+        const = _weighted(free, tree) / S + float(Us @ np.kron(np.eye(N), tree.R0) @ Us)
+        if tree.du > 0:
+            f[:m] -= tree.scale * tree.du * np.asarray(ctx.u_prev, float)
+            const += tree.du * float(ctx.u_prev @ ctx.u_prev)
+        h, fixed = _rhs(tree, z, e)
+        P = spa.csc_matrix(tree.H) if self.sparse else tree.H
+        G = None if tree.G is None else (spa.csc_matrix(tree.G) if self.sparse else tree.G)
+        initvals = None
+        if self.warm_start and self._theta is not None:
+            initvals = self._theta
+        if fixed > FEAS_TOL * max(1.0, float(np.abs(h).max()) if h is not None else 1.0):
+            out = QPOutcome(None, "infeasible", 0.0,
+                            error=f"output bound violated whatever the input (by {fixed:.3g})")
+        else:
+            problem = qpsolvers.Problem(P, f, G, h, None, None, tree.lb, tree.ub)
+            out = solve_qp(problem, self.backend, initvals, self.options)
+        info: dict[str, Any] = {"scenarios": S, "tree_inputs": tree.n_theta,
+                                "warm_started": initvals is not None}
+        if out.x is not None:
+            theta = out.x
+            self._theta = theta
+            plan = theta.reshape(-1, m)[tree.T0].ravel()
+            self._plan, self._age = plan, 0
+            info.update({"objective": float(theta @ tree.H @ theta + 2 * f @ theta) / tree.scale
+                         + const, "fallback": None})
+            return ControlResult(self._clip(theta[:m]), "optimal", out.solve_time_s,
+                                 out.iterations, None, failed=False, vertex_set=mode.name,
+                                 info=info)
+        self._theta = None
+        if self._plan is not None and self._age < N - 1:
+            self._plan = np.concatenate([self._plan[m:], self._plan[-m:]])
+            self._age += 1
+            u, how = self._clip(self._plan[:m]), "shifted_plan"
+        else:
+            self._plan = None
+            u, how = self._clip(np.asarray(ctx.u_prev, float)), "saturated_previous"
+        info.update({"objective": float("nan"), "fallback": how, "error": out.error,
+                     "backend_status": out.backend_status})
+        return ControlResult(u, out.status, out.solve_time_s, out.iterations, None, failed=True,
+                             vertex_set=mode.name, info=info)
+
+    def reset(self) -> None:
+        self._plan, self._age, self._theta = None, 0, None
+        self._keeper.reset()
+
+    def describe(self) -> dict:
+        s = self.settings
+        t = self._trees[0]
+        return {
+            "controller": self.name,
+            "formulation": "multi-stage scenario-tree MPC, mean of the scenario costs, robust "
+                           "constraints (docs/methods.md)",
+            "backend": self.backend, "solver_options": dict(self.options),
+            "horizon": int(s.horizon), "robust_horizon": int(s.robust_horizon),
+            "scenarios_per_tree": [tr.S for tr in self._trees],
+            "tree_inputs_per_tree": [tr.n_theta for tr in self._trees],
+            "vertex_set": "every rule's vertices" if self._fuzzy else "the current mode's "
+                          "vertices",
+            "fault_corners": bool(s.fault_corners), "terminal": s.terminal,
+            "target": self.target, "target_setting": self.target_setting,
+            "du_weight": float(s.du_weight), "warm_start": self.warm_start,
+            "delay_model": {"kind": "augmented (nominal delay)", "state_dim": t.nz}
+            if self._delayed else {"kind": "none"},
+            "failure_fallback": "previous plan (first scenario) shifted by one step, else "
+                                "previous input saturated to the bounds",
+        }
+
+
+def _weighted(free: np.ndarray, tree: Tree) -> float:
+    """sum_s e_s' Qbar_s e_s over the scenarios' free responses."""
+    F = free.reshape(tree.S, tree.N, tree.nz)
+    return float(np.einsum("sni,snij,snj->", F, tree.Qb, F))
+
+
+@register("robust-qp-mpc")
+def build(scenario: Scenario) -> RobustQPMPC:
+    """Registry factory."""
+    return RobustQPMPC(scenario)

@@ -1,0 +1,127 @@
+"""Metrics that tell two good trackers apart (Table 4.4's rows as the dissertation means them).
+
+Pure functions of arrays, on the conventions of metrics.py (half-open windows [start, end),
+NaN for "not converged / undefined"):
+
+* `output_interval`: the range of the tracked *output* after convergence (Table 4.4's
+  "chattering interval of position" 0 ~ 0.6 is the position range of a 0.6 rad swing);
+* `peak_abs_error` and `fault_onset_table`: per fault onset, the peak |e| in the window
+  after it and the recovery time back into the band eps and into a tighter band eps/4
+  (two good trackers both read 0 in the band eps);
+* `judged_end`: a controller that leaves the band only within the preview lead before a
+  *known* set-point step (because it previews the step) has still converged: the phase is
+  judged up to that last excursion.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from hftpc_bench.evaluation.metrics import (
+    _convergence_index,
+    _pair_signal,
+    _time_tolerance,
+    _window_mask,
+    convergence_time,
+)
+
+__all__ = ["TIGHT_BAND_FACTOR", "TRACKING_DEFINITIONS", "fault_onset_table", "judged_end",
+           "output_interval", "peak_abs_error", "union_interval"]
+
+NAN = float("nan")
+#: the tighter second band of the recovery times: eps * TIGHT_BAND_FACTOR
+TIGHT_BAND_FACTOR = 0.25
+
+TRACKING_DEFINITIONS: dict[str, str] = {
+    "output_interval": "Chattering interval of position (Table 4.4's meaning): [min y, max y] "
+    "of the tracked output over the initial phase after its convergence instant; the "
+    "faulty case over the fault phases after theirs. Shown next to the error's interval.",
+    "fault_onsets": "Per fault onset after the start, within its fault phase: the peak |e| "
+    "and the recovery time from the onset until |e| is back in the band for good, in eps and "
+    "in the tighter band eps/4 (— if it does not get back before the phase ends).",
+    "setpoint_steps": "Set-point steps are the instants the reference's specification jumps "
+    "(step time, phase changes with a new value), not sample-to-sample differences. When |e| "
+    "leaves the band only within the preview lead N Ts (the qp-mpc horizon: the preview both "
+    "controllers get) before a set-point step and stays out until it, that excursion is "
+    "anticipation of the known step: the phase is judged up to it (convergence, intervals).",
+}
+
+
+def judged_end(t: Any, e: Any, eps: float, start: float, end: float,
+               setpoints: Sequence[float], lead: float) -> float:
+    """End of the window in which a phase [start, end) is judged.
+
+    When the phase ends at a known set-point step and |e| leaves the band only within the
+    last `lead` seconds before it (and stays out until the step), that last excursion is
+    anticipation: the phase is judged up to its first sample. Otherwise (an excursion that
+    starts earlier, a phase ending at a fault onset or at the end of the run) it is judged
+    whole.
+    """
+    lead = float(lead)
+    if not lead >= 0:
+        raise ValueError(f"lead must be non-negative; got {lead}")
+    if not any(abs(float(s) - end) <= 1e-9 * max(1.0, abs(end)) for s in setpoints):
+        return end
+    t, e = _pair_signal(t, e)
+    mask, _ = _window_mask(t, start, end)
+    tw, ew = t[mask], e[mask]
+    inside = np.abs(ew) <= float(eps)  # NaN counts as outside
+    if not tw.size or inside[-1] or not inside.any():
+        return end
+    first_out = int(np.flatnonzero(inside)[-1]) + 1  # the trailing excursion starts here
+    t_out = float(tw[first_out])
+    return t_out if t_out >= end - lead - _time_tolerance(t) else end
+
+
+def output_interval(t: Any, y: Any, e: Any, eps: float, start: float | None = None,
+                    end: float | None = None) -> tuple[float, float]:
+    """(min y, max y) after the convergence instant of e within [start, end); (NaN, NaN)
+    if e does not converge there."""
+    t, e = _pair_signal(t, e)
+    _, y = _pair_signal(t, y)
+    mask, _ = _window_mask(t, start, end)
+    i = _convergence_index(e[mask], float(eps))
+    if i is None:
+        return NAN, NAN
+    tail = y[mask][i:]
+    return float(np.min(tail)), float(np.max(tail))
+
+
+def peak_abs_error(t: Any, e: Any, start: float | None = None,
+                   end: float | None = None) -> float:
+    """max |e| over [start, end) (NaN samples ignored; NaN for an empty window)."""
+    t, e = _pair_signal(t, e)
+    mask, _ = _window_mask(t, start, end)
+    a = np.abs(e[mask])
+    a = a[~np.isnan(a)]
+    return float(a.max()) if a.size else NAN
+
+
+def fault_onset_table(t: Any, e: Any, eps: float, phases: Sequence[tuple[float, float]],
+                      tight_factor: float = TIGHT_BAND_FACTOR, setpoints: Sequence[float] = (),
+                      lead: float = 0.0) -> list[dict[str, float]]:
+    """Per fault phase (onset, end): onset, peak |e|, recovery time into eps and into
+    eps * tight_factor (`convergence_time` from the onset), each band judged up to its own
+    anticipation of a set-point step that ends the phase (`judged_end`)."""
+    eps = float(eps)
+    tight = eps * float(tight_factor)
+    out = []
+    for on, end in phases:
+        end_eps = judged_end(t, e, eps, on, end, setpoints, lead)
+        end_tight = judged_end(t, e, tight, on, end, setpoints, lead)
+        out.append({"onset_s": float(on), "peak_abs_error": peak_abs_error(t, e, on, end_eps),
+                    "recovery_s": convergence_time(t, e, eps, on, end_eps),
+                    "recovery_tight_s": convergence_time(t, e, tight, on, end_tight),
+                    "tight_band": tight})
+    return out
+
+
+def union_interval(pairs: Sequence[tuple[float, float]]) -> tuple[float, float]:
+    """The smallest interval holding every finite (lo, hi) pair; (NaN, NaN) if none."""
+    lo = [p[0] for p in pairs if math.isfinite(p[0])]
+    hi = [p[1] for p in pairs if math.isfinite(p[1])]
+    return (min(lo), max(hi)) if lo and hi else (NAN, NAN)

@@ -1,0 +1,323 @@
+"""Run directories: manifest, steps.parquet, summary.json — each file written atomically."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+from datetime import datetime, timezone
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from hftpc_bench.errors import InputError
+
+VERSIONED = ("numpy", "scipy", "cvxpy", "qpsolvers", "clarabel", "scs", "daqp", "quadprog",
+             "osqp", "piqp", "proxsuite", "highspy", "pandas", "pyarrow", "matplotlib")
+
+
+def _umask() -> int:
+    """The process umask: from /proc on Linux (no side effect, safe beside threads), else
+    read by setting and restoring it (there is no portable getter)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split(":", 1)[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _readable(fd: int) -> None:
+    """mkstemp creates 0600; give the file the mode a plain open() would (0666 & ~umask),
+    so results are readable by others exactly as the user's umask allows."""
+    os.fchmod(fd, 0o666 & ~_umask())
+
+
+def write_atomic(path: Path | str, data: bytes | str) -> Path:
+    """Temp file in the same directory, fsync, rename: readers see old or new, never half.
+    The file gets the mode open() would give it (0644 under umask 022)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    raw = data.encode("utf-8") if isinstance(data, str) else data
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        _readable(fd)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(raw)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def write_json(path: Path | str, obj: Any) -> Path:
+    return write_atomic(path, json.dumps(obj, indent=2, sort_keys=False, allow_nan=False) + "\n")
+
+
+def write_parquet(path: Path | str, df) -> Path:
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    _readable(fd)
+    os.close(fd)
+    try:
+        df.to_parquet(tmp, index=False)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def read_json(path: Path | str) -> Any:
+    path = Path(path)
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError("no such file", file=str(path)) from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"not valid JSON ({exc.msg})", file=str(path), line=exc.lineno) from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"not a UTF-8 text file ({exc.reason} at byte {exc.start})",
+                         file=str(path)) from None
+    except OSError as exc:  # a directory, permissions, ...
+        raise InputError(f"cannot read the file ({exc.strerror or exc})", file=str(path)) from None
+
+
+def read_json_object(path: Path | str, *keys: str) -> dict:
+    """read_json for a file that must hold a JSON object whose `keys` are objects too."""
+    obj = read_json(path)
+    if not isinstance(obj, dict):
+        raise InputError(f"must hold a JSON object, found {type(obj).__name__}", file=str(path))
+    for key in keys:
+        if not isinstance(obj.get(key), dict):
+            raise InputError(f"key '{key}' must be a JSON object", file=str(path))
+    return obj
+
+
+def read_parquet(path: Path | str):
+    """A parquet file as a DataFrame; a truncated, empty or foreign file is an input error
+    naming it."""
+    import pandas as pd
+
+    try:
+        return pd.read_parquet(path)
+    except FileNotFoundError:
+        raise InputError("no such file", file=str(path)) from None
+    except Exception as exc:  # noqa: BLE001 - pyarrow raises several kinds for a bad file
+        raise InputError(f"not a readable parquet file ({type(exc).__name__}: {exc})",
+                         file=str(path)) from None
+
+
+LOCK_NAME = "writer.lock"
+#: what a run writes into its directory; `--force` removes exactly these first (never the
+#: whole directory: `--out .` must not delete the user's files)
+RUN_OUTPUTS = ("manifest.json", "steps.parquet", "summary.json", "table.md", "report.html",
+               "figures", "steps.partial")
+
+
+class DirLock:
+    """One writer per directory: an exclusive `flock` on a lock file that holds the writer's
+    pid. The kernel drops the lock when the process dies, so a reader tells a running writer
+    (lock held) from a crashed one (the file is there, the lock is free); the writer removes
+    the file when it is done."""
+
+    def __init__(self, path: Path, what: str) -> None:
+        import fcntl
+
+        self.path = path
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o644)
+        except OSError as exc:
+            raise InputError(f"cannot create the lock file {path.name} ({exc.strerror or exc})",
+                             file=str(path.parent)) from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = _read_pid(fd)
+            os.close(fd)
+            raise InputError(f"{what} is being written by another process (pid {holder}, lock "
+                             f"file {path.name}); wait for it or choose another output",
+                             file=str(path.parent)) from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()} {platform.node()} {utc_now()}\n".encode())
+        self.fd = fd
+
+    def release(self) -> None:
+        if self.fd is None:
+            return
+        try:
+            os.unlink(self.path)
+        except OSError:
+            pass
+        os.close(self.fd)
+        self.fd = None
+
+
+def _read_pid(fd: int) -> str:
+    try:
+        os.lseek(fd, 0, os.SEEK_SET)
+        return (os.read(fd, 200).decode("utf-8", "replace").split() or ["unknown"])[0]
+    except OSError:
+        return "unknown"
+
+
+def writer_state(directory: Path | str) -> tuple[str, str | None]:
+    """('none', None) if no writer left a lock file, ('running', pid) while the writer holds
+    it, ('crashed', pid) if the file is there and nobody holds the lock (the writer died)."""
+    import fcntl
+
+    path = Path(directory) / LOCK_NAME
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+    except OSError:
+        return "none", None
+    try:
+        pid = _read_pid(fd)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except OSError:
+            return "running", pid
+        return "crashed", pid
+    finally:
+        os.close(fd)
+
+
+def refuse_symlink(path: Path) -> None:
+    """Writing goes through no symbolic link inside an output directory (it could point
+    anywhere): a linked `figures/` or file is refused, naming it."""
+    if path.is_symlink():
+        raise InputError("is a symbolic link; hftpc-bench does not write through links inside "
+                         "an output directory (remove it)", file=str(path))
+
+
+def clear_outputs(run_dir: Path, names: tuple[str, ...] = RUN_OUTPUTS) -> None:
+    """Remove an older run's outputs (`--force`), so none of its files or figures survive
+    into the new run; links are removed, never followed."""
+    import shutil
+
+    for name in names:
+        p = run_dir / name
+        try:
+            if p.is_symlink() or p.is_file():
+                p.unlink()
+            elif p.is_dir():
+                shutil.rmtree(p)
+        except OSError as exc:
+            raise InputError(f"cannot remove the old run's {name} ({exc.strerror or exc})",
+                             file=str(run_dir)) from None
+
+
+def new_run_dir(base: Path | str, scenario_name: str, *, out: Path | str | None = None,
+                force: bool = False) -> tuple[Path, DirLock]:
+    """`out` if given, else results/<scenario>-<UTC timestamp>/; never reuses a directory
+    that holds a run unless `force` (then the old outputs are removed first). Returns the
+    directory and its writer lock, taken before the check, so two runs into one directory
+    cannot both pass it."""
+    if out is not None:
+        run_dir = Path(out)
+    else:
+        stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%S")
+        run_dir = Path(base) / f"{scenario_name}-{stamp}"
+        i = 1
+        while run_dir.exists():
+            run_dir = Path(base) / f"{scenario_name}-{stamp}-{i}"
+            i += 1
+    if run_dir.exists() and not run_dir.is_dir():
+        raise InputError("the run directory path exists and is not a directory; choose another "
+                         "--out", file=str(run_dir))
+    if run_dir.exists() and (run_dir / "manifest.json").exists() and not force:
+        raise InputError("the run directory already holds a run; choose another --out or pass "
+                         "--force to overwrite it", file=str(run_dir))
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except (OSError, ValueError) as exc:  # permissions, a file in the way, a NUL in the path
+        raise InputError(f"cannot create the run directory ({exc})", file=str(run_dir)) from None
+    if not os.access(run_dir, os.W_OK | os.X_OK):
+        raise InputError("the run directory is not writable", file=str(run_dir))
+    lock = DirLock(run_dir / LOCK_NAME, "the run directory")
+    try:
+        if (run_dir / "manifest.json").exists():  # again, now under the lock
+            if not force:
+                raise InputError("the run directory already holds a run; choose another --out "
+                                 "or pass --force to overwrite it", file=str(run_dir))
+        if force:
+            clear_outputs(run_dir)
+        for name in RUN_OUTPUTS:
+            refuse_symlink(run_dir / name)
+    except BaseException:
+        lock.release()
+        raise
+    return run_dir, lock
+
+
+def _git_commit() -> str | None:
+    here = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
+                             text=True, timeout=5)
+        if out.returncode == 0:
+            dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                                   cwd=here, capture_output=True, text=True, timeout=5)
+            return out.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return None
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def blas_info() -> dict:
+    try:
+        from threadpoolctl import threadpool_info
+
+        libs = [{"api": i.get("internal_api"), "threads": i.get("num_threads"),
+                 "version": i.get("version")} for i in threadpool_info()
+                if i.get("user_api") == "blas"]
+        return {"libraries": libs}
+    except Exception:  # noqa: BLE001 - informational only
+        return {"libraries": []}
+
+
+def environment() -> dict:
+    """Machine and versions, recorded with every result (as pytest-benchmark does)."""
+    from hftpc_bench import __version__
+
+    versions = {}
+    for pkg in VERSIONED:
+        try:
+            versions[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            versions[pkg] = None
+    return {
+        "hftpc_bench_version": __version__,
+        "git_commit": _git_commit(),
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "cpu_model": _cpu_model(),
+        "cpu_count": os.cpu_count(),
+        "blas": blas_info(),
+        "versions": versions,
+    }
+
+
+def utc_now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="seconds")

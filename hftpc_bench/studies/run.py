@@ -1,0 +1,459 @@
+"""`run`: every selected controller on the same scenario, then the run directory.
+
+Signals (Ctrl-C, SIGTERM) stop the loops after the current step; the run directory is
+still written, marked `interrupted`, with every completed step.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from hftpc_bench.controllers.trajectory import resolve_target
+from hftpc_bench.errors import InputError, RunFailedError, UnknownNameError
+from hftpc_bench.evaluation.metrics import json_safe, summarize_controller
+from hftpc_bench.loop.closed_loop import ControllerRun, StopFlag, rows_frame, simulate_controller
+from hftpc_bench.model.records import Scenario
+from hftpc_bench.model.references import setpoint_steps
+from hftpc_bench.storage.run_dir import (
+    environment,
+    new_run_dir,
+    refuse_symlink,
+    utc_now,
+    write_json,
+    write_parquet,
+)
+from hftpc_bench.world.faults import FaultInjector
+
+PARTIAL_DIR = "steps.partial"  # the rows flushed while the loops run; removed once complete
+
+
+@dataclass
+class RunOutcome:
+    run_dir: Path
+    summary: dict
+    runs: list[ControllerRun]
+    status: str  # complete | interrupted | incomplete (a part of the results failed)
+    errors: list[str] = field(default_factory=list)  # what failed after the loops
+
+
+def scenario_meta(sc: Scenario, controllers: list[str]) -> dict:
+    """What the report needs besides the step rows (stored in summary.json)."""
+    b = sc.model.bounds
+    ti = sc.metrics.tracked_output
+    return json_safe({
+        "scenario": sc.name,
+        "Ts": sc.Ts,
+        "steps": sc.steps,
+        "u_min": b.u_min.tolist(), "u_max": b.u_max.tolist(),
+        "y_min": b.y_min.tolist(), "y_max": b.y_max.tolist(),
+        "tracked_output": int(sc.model.tracked[ti]),
+        "reference_index": int(ti),
+        "fault_onsets": FaultInjector(sc.faults, sc.model.m, sc.model.p).onsets,
+        "band_abs": sc.metrics.band_abs, "band_rel": sc.metrics.band_rel,
+        "controllers": controllers,
+        "dissertation_table": sc.annotations.get("dissertation_table"),
+        "output_unit": "rad" if sc.plant.kind in ("cart_pendulum", "hybrid_actuator_arm")
+        else "output units",
+        # set-point steps of the reference's specification, and the preview lead before them
+        "setpoint_steps": setpoint_steps(sc.references, sc.model.switching, sc.Ts, sc.steps),
+        "anticipation_s": preview_lead_s(sc),
+        "mode_names": [md.name for md in sc.model.modes],
+        "labels": {
+            "names": {k: sc.labels.names_of(k, size) for k, size in _sizes(sc).items()},
+            "units": {k: sc.labels.units_of(k, size) for k, size in _sizes(sc).items()}},
+    })
+
+
+def preview_lead_s(sc: Scenario) -> float:
+    """How far ahead a controller sees the reference: the preview r(k..k+N) (simulate.py)."""
+    return max(sc.qp_mpc.horizon, 1) * sc.Ts
+
+
+def _sizes(sc: Scenario) -> dict[str, int]:
+    return {"states": sc.model.n, "inputs": sc.model.m, "outputs": sc.model.p}
+
+
+def summarize_run(sc: Scenario, run: ControllerRun, meta: dict, steps_total: int) -> dict:
+    df = run.frame()
+    if run.steps_run == 0:
+        out = {"status": "failed", "metrics": {}, "timing": {}, "failed_steps": 0,
+               "uncertified_steps": 0, "steps_run": 0, "steps_total": steps_total}
+    else:
+        b = sc.model.bounds
+        out = summarize_controller(
+            df, Ts=sc.Ts, tracked_output=meta["tracked_output"],
+            reference_index=meta["reference_index"], band_abs=sc.metrics.band_abs,
+            band_rel=sc.metrics.band_rel, fault_onsets=meta["fault_onsets"],
+            steps_total=steps_total, u_min=b.u_min, u_max=b.u_max, y_min=b.y_min, y_max=b.y_max,
+            setpoint_times=meta.get("setpoint_steps"),
+            anticipation_s=meta.get("anticipation_s") or 0.0)
+        if isinstance(out.get("stability"), dict):
+            out["stability"]["spectral_radius"] = true_closed_loop_radius(
+                sc, df, int(out["stability"].get("window_steps") or 0))
+    if run.status in ("diverged", "failed", "design_failed"):
+        out["status"] = "diverged" if run.status == "diverged" else "failed"
+    out["run_status"] = run.status
+    if run.steps_run and "solver_status" in df.columns:  # the backends' own words, counted
+        words = df["solver_status"].dropna().astype(str)
+        out["solver_status_counts"] = {k: int(v) for k, v in sorted(words.value_counts().items())}
+    out["message"] = run.message
+    out["events"] = run.events
+    out["design"] = run.describe
+    out["wall"] = wall_partition(run)
+    return json_safe(out)
+
+
+def true_closed_loop_radius(sc: Scenario, df, window: int) -> float | None:
+    """rho(A_true + B_true F) when that is the true closed loop: a single-mode linear plant
+    with a fixed (or no) parameter, no delay, the measured state fed back, and one gain F
+    applied (to 1e-6 relative) on every step of the last `window` steps
+    (metrics.closed_loop_growth). Else None: with an observer, switching, delays or a
+    varying gain, A + BF is not the loop."""
+    pl = sc.plant
+    if (pl.kind != "linear" or len(pl.modes) != 1 or sc.observer.design != "measured_state"
+            or (pl.parameter is not None and pl.parameter.draw != "fixed")
+            or sc.delay.kind != "constant" or sc.delay.value != 0
+            or window < 1 or "gain" not in df.columns):
+        return None
+    md = pl.modes[0]
+    if np.any(md.Ad):
+        return None
+    gains = df["gain"].to_numpy(dtype=object)[-(window + 1):]
+    if any(g is None or np.size(g) != md.m * md.n for g in gains):
+        return None
+    G = np.array([np.asarray(g, float).ravel() for g in gains])
+    if not np.all(np.isfinite(G)) or np.ptp(G, axis=0).max() > 1e-6 * max(1.0, np.abs(G).max()):
+        return None
+    A, B = md.A, md.B
+    if pl.parameter is not None:
+        A = A + pl.parameter.value * pl.parameter.A_coeff
+        B = B + pl.parameter.value * pl.parameter.B_coeff
+    F = G[-1].reshape(md.m, md.n)
+    return float(np.max(np.abs(np.linalg.eigvals(A + B @ F))))
+
+
+def wall_partition(run: ControllerRun) -> dict:
+    """Where a closed loop's wall time went (seconds; see ControllerRun):
+    total = design + controller + observer + plant + flush + harness, with
+
+    * design: building the controller and the observer (once, before the loop);
+    * controller: the controller steps;
+    * observer: observer step, fault detector and mode selection (the fault-estimation
+      part of the control scheme);
+    * plant: plant simulation incl. fault injection, sensing and measurement noise;
+    * flush: writing the rows to steps.partial/ while the loop runs (`run` only);
+    * harness: everything else (setup, step contexts, recording, progress).
+
+    `harness_share` is the harness as a share of the closed loop's wall time without the
+    design time (harness_s / (total_s - design_s)), the figure the <= 10 % target is about;
+    `harness_share_of_total` divides by total_s instead; `observer_share` is observer_s /
+    (total_s - design_s). (Before this partition, `harness_share` was (total - controller -
+    plant step) / total: it counted design, observer, detector, mode selection and sensing
+    as harness.)"""
+    total, design = run.wall_s, run.design_s
+    loop = max(total - design, 1e-12)
+    harness = run.harness_s
+    return {"total_s": total, "design_s": design, "controller_s": run.controller_s,
+            "observer_s": run.observer_s, "plant_s": run.plant_s, "flush_s": run.flush_s,
+            "harness_s": harness,
+            "harness_ms_per_step": 1e3 * harness / max(run.steps_run, 1),
+            "harness_share": harness / loop,
+            "harness_share_of_total": harness / max(total, 1e-12),
+            "observer_share": run.observer_s / loop}
+
+
+class ThrottledProgress:
+    """Forwards a closed loop's per-step `progress(1)` calls to `advance(n)` at most every
+    `interval` seconds, so a fast loop does not redraw a progress bar each step; `flush()`
+    hands over the rest, so the final count is exact."""
+
+    def __init__(self, advance: Callable[[int], None], interval: float = 0.1) -> None:
+        self._advance = advance
+        self.interval = interval
+        self.pending = 0
+        self._next = time.perf_counter() + interval
+
+    def __call__(self, n: int = 1) -> None:
+        self.pending += n
+        now = time.perf_counter()
+        if now >= self._next:
+            self._next = now + self.interval
+            n, self.pending = self.pending, 0
+            self._advance(n)
+
+    def flush(self) -> None:
+        if self.pending:
+            n, self.pending = self.pending, 0
+            self._advance(n)
+
+
+def add_ratios(summary: dict) -> None:
+    """hftpc / qp-mpc median step time, each over its solver steps (the counts beside it)."""
+    ctrls = summary["controllers"]
+    if "hftpc" in ctrls and "qp-mpc" in ctrls:
+        th = ctrls["hftpc"].get("timing") or {}
+        tq = ctrls["qp-mpc"].get("timing") or {}
+        a = (th.get("step_ms") or {}).get("median")
+        b = (tq.get("step_ms") or {}).get("median")
+        summary["ratios"] = {
+            "step_time_hftpc_over_qp_mpc": (a / b) if a is not None and b else None,
+            "step_set": "solver_steps",
+            "faster_per_solved_step": (None if a is None or not b or a == b
+                                       else "hftpc" if a < b else "qp-mpc"),
+            "solver_steps": {"hftpc": (th.get("step_ms") or {}).get("n"),
+                             "qp-mpc": (tq.get("step_ms") or {}).get("n")},
+        }
+
+
+@contextmanager
+def single_threaded_blas() -> Iterator[None]:
+    """One BLAS thread: per-step solves are small, and threads competing on 2 cores make
+    the timings noisy and slower (measured: >100 ms vs 3-6 ms per T-S QP-MPC step)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - a declared dependency
+        yield
+        return
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
+
+
+@contextmanager
+def stop_on_signals(stop: StopFlag) -> Iterator[None]:
+    """SIGINT/SIGTERM set the stop flag instead of killing the process mid-write."""
+    previous = {}
+
+    def handler(signum, _frame):
+        stop.set(f"stopped by signal {signal.Signals(signum).name}")
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            previous[sig] = signal.signal(sig, handler)
+        except ValueError:  # not in the main thread
+            pass
+    try:
+        yield
+    finally:
+        for sig, h in previous.items():
+            signal.signal(sig, h)
+
+
+def run_scenario(sc: Scenario, controllers: list[str] | None = None, *,
+                 out: str | Path | None = None, results_base: str | Path = "results",
+                 steps: int | None = None, seed: int | None = None, plots: bool = True,
+                 force: bool = False, progress_factory: Callable | None = None,
+                 max_wall_s: float | None = None, argv: list[str] | None = None) -> RunOutcome:
+    """Run the controllers in turn on the same scenario and write the run directory."""
+    names = list(controllers or sc.controllers)
+    if seed is not None and not 0 <= int(seed) < 2**63:
+        raise InputError(f"--seed must be an integer >= 0; got {seed}", key="--seed")
+    if max_wall_s is not None and not max_wall_s > 0:
+        raise InputError(f"--max-wall must be > 0 seconds; got {max_wall_s}", key="--max-wall")
+    if steps is not None and int(steps) < 1:
+        raise InputError(f"--steps must be >= 1; got {steps}", key="--steps")
+    from hftpc_bench.model.records import CONTROLLER_NAMES
+
+    for name in names:  # before anything is written
+        if name not in CONTROLLER_NAMES:
+            raise UnknownNameError(f"unknown controller '{name}'; known: "
+                                   f"{', '.join(CONTROLLER_NAMES)}", key="--controller")
+    if len(set(names)) != len(names):
+        twice = next(n for i, n in enumerate(names) if n in names[:i])
+        raise InputError(f"controller '{twice}' is given twice", key="--controller")
+    if steps is not None:
+        from hftpc_bench.spec.scenario import ScenarioIn, schema_check
+
+        schema_check(ScenarioIn, "steps", steps, "--steps")
+        sc = replace(sc, steps=int(steps))
+    if seed is not None:
+        sc = replace(sc, seed=int(seed))
+    from hftpc_bench.loop.guards import message, too_large
+
+    big = too_large(sc, names, sc.steps)
+    if big is not None:
+        raise InputError(message(*big), file=sc.source_file, key=".".join(
+            str(k) for k in big[0].key))
+    run_dir, lock = new_run_dir(results_base, sc.name, out=out, force=force)
+    try:
+        return _run_locked(sc, names, run_dir, plots=plots, progress_factory=progress_factory,
+                           max_wall_s=max_wall_s, argv=argv)
+    finally:
+        lock.release()
+
+
+def _run_locked(sc: Scenario, names: list[str], run_dir: Path, *, plots: bool,
+                progress_factory: Callable | None, max_wall_s: float | None,
+                argv: list[str] | None) -> RunOutcome:
+    """The run proper, with the directory's writer lock held (see run_scenario)."""
+    manifest = {
+        "scenario": sc.name, "scenario_file": sc.source_file,
+        "scenario_hash": sc.content_hash, "seed": sc.seed, "steps": sc.steps,
+        "controllers": names, "command_line": argv if argv is not None else sys.argv,
+        "started": utc_now(), "finished": None, "status": "running", "pid": os.getpid(),
+        "settings": json_safe({"qp-mpc": vars_of(sc.qp_mpc), "hftpc": vars_of(sc.hftpc),
+                               "hftpc-offline": vars_of(sc.offline),
+                               "robust-qp-mpc": vars_of(sc.robust_qp),
+                               "observer": vars_of(sc.observer)}),
+        # each controller's target as resolved from its `target` setting (auto: the
+        # trajectory for smooth references; trajectory.resolve_target)
+        "targets": {n: resolve_target(s.target, sc.references)
+                    for n, s in (("hftpc", sc.hftpc), ("qp-mpc", sc.qp_mpc)) if n in names},
+        **environment(),
+    }
+    stop = StopFlag()
+    runs: list[ControllerRun] = []
+    # the handlers stay installed while the results are written: a late Ctrl-C or SIGTERM
+    # cannot cut a write short (each file is also written atomically)
+    with stop_on_signals(stop):
+        write_json(run_dir / "manifest.json", manifest)
+        try:
+            with single_threaded_blas():
+                for name in names:
+                    if stop.stopped:
+                        break
+                    bar = progress_factory(name, sc.steps) if progress_factory else None
+                    tick = ThrottledProgress(bar.advance) if bar else None
+                    try:
+                        runs.append(simulate_controller(sc, name, stop=stop,
+                                                        max_wall_s=max_wall_s, progress=tick,
+                                                        flush=_flusher(run_dir, name)))
+                    finally:
+                        if bar:
+                            tick.flush()
+                            bar.close()
+            status = "interrupted" if stop.stopped else "complete"
+            if not runs:
+                manifest.update({"finished": utc_now(), "status": "interrupted",
+                                 "stop_reason": stop.reason or None})
+                write_json(run_dir / "manifest.json", manifest)
+                raise RunFailedError("the run was stopped before any controller ran")
+            outcome = _write_results(sc, run_dir, runs, status, plots)
+            manifest.update({"finished": utc_now(), "status": outcome.status,
+                             "stop_reason": stop.reason or None,
+                             "solvers_used": json_safe({r.controller: _solver_of(r)
+                                                        for r in runs})})
+            if outcome.errors:
+                manifest["errors"] = outcome.errors
+            write_json(run_dir / "manifest.json", manifest)
+        except BaseException as exc:
+            if manifest["status"] == "running":  # say so rather than leave "running" behind
+                manifest.update({"finished": utc_now(), "status": "failed",
+                                 "error": f"{type(exc).__name__}: {exc}"})
+                try:
+                    write_json(run_dir / "manifest.json", manifest)
+                except Exception:  # noqa: BLE001 - the original error matters more
+                    pass
+            raise
+    if all(r.steps_run == 0 for r in runs):
+        raise RunFailedError("no controller could run: " + "; ".join(
+            f"{r.controller}: {r.message}" for r in runs))
+    return outcome
+
+
+def _solver_of(run: ControllerRun) -> str | None:
+    """The solver a controller ran (manifest `solvers_used`): hftpc's and hftpc-offline's SDP
+    solver (plus the fallback solver when a step used it), qp-mpc's QP backend. hftpc's
+    `backend` is its route to the solver ("direct", "cvxpy"), not a solver."""
+    d = run.describe or {}
+    if d.get("sdp_solver"):
+        fb = d.get("fallback_solver")
+        used_fb = bool(fb) and int((d.get("counts") or {}).get("fallback") or 0) > 0
+        return f"{d['sdp_solver']}+{fb}" if used_fb else str(d["sdp_solver"])
+    return d.get("solver") or d.get("backend")
+
+
+def _flusher(run_dir: Path, name: str) -> Callable[[int, int, dict], None]:
+    """Writes each chunk of rows a running loop hands over to steps.partial/ (atomically), so
+    a killed run keeps every step up to the last flush."""
+    import pyarrow  # noqa: F401 - imported here, not in the first flush inside the loop
+
+    part_dir = run_dir / PARTIAL_DIR
+    failed: list[str] = []
+
+    def flush(start: int, stop: int, columns: dict) -> None:
+        if failed:  # one failure (a full disk, ...) stops the flushing, never the loop
+            return
+        try:
+            refuse_symlink(part_dir)
+            part_dir.mkdir(exist_ok=True)
+            write_parquet(part_dir / f"{name}-{start:09d}.parquet",
+                          rows_frame(name, columns, start, stop))
+        except Exception as exc:  # noqa: BLE001 - the rows stay in memory for steps.parquet
+            failed.append(f"{type(exc).__name__}: {exc}")
+
+    return flush
+
+
+def _guarded(errors: list[str], what: str, fn: Callable, *args, **kwargs):
+    """Everything after the loops runs guarded: a failure is recorded (and returns None), so
+    the steps written before it stay and the rest is still attempted."""
+    try:
+        return fn(*args, **kwargs)
+    except Exception as exc:  # noqa: BLE001 - recorded in the manifest and the summary
+        errors.append(f"{what}: {type(exc).__name__}: {exc}")
+        return None
+
+
+def _write_results(sc: Scenario, run_dir: Path, runs: list[ControllerRun], status: str,
+                   plots: bool) -> RunOutcome:
+    """steps.parquet first (the data), then summary.json and the report of the completed
+    steps, each guarded: a failing metric or figure is recorded, the steps remain."""
+    import shutil
+
+    import pandas as pd
+
+    frames = [r.frame() for r in runs]
+    df = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+    write_parquet(run_dir / "steps.parquet", df)
+    shutil.rmtree(run_dir / PARTIAL_DIR, ignore_errors=True)  # all of it is in steps.parquet
+    errors: list[str] = []
+    summary = build_summary(sc, runs, status, errors)
+    write_json(run_dir / "summary.json", json_safe(summary))
+    from hftpc_bench.reporting.report import write_report
+
+    _guarded(errors, "report", write_report, run_dir, summary, df, plots=plots)
+    return RunOutcome(run_dir, summary, runs, "incomplete" if errors else status, errors)
+
+
+def build_summary(sc: Scenario, runs: list[ControllerRun], status: str,
+                  errors: list[str] | None = None) -> dict:
+    """summary.json's content: per-controller metrics and timing, the meta, the ratios.
+
+    Each part is guarded: a failure is appended to `errors` (and to the summary's
+    `errors`), and the controller's entry says so, so a failing metric never loses the
+    steps (the run directory's steps.parquet is written before this)."""
+    errors = [] if errors is None else errors
+    meta = _guarded(errors, "scenario meta", scenario_meta, sc,
+                    [r.controller for r in runs]) or {}
+    ctrls = {}
+    for r in runs:
+        c = _guarded(errors, f"summary of {r.controller}", summarize_run, sc, r, meta, sc.steps)
+        ctrls[r.controller] = c if c is not None else json_safe({
+            "status": "failed", "run_status": r.status, "message": r.message,
+            "summary_error": errors[-1], "steps_run": r.steps_run, "steps_total": sc.steps,
+            "metrics": {}, "timing": {}})
+    summary = {"scenario": sc.name, "scenario_hash": sc.content_hash, "seed": sc.seed,
+               "status": status, "meta": meta, "controllers": ctrls}
+    _guarded(errors, "step-time ratios", add_ratios, summary)
+    if errors:
+        summary["errors"] = list(errors)
+    return summary
+
+
+def vars_of(obj) -> dict:
+    from dataclasses import asdict, is_dataclass
+
+    return asdict(obj) if is_dataclass(obj) else dict(obj)
+
+
+def finite_or_none(x):
+    return None if x is None or not np.isfinite(x) else float(x)
