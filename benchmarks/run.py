@@ -648,7 +648,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
-    from hftpc_bench.backends.solvers import installed_qp_solvers
+    from hftpc_bench.backends.qp import installed_qp_solvers
     from hftpc_bench.storage.run_dir import environment, utc_now
 
     have = set(installed_qp_solvers())

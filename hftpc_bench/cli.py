@@ -266,7 +266,8 @@ def validate(
 @app.command(name="list")
 def list_cmd() -> None:
     """Shipped scenarios, controllers and the solvers installed here."""
-    from hftpc_bench.backends.solvers import installed_qp_solvers, installed_sdp_solvers
+    from hftpc_bench.backends.qp import installed_qp_solvers
+    from hftpc_bench.backends.sdp import installed_sdp_solvers
     from hftpc_bench.controllers import controller_names
     from hftpc_bench.spec.scenario import shipped_scenarios
 

@@ -10,16 +10,18 @@ import numpy as np
 import pytest
 
 import hftpc_bench.controllers.qp_mpc.controller as Q
+from hftpc_bench.backends.qp_solve import solve_qp
+from hftpc_bench.controllers.qp_mpc.problem import build_qp
 from hftpc_bench.controllers.trajectory import resolve_target, trajectory_map
 from hftpc_bench.evaluation import metrics as M
 from hftpc_bench.evaluation import tracking as T
 from hftpc_bench.loop.closed_loop import simulate_controller
-from hftpc_bench.model.records import ReferenceSpec, Switching
+from hftpc_bench.model.records import QPMPCSettings, ReferenceSpec, Switching
 from hftpc_bench.model.references import setpoint_steps
 from hftpc_bench.spec.scenario import load_scenario, load_scenario_text
 
 from .conftest import scenario_path
-from .qp_problems import make_mode, make_model
+from .controllers.qp_mpc.qp_problems import make_mode, make_model
 from .test_scenario import MINIMAL
 
 TS = 0.02
@@ -112,20 +114,20 @@ def test_qp_mpc_stage_targets_are_the_trajectory_and_reach_r_k_plus_N() -> None:
     model = double_integrator()
     mode = model.modes[0]
     N = 10
-    st = dataclasses.replace(Q.QPMPCSettings(), horizon=N, target="trajectory")
+    st = dataclasses.replace(QPMPCSettings(), horizon=N, target="trajectory")
     r = sine(0, N + 1)
     tm = trajectory_map(model, mode, N + 1, with_fault=True)
     tr = tm.at(r, np.zeros(1))
     # started on the trajectory, the plan is the trajectory's input
-    plan = Q.solve_qp(Q.build_qp(model, mode, tr.x[0][None], np.zeros(1), r, np.zeros(1), st),
-                      "daqp")
+    plan = solve_qp(build_qp(model, mode, tr.x[0][None], np.zeros(1), r, np.zeros(1), st),
+                    "daqp")
     assert np.allclose(plan.x, tr.u[:N, 0], atol=1e-6)
     # the static target's terminal stage reads r(k+N), the last row of the preview
     static = dataclasses.replace(st, target="static")
     moved = r.copy()
     moved[N] += 0.1
-    q1 = Q.build_qp(model, mode, [[0.0, 0.0]], np.zeros(1), r, np.zeros(1), static)
-    q2 = Q.build_qp(model, mode, [[0.0, 0.0]], np.zeros(1), moved, np.zeros(1), static)
+    q1 = build_qp(model, mode, [[0.0, 0.0]], np.zeros(1), r, np.zeros(1), static)
+    q2 = build_qp(model, mode, [[0.0, 0.0]], np.zeros(1), moved, np.zeros(1), static)
     assert not np.allclose(q1.q, q2.q)
 
 

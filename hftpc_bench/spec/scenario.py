@@ -955,7 +955,8 @@ def _references(doc, sc: ScenarioIn, tracked: tuple[int, ...], n_phases: int):
 
 
 def _known_solver_names(doc: SourceDoc, sc: ScenarioIn) -> None:
-    from hftpc_bench.backends.solvers import check_qp_solver, check_sdp_solver
+    from hftpc_bench.backends.qp import check_qp_solver
+    from hftpc_bench.backends.sdp import check_sdp_solver
     from hftpc_bench.model.records import CONTROLLER_NAMES
 
     for i, name in enumerate(sc.controllers.run):
@@ -1170,7 +1171,8 @@ def override_settings(sc: Scenario, *, qp_solver: str | None = None,
     """Command-line overrides, validated like the file's own values (UnknownNameError)."""
     from dataclasses import replace
 
-    from hftpc_bench.backends.solvers import check_qp_solver, check_sdp_solver
+    from hftpc_bench.backends.qp import check_qp_solver
+    from hftpc_bench.backends.sdp import check_sdp_solver
     from hftpc_bench.errors import UnknownNameError
     from hftpc_bench.model.records import CONTROLLER_NAMES
 

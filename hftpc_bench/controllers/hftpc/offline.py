@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from hftpc_bench.backends.solvers import check_sdp_solver
+from hftpc_bench.backends.sdp import check_sdp_solver
 from hftpc_bench.controllers.base import ControlContext, ControlResult, register
 from hftpc_bench.controllers.hftpc.lmi_problem import settle_gc
 from hftpc_bench.controllers.hftpc.online import (

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from hftpc_bench.backends.solvers import check_sdp_solver
+from hftpc_bench.backends.sdp import check_sdp_solver
 from hftpc_bench.controllers.base import ControlContext, ControlResult, register
 from hftpc_bench.controllers.common import BlendKeeper, current_mode, tracking_target
 from hftpc_bench.controllers.hftpc.certificate import Certificate, LMIData, LMIStructure, certify

@@ -35,19 +35,13 @@ from typing import Any
 
 import numpy as np
 import qpsolvers
-import scipy.linalg as sla
 import scipy.sparse as spa
 
-from hftpc_bench.backends.solvers import QP_WARM_START, check_qp_solver
+from hftpc_bench.backends.qp import check_qp_solver, qp_backend
+from hftpc_bench.backends.qp_solve import FEAS_TOL, QPOutcome, solve_qp
 from hftpc_bench.controllers.base import ControlContext, ControlResult, register
 from hftpc_bench.controllers.common import BlendKeeper, tracking_target
-from hftpc_bench.controllers.qp_mpc.controller import (
-    DEFAULT_OPTIONS,
-    FEAS_TOL,
-    SPARSE_BACKENDS,
-    QPOutcome,
-    solve_qp,
-)
+from hftpc_bench.controllers.qp_mpc.condensing import stage_rows, terminal_weight
 from hftpc_bench.controllers.trajectory import TrajectoryMaps, resolve_target, static_target_map
 from hftpc_bench.model.records import ControllerModel, Mode, RobustQPSettings, Scenario
 from hftpc_bench.model.systems import augment_cols, delay_augment
@@ -95,16 +89,6 @@ class Tree:
     du: float = 0.0
 
 
-def _terminal(Abar, Bbar, Qt, R0, wanted: str) -> np.ndarray:
-    if wanted != "dare":
-        return Qt
-    try:
-        P = sla.solve_discrete_are(Abar, Bbar, Qt, R0)
-    except (np.linalg.LinAlgError, ValueError):
-        return Qt
-    return 0.5 * (P + P.T) if np.all(np.isfinite(P)) else Qt
-
-
 def branches_of(model: ControllerModel, modes: tuple[Mode, ...],
                 settings: RobustQPSettings) -> list[Branch]:
     """The vertices (x LOE corners) of `modes`, augmented at the nominal delay."""
@@ -126,7 +110,7 @@ def branches_of(model: ControllerModel, modes: tuple[Mode, ...],
                 Abar, Bbar = delay_augment(np.asarray(v.A, float), np.asarray(v.Ad, float), Bv,
                                            d_nom, d_max)
                 out.append(Branch(Abar, Bbar, np.asarray(md.E, float), np.asarray(md.c, float),
-                                  _terminal(Abar, Bbar, Qt, R0, settings.terminal)))
+                                  terminal_weight(Abar, Bbar, Qt, R0, settings.terminal)[0]))
     return out
 
 
@@ -265,11 +249,12 @@ class RobustQPMPC:
         # per (mode, preview length): the modes of a switched model, the kept T-S blends
         self._trajectories = TrajectoryMaps(self.model, with_fault=True, max_maps=64)
         self.backend = check_qp_solver(self.settings.qp_solver)
-        self.sparse = self.backend in SPARSE_BACKENDS
-        self.options = dict(DEFAULT_OPTIONS.get(self.backend, {}))
+        backend = qp_backend(self.backend)
+        self.sparse = backend.sparse
+        self.options = dict(backend.options)
         if solver_options:
             self.options.update(solver_options)
-        self.warm_start = bool(self.settings.warm_start) and self.backend in QP_WARM_START
+        self.warm_start = bool(self.settings.warm_start) and backend.warm_start
         self._fuzzy = self.model.switching.kind == "fuzzy"
         groups = ([self.model.modes] if self._fuzzy else [(md,) for md in self.model.modes])
         self._trees = [build_tree(self.model, branches_of(self.model, g, self.settings),
@@ -308,8 +293,7 @@ class RobustQPMPC:
             self._target_cache, self._target_mode = {}, mode
             self._affine = static_target_map(self.model, mode)
         L = preview.shape[0]
-        ix = np.minimum(np.arange(1, N + 1), L - 1)
-        iu = np.minimum(np.arange(N), L - 1)
+        ix, iu = stage_rows(L, N)
         t = self._affine
         if t.affine:
             xs = t.x0 + preview @ t.Lxr.T + t.Lxf @ fa_hat  # (L, n)

@@ -40,6 +40,8 @@ from typing import Any
 
 import numpy as np
 
+from hftpc_bench.backends.qp import deterministic_iteration_backends
+from hftpc_bench.backends.sdp import SDP_DETERMINISTIC_ITERATIONS
 from hftpc_bench.errors import HftpcError, InputError, NoBaselineError, RunFailedError
 from hftpc_bench.evaluation.metrics import json_safe, timing_stats
 from hftpc_bench.reporting.report import fmt_value
@@ -78,7 +80,7 @@ HEADLINE_METRICS: tuple[str, ...] = ("iae", "ise", "convergence_time_s",
                                      "convergence_time_faulty_s", "max_violation",
                                      "detection_delay_s")
 #: solvers whose iteration counts are reproducible on the same machine and build
-DETERMINISTIC_ITERATIONS = frozenset({"clarabel", "daqp", "quadprog"})
+DETERMINISTIC_ITERATIONS = deterministic_iteration_backends() | SDP_DETERMINISTIC_ITERATIONS
 
 #: timing gate defaults
 DEFAULT_TIMING_THRESHOLD = tg.DEFAULT_FLOOR  # the floor of every pair's threshold
