@@ -24,8 +24,9 @@ import numpy as np
 
 from hftpc_bench.errors import UnknownNameError
 
-__all__ = ["BACKENDS", "QPBackend", "check_qp_solver", "deterministic_iteration_backends",
-           "installed_qp_solvers", "qp_backend", "silence_highs_banner"]
+__all__ = ["BACKENDS", "QPBackend", "backend_packages", "check_qp_solver",
+           "deterministic_iteration_backends", "installed_qp_solvers", "qp_backend",
+           "silence_highs_banner"]
 
 
 def status_from_extras(extras: Mapping) -> str | None:
@@ -64,10 +65,12 @@ class QPBackend:
     handed over as CSC; `objective_reported`: Solution.obj is 1/2 x'Px + q'x at x (saves a
     product per step); `deterministic_iterations`: the same QP takes the same iterations on
     the same machine and build (the regress gate compares them exactly); `iterations`
-    reads the count from qpsolvers' extras; `prepare` runs once before the first solve.
+    reads the count from qpsolvers' extras; `prepare` runs when a qp-mpc controller is built;
+    `package` is the distribution whose version run directories record.
     """
 
     name: str  # the qpsolvers solver name (the `qp_solver:` key, checked as installed)
+    package: str | None = None  # the distribution providing it (its version is recorded)
     options: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
     time_limit_option: str | None = None
     warm_start: bool = False
@@ -117,33 +120,32 @@ def _options(**opts: Any) -> Mapping[str, Any]:
 # 1e-3 (OSQP's default gives first inputs off by ~1e-3 on kothare1996, HiGHS' default
 # Hessian regularisation 1e-7 shifts the optimum by ~3e-3 there).
 BACKENDS: tuple[QPBackend, ...] = (
-    QPBackend("daqp", time_limit_option="time_limit", warm_start=True,
+    QPBackend("daqp", package="daqp", time_limit_option="time_limit", warm_start=True,
               objective_reported=True, deterministic_iterations=True),
-    QPBackend("quadprog", objective_reported=True, deterministic_iterations=True,
-              iterations=quadprog_iterations),
+    QPBackend("quadprog", package="quadprog", objective_reported=True,
+              deterministic_iterations=True, iterations=quadprog_iterations),
     # no polishing: OSQP 1.1 prints "Polishing not needed" even when not verbose; 1e-9
     # without it keeps first inputs within 2e-7 (relative) of DAQP on the shipped scenarios
-    QPBackend("osqp", _options(eps_abs=1e-9, eps_rel=1e-9, polishing=False,
-                                       max_iter=100000, raise_error=False),
+    QPBackend("osqp", package="osqp",
+              options=_options(eps_abs=1e-9, eps_rel=1e-9, polishing=False, max_iter=100000,
+                               raise_error=False),
               time_limit_option="time_limit", warm_start=True, sparse=True),
-    QPBackend("piqp", _options(eps_abs=1e-9, eps_rel=1e-9)),
+    QPBackend("piqp", package="piqp", options=_options(eps_abs=1e-9, eps_rel=1e-9)),
     # proxqp: with its own (Ruiz) preconditioner it reports feasible kothare1996 QPs with
     # output bounds as primal infeasible; our scaling (unit diag H, unit rows of G) stands
     # in. Without the duality-gap test it stops with gaps ~1e-3 (first inputs off by 1e-4).
-    QPBackend("proxqp", _options(eps_abs=1e-9, eps_rel=0.0,
-                                              compute_preconditioner=False,
-                                              check_duality_gap=True,
-                                              eps_duality_gap_abs=1e-10,
-                                              eps_duality_gap_rel=0.0),
+    QPBackend("proxqp", package="proxsuite",
+              options=_options(eps_abs=1e-9, eps_rel=0.0, compute_preconditioner=False,
+                               check_duality_gap=True, eps_duality_gap_abs=1e-10,
+                               eps_duality_gap_rel=0.0),
               warm_start=True),
-    QPBackend("clarabel", _options(tol_gap_abs=1e-10, tol_gap_rel=1e-10,
-                                               tol_feas=1e-10),
+    QPBackend("clarabel", package="clarabel",
+              options=_options(tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10),
               time_limit_option="time_limit", sparse=True, deterministic_iterations=True),
-    QPBackend("highs", _options(qp_regularization_value=1e-12),
+    QPBackend("highs", package="highspy", options=_options(qp_regularization_value=1e-12),
               time_limit_option="time_limit", sparse=True, prepare=silence_highs_banner),
-    QPBackend("scs", _options(eps_abs=1e-8, eps_rel=1e-8),
-              time_limit_option="time_limit_secs", sparse=True,
-              iterations=scs_iterations),
+    QPBackend("scs", package="scs", options=_options(eps_abs=1e-8, eps_rel=1e-8),
+              time_limit_option="time_limit_secs", sparse=True, iterations=scs_iterations),
     # known to qpsolvers, not installed here: plain qpsolvers calls
     QPBackend("ecos"),
     QPBackend("cvxopt", warm_start=True),
@@ -167,6 +169,12 @@ def qp_backend(name: str) -> QPBackend:
     defaults (a plain qpsolvers call, no warm start, no time limit)."""
     got = _BY_NAME.get(name)
     return got if got is not None else QPBackend(name)
+
+
+def backend_packages() -> tuple[str, ...]:
+    """The distributions of the backends, in table order (run directories record their
+    versions)."""
+    return tuple(b.package for b in BACKENDS if b.package is not None)
 
 
 def deterministic_iteration_backends() -> frozenset[str]:

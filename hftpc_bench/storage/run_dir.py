@@ -13,10 +13,11 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from hftpc_bench.backends.qp import backend_packages
 from hftpc_bench.errors import InputError
 
-VERSIONED = ("numpy", "scipy", "cvxpy", "qpsolvers", "clarabel", "scs", "daqp", "quadprog",
-             "osqp", "piqp", "proxsuite", "highspy", "pandas", "pyarrow", "matplotlib")
+VERSIONED = tuple(dict.fromkeys(("numpy", "scipy", "cvxpy", "qpsolvers", "clarabel", "scs",
+                                 *backend_packages(), "pandas", "pyarrow", "matplotlib")))
 
 
 def _umask() -> int:

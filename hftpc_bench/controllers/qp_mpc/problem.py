@@ -21,7 +21,7 @@ from hftpc_bench.controllers.qp_mpc.condensing import (
 )
 from hftpc_bench.model.records import ControllerModel, Mode, QPMPCSettings
 
-__all__ = ["StepQP", "build_qp", "plan_cost", "slow_targets", "step_vectors"]
+__all__ = ["StepQP", "build_qp", "plan_cost", "step_vectors"]
 
 
 @dataclass(slots=True)
@@ -35,8 +35,8 @@ class StepQP:
     const: float  # J = (U'HU + 2 f'U) / scale + const
 
 
-def slow_targets(pred: Prediction, model: ControllerModel, mode: Mode, preview: np.ndarray,
-                 fa_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _slow_targets(pred: Prediction, model: ControllerModel, mode: Mode, preview: np.ndarray,
+                  fa_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Xs (N, n) and Us (m N,) by calling `tracking_target` once per distinct preview row."""
     ix, iu = stage_rows(preview.shape[0], pred.N)
     by_row: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
@@ -69,7 +69,7 @@ def step_vectors(pred: Prediction, model: ControllerModel, mode: Mode, z: np.nda
         slack = y[mp.h_end:] if mp.has_slack else None
     else:
         zf = np.concatenate((z, fa_hat))
-        Xs, Us = slow_targets(pred, model, mode, preview, fa_hat)
+        Xs, Us = _slow_targets(pred, model, mode, preview, fa_hat)
         Zs = (Xs @ steady_tile(pred.nz, pred.n).T).ravel()
         e_free = pred.Phi @ z + pred.Gamma_o @ (pred.E @ fa_hat + pred.c) - Zs
         f = pred.GQ @ e_free - pred.Rs @ Us

@@ -22,7 +22,7 @@ qp-mpc (no delay branches); the estimated fault E fa_hat + c is held over the ho
 tracking target is the nominal (blended) model's, as in qp-mpc: its reference trajectory
 (`target: trajectory`, the default `auto` for smooth references) or static targets.
 
-Every solution is checked independently (qp_mpc.solve_qp) before it is applied; otherwise the
+Every solution is checked independently (backends/qp_solve.py) before it is applied; otherwise the
 previous plan along the first scenario is shifted, else the previous input saturated.
 """
 
