@@ -51,6 +51,7 @@ def quadprog_iterations(extras: Mapping) -> int:
 
 
 def scs_iterations(extras: Mapping) -> int:
+    """scs: extras["iter"]."""
     return int(extras["iter"])
 
 
@@ -113,6 +114,7 @@ def silence_highs_banner() -> None:
 
 
 def _options(**opts: Any) -> Mapping[str, Any]:
+    """A read-only mapping: records are frozen, and callers copy the options they change."""
     return MappingProxyType(opts)
 
 
