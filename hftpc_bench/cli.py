@@ -434,7 +434,7 @@ def regress(
 ) -> None:
     """CI regression gate: deterministic signals vs the baseline, and same-run timing ratios."""
     from hftpc_bench.errors import RegressionFound
-    from hftpc_bench.studies.regress.gate import run_regress
+    from hftpc_bench.studies.regress.command import run_regress
 
     progress = (lambda line: typer.echo(line, err=True)) if verbose else None
     try:

@@ -1,9 +1,9 @@
 """The statistics of regress's timing gate, on fixed arrays of per-step samples.
 
-Kept apart from how the samples are measured and selected (regress.py), so each part can
-change alone. Everything here is a pure function of numbers: the threshold a pair needs from
-the spread of repeated unchanged passes, the verdict of one pass, and the confirmation rule
-over the passes of one pair.
+Kept apart from how the samples are measured and selected (measure.py, timing.py), so each
+part can change alone. Everything here is a pure function of numbers: the threshold a pair
+needs from the spread of repeated unchanged passes, the verdict of one pass, and the
+confirmation rule over the passes of one pair.
 
 * One pass: a signal (the whole controller step, or the solver's own time inside it) is
   "slower" when the median over steps of current/baseline (steps paired by index) exceeds
@@ -25,7 +25,6 @@ from dataclasses import dataclass
 import numpy as np
 
 SIGNALS: tuple[str, ...] = ("step", "solve")
-SIGNAL_TEXT = {"step": "whole step", "solve": "solver call"}
 #: threshold = max(floor, NOISE_FACTOR * largest unchanged-pass change)
 NOISE_FACTOR = 3.0
 DEFAULT_FLOOR = 0.25

@@ -1,0 +1,40 @@
+"""The report's text: the compact and verbose forms and the timing table's columns
+(regress/render.py)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from hftpc_bench.studies.regress.render import RegressReport, render_tables
+from hftpc_bench.studies.regress.timing import TimingCheck
+
+from .support import SCEN, cli
+
+
+@pytest.mark.slow
+def test_cli_unchanged_exits_0_and_prints_the_comparison(baseline: Path) -> None:
+    res = cli("--baseline", str(baseline), "--scenarios", SCEN)
+    assert res.exit_code == 0, res.output
+    assert "Deterministic gates" in res.output and "deterministic: ok" in res.output
+    assert "detects >" in res.output and "paired" in res.output
+    assert "rtol 1e-06" not in res.output and "repeat 1/" not in res.output  # compact
+    verbose = cli("--baseline", str(baseline), "--scenarios", SCEN, "--verbose")
+    assert verbose.exit_code == 0, verbose.output
+    assert "rtol 1e-06" in verbose.output and "max(25%" in verbose.output
+    assert "p < 0.01" in verbose.output and "repeat 1/" in verbose.output
+    quiet = cli("--baseline", str(baseline), "--scenarios", SCEN, "--quiet")
+    assert quiet.exit_code == 0 and quiet.output.strip().startswith("deterministic: ok")
+    assert len(quiet.output.strip().splitlines()) == 1
+
+
+def test_change_column_is_the_ratio_of_the_medians() -> None:
+    """0.184 -> 0.195 reads +6.0 % (the ratio of the medians shown), whatever the paired
+    median of per-step ratios (the gate's statistic, its own column) says."""
+    rep = RegressReport(Path("b.json"), False, {}, calibration_ms=1.0)
+    rep.timing.append(TimingCheck("s", "qp-mpc", "step", 0.184, 0.195, 0.005, 0.5, "same",
+                                     threshold=0.25, passes=["same"], changes=[0.005]))
+    lines = render_tables(rep, [])
+    row = next(line for line in lines.splitlines() if line.startswith("s "))
+    assert "+6.0%" in row and "+0.5%" in row
