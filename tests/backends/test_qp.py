@@ -196,7 +196,7 @@ def test_iteration_counts_and_status_words_are_read_from_the_extras() -> None:
 
 
 def test_the_regress_gate_compares_iterations_of_the_deterministic_backends() -> None:
-    from hftpc_bench.studies.regress.gate import DETERMINISTIC_ITERATIONS
+    from hftpc_bench.studies.regress.deterministic import DETERMINISTIC_ITERATIONS
 
     assert deterministic_iteration_backends() == {"clarabel", "daqp", "quadprog"}
     assert DETERMINISTIC_ITERATIONS == {"clarabel", "daqp", "quadprog"}
