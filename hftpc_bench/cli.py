@@ -335,7 +335,8 @@ def sweep(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar, no summary"),
 ) -> None:
     """Grid / Monte Carlo robustness study: every axis point x controller, in parallel."""
-    from hftpc_bench.studies.sweep.driver import load_sweep, run_sweep
+    from hftpc_bench.studies.sweep.driver import run_sweep
+    from hftpc_bench.studies.sweep.spec import load_sweep
 
     try:
         sw = load_sweep(sweep_file, steps=steps)

@@ -114,11 +114,12 @@ def test_a_failed_sweep_session_is_not_left_running(tmp_path, monkeypatch):
     import json
 
     from hftpc_bench.studies.sweep import driver as sweep_mod
+    from hftpc_bench.studies.sweep.spec import load_sweep
 
     (tmp_path / "base.yaml").write_text(hostile.tiny(steps=6))
     (tmp_path / "sw.yaml").write_text("name: sw\nbase: base.yaml\ncontrollers: [qp-mpc]\n"
                                       "axes:\n  - key: seed\n    values: [1]\n")
-    sw = sweep_mod.load_sweep(tmp_path / "sw.yaml")
+    sw = load_sweep(tmp_path / "sw.yaml")
 
     def broken(*a, **k):
         raise InputError("corrupt part", file="x.parquet")

@@ -39,6 +39,7 @@ __all__ = [
     "make_all",
     "mode_count",
     "log_ticks",
+    "select_headless_backend",
 ]
 
 FIG_WIDTH = 9.0
@@ -53,7 +54,7 @@ _PNG_METADATA = {"Software": None}
 # --------------------------------------------------------------------------- helpers
 
 
-def _headless() -> None:
+def select_headless_backend() -> None:
     """Select Agg unless pyplot is already in use (never hijack an interactive session).
 
     The figures below do not need pyplot at all; this only makes a later pyplot import in a
@@ -67,7 +68,7 @@ def _headless() -> None:
 
 def _new_figure(rows: int = 1, cols: int = 1, *, sharex: bool = True,
                 row_height: float = ROW_HEIGHT) -> tuple[Figure, Any]:
-    _headless()
+    select_headless_backend()
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -440,7 +441,7 @@ def plot_timing(df: pd.DataFrame, meta: dict, path: Path | str) -> Path:
     warm-up row (each controller's first step, left out of the timing statistics; hftpc
     compiles at design time, so it is not a compiling solve) is marked with a cross.
     """
-    _headless()
+    select_headless_backend()
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 

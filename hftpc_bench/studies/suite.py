@@ -120,11 +120,10 @@ def _limit_memory() -> None:
 
 def suite_task(spec: dict) -> dict:
     """One (problem, controller) closed loop from plain data; never raises (errors are rows)."""
-    from hftpc_bench.studies.sweep.driver import _pin_threads
+    from hftpc_bench.studies.sweep.worker import pin_threads
 
-    _pin_threads()
-    if spec.get("limit_memory", True):
-        _limit_memory()
+    pin_threads()
+    _limit_memory()
     t0, c0 = time.perf_counter(), time.process_time()
     row: dict[str, Any] = {"task_id": spec["task_id"], "problem": spec["problem"],
                            "controller": spec["controller"]}
@@ -169,24 +168,12 @@ def suite_task(spec: dict) -> dict:
 
 
 def _executor(workers: int, scheduler: str | None):
-    """The sweep's executors, submitting `suite_task` instead of the sweep's task."""
-    from hftpc_bench.studies.sweep.driver import _DaskExecutor, _LocalExecutor
+    """The sweep's executors, running `suite_task` instead of the sweep's task."""
+    from hftpc_bench.studies.sweep.executors import DaskExecutor, LocalExecutor
 
     if scheduler is not None:
-        class _Dask(_DaskExecutor):
-            def submit(self, spec: dict) -> Any:
-                fut = self.client.submit(suite_task, spec, key=f"hftpc-suite-{spec['task_id']}",
-                                         pure=False)
-                self.submitted.append(fut)
-                return fut
-
-        return _Dask(scheduler, workers)
-
-    class _Local(_LocalExecutor):
-        def submit(self, spec: dict) -> Any:
-            return self.pool.submit(suite_task, spec)
-
-    return _Local(workers)
+        return DaskExecutor(scheduler, workers, suite_task, "hftpc-suite")
+    return LocalExecutor(workers, suite_task)
 
 
 @dataclass
@@ -271,8 +258,6 @@ def _drive(specs: list[dict], workers: int, scheduler: str | None, stop, rows: l
                 ex.close()
             except Exception:  # noqa: BLE001
                 pass
-        if solo and broken:  # keep going with the rest, one at a time
-            continue
     return desc, crashed
 
 
@@ -285,7 +270,7 @@ def run_suite(ts: TestSet, *, controllers: list[str] | None = None, workers: int
     from hftpc_bench.model.records import CONTROLLER_NAMES
     from hftpc_bench.storage.run_dir import environment, utc_now, write_json
     from hftpc_bench.studies.run import stop_on_signals
-    from hftpc_bench.studies.sweep.driver import THREAD_ENV, _restore_env
+    from hftpc_bench.studies.sweep.worker import THREAD_ENV, restore_env
 
     for c in controllers or ():
         if c not in CONTROLLER_NAMES:
@@ -304,7 +289,7 @@ def run_suite(ts: TestSet, *, controllers: list[str] | None = None, workers: int
     saved = {v: os.environ.get(v) for v in THREAD_ENV}
     for v in THREAD_ENV:
         os.environ[v] = "1"
-    with stop_on_signals(stop), _restore_env(saved):
+    with stop_on_signals(stop), restore_env(saved):
         bar = progress(f"suite {ts.name}", len(specs)) if progress else None
         try:
             desc, crashed = _drive(specs, workers, scheduler, stop, rows, bar)
@@ -317,7 +302,7 @@ def run_suite(ts: TestSet, *, controllers: list[str] | None = None, workers: int
     order = {s["task_id"]: i for i, s in enumerate(specs)}
     rows.sort(key=lambda r: order.get(r["task_id"], 0))
     report = build_report(ts, rows)
-    report["run"] = {"started": utc_now() if not started else started, "finished": utc_now(),
+    report["run"] = {"started": started, "finished": utc_now(),
                      "wall_s": wall, "executor": desc, "workers": workers,
                      "scheduler": scheduler, "load_average_1min_at_start": load0,
                      "load_average_1min_at_end": os.getloadavg()[0]
@@ -412,9 +397,9 @@ def build_report(ts: TestSet, rows: list[dict]) -> dict:
 
 def performance_profiles(report: dict, fig_dir: Path) -> list[Path]:
     """Dolan-More profiles of the step-time and cost ratios, one figure each."""
-    from hftpc_bench.reporting.plots import _headless
+    from hftpc_bench.reporting.plots import select_headless_backend
 
-    _headless()
+    select_headless_backend()
     import matplotlib.pyplot as plt
 
     fig_dir.mkdir(parents=True, exist_ok=True)

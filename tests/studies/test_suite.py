@@ -15,7 +15,7 @@ from hftpc_bench.errors import InputError
 from hftpc_bench.spec.testsets import Known, load_testset, set_names
 from hftpc_bench.studies.suite import build_report, run_suite
 
-from .conftest import SCENARIOS
+from ..conftest import SCENARIOS
 
 
 def test_shipped_sets_load():
