@@ -268,7 +268,7 @@ def run_suite(ts: TestSet, *, controllers: list[str] | None = None, workers: int
     """Run every (problem, controller) task, then write report.json, report.md, figures."""
     from hftpc_bench.loop.closed_loop import StopFlag
     from hftpc_bench.model.records import CONTROLLER_NAMES
-    from hftpc_bench.storage.run_dir import environment, utc_now, write_json
+    from hftpc_bench.storage.run_dir import environment, utc_now, write_atomic, write_json
     from hftpc_bench.studies.run import stop_on_signals
     from hftpc_bench.studies.sweep.worker import THREAD_ENV, restore_env
 
@@ -319,8 +319,6 @@ def run_suite(ts: TestSet, *, controllers: list[str] | None = None, workers: int
                              performance_profiles(report, out_dir / "figures")]
     write_json(out_dir / "tasks.json", json_safe(rows))
     write_json(out_dir / "report.json", json_safe(report))
-    from hftpc_bench.storage.run_dir import write_atomic
-
     write_atomic(out_dir / "report.md", markdown(report))
     return SuiteOutcome(out_dir, report, wall, desc)
 
@@ -431,10 +429,10 @@ def performance_profiles(report: dict, fig_dir: Path) -> list[Path]:
     return paths
 
 
-def _f(x: Any, digits: int = 3) -> str:
+def _f(x: Any) -> str:
     from hftpc_bench.reporting.report import fmt_value
 
-    return fmt_value(x, digits) if x is not None else "—"
+    return fmt_value(x, 3) if x is not None else "—"
 
 
 def markdown(rep: dict) -> str:
