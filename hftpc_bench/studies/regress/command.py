@@ -275,8 +275,12 @@ def run_regress(baseline: Path | str = DEFAULT_BASELINE, *,
                                f"{CROSS_ENVIRONMENT.metric_rtol:g}")
         tenv = (base_doc.get("manifest") or {}).get("timing_environment") or benv
         if tenv.get("cpu_model") != cenv.get("cpu_model"):
-            report.warnings.append("baseline timings recorded on another CPU; normalized "
-                                   "timings may shift")
+            report.timing_other_cpu = str(tenv.get("cpu_model"))
+            report.warnings.append(
+                f"baseline timings recorded on another CPU ({tenv.get('cpu_model')}; here "
+                f"{cenv.get('cpu_model')}): the calibration does not carry timings across CPU "
+                "models, so timing verdicts are reported but never fail the gate; re-record "
+                "them here with --update --timing-only --reason ...")
     report.baseline_calibration_ms = (base_doc.get("calibration") or {}).get("median_ms")
     judged: dict[tuple[str, str, str], list[tg.Judgement]] = {}
     shares: dict[tuple[str, str], list[dict]] = {k: [coverage(v)] for k, v in first.items()}

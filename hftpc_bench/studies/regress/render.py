@@ -41,6 +41,10 @@ class RegressReport:
     #: how the environment differs from the baseline's, when it does: the trajectories and
     #: metrics were then compared within deterministic.CROSS_ENVIRONMENT, not STRICT
     widened_by: list[str] = field(default_factory=list)
+    #: the CPU model of the baseline's timings when it is not this machine's: normalized
+    #: timings do not carry across CPU models (AMD vs Intel moved qp-mpc by -25 %..+58 %),
+    #: so the timing verdict is then reported and never fails the gate
+    timing_other_cpu: str | None = None
 
     @property
     def failures(self) -> list[Check]:
@@ -65,7 +69,13 @@ class RegressReport:
     @property
     def regressed(self) -> bool:
         return (bool(self.failures) or bool(self.integrity)
-                or (self.settings.get("fail_on_timing", False) and bool(self.timing_slower)))
+                or (self.timing_gates and bool(self.timing_slower)))
+
+    @property
+    def timing_gates(self) -> bool:
+        """Whether a confirmed slowdown fails the gate: asked for, and the baseline's
+        timings come from this CPU model."""
+        return bool(self.settings.get("fail_on_timing", False)) and not self.timing_other_cpu
 
     @property
     def exit_code(self) -> int:
@@ -109,8 +119,12 @@ class RegressReport:
         if not slow:
             tim = "timing: ok (no confirmed slowdown)" + unj_txt + passes
         else:
-            tail = ("failing: --fail-on-timing" if self.settings.get("fail_on_timing")
-                    else "not failing: pass --fail-on-timing")
+            if self.timing_gates:
+                tail = "failing: --fail-on-timing"
+            elif self.timing_other_cpu:
+                tail = f"not failing: baseline timings from another CPU, {self.timing_other_cpu}"
+            else:
+                tail = "not failing: pass --fail-on-timing"
             npairs = len({(t.scenario, t.subject) for t in slow})
             tim = (f"timing: {npairs} pair(s) confirmed slower ({tail}): "
                    f"{self.slower_summary()}"

@@ -38,3 +38,19 @@ def test_change_column_is_the_ratio_of_the_medians() -> None:
     lines = render_tables(rep, [])
     row = next(line for line in lines.splitlines() if line.startswith("s "))
     assert "+6.0%" in row and "+0.5%" in row
+
+
+def _slow_report(other_cpu: str | None) -> RegressReport:
+    rep = RegressReport(Path("b.json"), False, {"fail_on_timing": True}, calibration_ms=1.0)
+    rep.timing = [TimingCheck("servo_network", "qp-mpc", "step", 1.0, 1.5, 0.5, 1e-9,
+                              "slower", 0.25, ["slower", "slower"], [0.5, 0.5])]
+    rep.timing_other_cpu = other_cpu
+    return rep
+
+
+def test_a_confirmed_slowdown_fails_only_against_timings_of_this_cpu() -> None:
+    same = _slow_report(None)
+    assert same.exit_code == 1 and "failing: --fail-on-timing" in same.verdict_line()
+    other = _slow_report("Intel(R) Xeon(R) Processor")
+    assert other.exit_code == 0
+    assert "not failing: baseline timings from another CPU, Intel" in other.verdict_line()
