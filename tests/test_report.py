@@ -12,6 +12,7 @@ import pytest
 
 from hftpc_bench.errors import InputError
 from hftpc_bench.evaluation.metrics import json_safe, summarize_controller
+from hftpc_bench.evaluation.step_log import StepLog
 from hftpc_bench.reporting import plots, report
 
 Ts = 0.01
@@ -87,7 +88,7 @@ def _run(meta: dict | None = None, hftpc_ms: float = 4.0, qp_ms: float = 1.0):
     ctrls = {}
     for name in ("hftpc", "qp-mpc"):
         ctrls[name] = summarize_controller(
-            df[df["controller"] == name],
+            StepLog.from_frame(df[df["controller"] == name]),
             Ts=Ts,
             band_abs=0.02,
             band_rel=0.02,
@@ -96,7 +97,7 @@ def _run(meta: dict | None = None, hftpc_ms: float = 4.0, qp_ms: float = 1.0):
             u_min=meta["u_min"],
             u_max=meta["u_max"],
             y_max=[1.5],
-        )
+        ).to_dict()
     summary = {"scenario": "synthetic", "controllers": ctrls, "meta": meta}
     return df, summary
 

@@ -45,7 +45,11 @@ OK_STATUSES = frozenset(w for w, g in STATUS_GROUPS.items() if g in ("solution",
 
 @dataclass(slots=True)
 class ControlResult:
-    """One step's decision and what it cost."""
+    """One step's decision and what it cost.
+
+    The closed loop reads only the typed fields; `info` is the controller's own free-form
+    detail (objective, attempts, certificate figures, ...), for tests and diagnosis, never
+    read by the loop."""
 
     u: np.ndarray
     status: str  # "optimal" | "inaccurate" | "infeasible" | "failed" | "fallback" | ...
@@ -56,6 +60,10 @@ class ControlResult:
     failed: bool = False  # the step could not use a fresh solution
     vertex_set: str = ""
     info: dict = field(default_factory=dict)
+    event: str | None = field(default=None, kw_only=True)  # e.g. "switched_to_faulty_set"
+    error: str | None = field(default=None, kw_only=True)  # why the step failed
+    solver_status: str | None = field(default=None, kw_only=True)  # the backend's own word
+    gain: np.ndarray | None = field(default=None, kw_only=True)  # the applied feedback F
 
 
 class Controller(Protocol):

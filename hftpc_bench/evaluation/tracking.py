@@ -1,6 +1,6 @@
 """Metrics that tell two good trackers apart (Table 4.4's rows as the dissertation means them).
 
-Pure functions of arrays, on the conventions of metrics.py (half-open windows [start, end),
+Pure functions of arrays, on the conventions of signals.py (half-open windows [start, end),
 NaN for "not converged / undefined"):
 
 * `output_interval`: the range of the tracked *output* after convergence (Table 4.4's
@@ -21,12 +21,12 @@ from typing import Any
 
 import numpy as np
 
-from hftpc_bench.evaluation.metrics import (
-    _convergence_index,
-    _pair_signal,
-    _time_tolerance,
-    _window_mask,
-    convergence_time,
+from hftpc_bench.evaluation.performance import convergence_time
+from hftpc_bench.evaluation.signals import (
+    convergence_index,
+    pair_signal,
+    time_tolerance,
+    window_mask,
 )
 
 __all__ = ["TIGHT_BAND_FACTOR", "TRACKING_DEFINITIONS", "fault_onset_table", "judged_end",
@@ -66,25 +66,25 @@ def judged_end(t: Any, e: Any, eps: float, start: float, end: float,
         raise ValueError(f"lead must be non-negative; got {lead}")
     if not any(abs(float(s) - end) <= 1e-9 * max(1.0, abs(end)) for s in setpoints):
         return end
-    t, e = _pair_signal(t, e)
-    mask, _ = _window_mask(t, start, end)
+    t, e = pair_signal(t, e)
+    mask, _ = window_mask(t, start, end)
     tw, ew = t[mask], e[mask]
     inside = np.abs(ew) <= float(eps)  # NaN counts as outside
     if not tw.size or inside[-1] or not inside.any():
         return end
     first_out = int(np.flatnonzero(inside)[-1]) + 1  # the trailing excursion starts here
     t_out = float(tw[first_out])
-    return t_out if t_out >= end - lead - _time_tolerance(t) else end
+    return t_out if t_out >= end - lead - time_tolerance(t) else end
 
 
 def output_interval(t: Any, y: Any, e: Any, eps: float, start: float | None = None,
                     end: float | None = None) -> tuple[float, float]:
     """(min y, max y) after the convergence instant of e within [start, end); (NaN, NaN)
     if e does not converge there."""
-    t, e = _pair_signal(t, e)
-    _, y = _pair_signal(t, y)
-    mask, _ = _window_mask(t, start, end)
-    i = _convergence_index(e[mask], float(eps))
+    t, e = pair_signal(t, e)
+    _, y = pair_signal(t, y)
+    mask, _ = window_mask(t, start, end)
+    i = convergence_index(e[mask], float(eps))
     if i is None:
         return NAN, NAN
     tail = y[mask][i:]
@@ -94,8 +94,8 @@ def output_interval(t: Any, y: Any, e: Any, eps: float, start: float | None = No
 def peak_abs_error(t: Any, e: Any, start: float | None = None,
                    end: float | None = None) -> float:
     """max |e| over [start, end) (NaN samples ignored; NaN for an empty window)."""
-    t, e = _pair_signal(t, e)
-    mask, _ = _window_mask(t, start, end)
+    t, e = pair_signal(t, e)
+    mask, _ = window_mask(t, start, end)
     a = np.abs(e[mask])
     a = a[~np.isnan(a)]
     return float(a.max()) if a.size else NAN

@@ -2,8 +2,9 @@
 
 Per step: measure (sensor faults, noise) -> observer -> fault detector -> controller (timed
 as a whole; the solver's own time comes back in its result) -> actuator faults -> plant.
-Rows are written into preallocated arrays (no per-step DataFrame work): the vector signals
-as one row per step, split into the named columns (x_0, x_1, ...) once after the loop.
+Rows are written into preallocated arrays (no per-step DataFrame work), one row per step,
+and handed out as a typed `StepLog` (evaluation/step_log.py); the named columns of
+steps.parquet (x_0, x_1, ...) are made from it only when it is written.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import numpy as np
 from hftpc_bench.controllers import ControlContext, make_controller
 from hftpc_bench.errors import DesignError, HftpcError
 from hftpc_bench.estimation.observer import AugmentedFaultObserver, FaultDetector
+from hftpc_bench.evaluation.step_log import StepLog
 from hftpc_bench.model.records import Scenario
 from hftpc_bench.model.references import reference_table
 from hftpc_bench.model.switching import ModeSelector
@@ -57,7 +59,7 @@ class ControllerRun:
     """
 
     controller: str
-    columns: dict[str, np.ndarray]
+    log: StepLog  # the steps_run recorded rows
     steps_run: int
     status: str  # ok | diverged | failed | interrupted | timeout | design_failed
     describe: dict = field(default_factory=dict)
@@ -76,17 +78,19 @@ class ControllerRun:
         return max(0.0, self.wall_s - self.design_s - self.controller_s - self.observer_s
                    - self.plant_s - self.flush_s)
 
+    @property
+    def columns(self) -> dict[str, np.ndarray]:
+        """The recorded rows as steps.parquet's named columns (x_0, x_1, ...)."""
+        return self.log.columns()
+
     def frame(self):
-        return rows_frame(self.controller, self.columns, 0, self.steps_run)
+        """The recorded rows as a DataFrame (the steps.parquet layout)."""
+        return self.log.frame(self.controller)
 
 
-def rows_frame(controller: str, columns: dict[str, np.ndarray], start: int, stop: int):
-    """Rows start..stop-1 of a closed loop's columns as a DataFrame (the steps.parquet layout)."""
-    import pandas as pd
-
-    df = pd.DataFrame({k: v[start:stop] for k, v in columns.items()})
-    df.insert(0, "controller", controller)
-    return df
+def rows_frame(controller: str, log: StepLog, start: int, stop: int):
+    """Rows start..stop-1 of a closed loop's log as a DataFrame (the steps.parquet layout)."""
+    return log.rows(start, stop).frame(controller)
 
 
 #: a running loop hands its new rows to `flush` after FLUSH_STEPS steps or FLUSH_SECONDS
@@ -126,16 +130,11 @@ def _spin(seconds: float) -> None:
         pass
 
 
-def _allocate(sc: Scenario, steps: int) -> dict[str, np.ndarray]:
-    n, m, p = sc.model.n, sc.model.m, sc.model.p
-    q = len(sc.model.tracked)
-    cols: dict[str, np.ndarray] = {"k": np.zeros(steps, dtype=np.int64), "t": np.zeros(steps),
-                                   "mode": np.zeros(steps, dtype=np.int64),
+def _allocate(steps: int) -> dict[str, np.ndarray]:
+    """The per-step scalar columns, preallocated (the vector signals are allocated in the
+    loop; see _log)."""
+    cols: dict[str, np.ndarray] = {"mode": np.zeros(steps, dtype=np.int64),
                                    "mode_ctrl": np.zeros(steps, dtype=np.int64)}
-    for prefix, size in (("r", q), ("y", p), ("ytrue", p), ("x", n), ("xhat", n), ("u", m),
-                         ("fa_true", m), ("fa_hat", m), ("fs_true", p), ("fs_hat", p)):
-        for i in range(size):
-            cols[f"{prefix}_{i}"] = np.full(steps, np.nan)
     for name in ("solve_ms", "step_ms", "step_cpu_ms", "gamma", "certified", "residual",
                  "plant_ms"):
         cols[name] = np.full(steps, np.nan)
@@ -143,7 +142,6 @@ def _allocate(sc: Scenario, steps: int) -> dict[str, np.ndarray]:
     cols["iterations"] = np.full(steps, -1, dtype=np.int64)
     cols["failed"] = np.zeros(steps, dtype=bool)
     cols["fault_detected"] = np.zeros(steps, dtype=bool)
-    cols["warmup"] = np.zeros(steps, dtype=bool)
     cols["status"] = np.empty(steps, dtype=object)
     cols["solver_status"] = np.empty(steps, dtype=object)  # the backend's own word, if any
     cols["error"] = np.empty(steps, dtype=object)  # why a step failed (exception text etc.)
@@ -156,16 +154,16 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
                         seed: int | None = None, stop: StopFlag | None = None,
                         progress: Callable[[int], None] | None = None,
                         max_wall_s: float | None = None,
-                        flush: Callable[[int, int, dict], None] | None = None) -> ControllerRun:
+                        flush: Callable[[int, int, StepLog], None] | None = None) -> ControllerRun:
     """One closed loop of controller `name` on the scenario's plant. Never raises for a
     solver or numerical problem: those are recorded in the rows and the run's status.
 
     The run's wall time is partitioned (see ControllerRun): design, observer, controller,
     plant and the rest (the harness: setup, context building, recording, progress).
 
-    `flush(start, stop, columns)`, if given, receives rows start..stop-1 every FLUSH_STEPS
-    steps or FLUSH_SECONDS seconds while the loop runs (harness time); the rows are the final
-    ones (the same split as after the loop)."""
+    `flush(start, stop, log)`, if given, receives the log of the rows so far every
+    FLUSH_STEPS steps or FLUSH_SECONDS seconds while the loop runs (harness time), to write
+    rows start..stop-1 (`rows_frame`); the rows are the final ones."""
     perf = time.perf_counter
     t_start = perf()
     steps = sc.steps if steps is None else int(steps)
@@ -176,20 +174,29 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
     plant_rng = np.random.default_rng(plant_ss)
     meas_noise = np.random.default_rng(noise_ss).normal(size=(steps, p)) * sc.noise.measurement_std
     plant_setup_s = perf() - t_start  # the simulated world's random streams: plant side
-    cols = _allocate(sc, steps)
+    cols = _allocate(steps)
+    # the vector signals, one row per step (see _log)
+    sig = {key: np.empty((steps, size)) for key, size in
+           (("ytrue", p), ("yfaulty", p), ("x", n), ("u", m), ("ueff", m),
+            ("fa_hat", m), ("fs_hat", p))}
+    hist = np.empty((steps + model.delay.d_max + 1, n))
+    hist[steps:] = np.asarray(sc.x0_hat, float)
+    empty_refs = np.empty((0, len(model.tracked)))  # a loop that never ran has no rows
     t_design = perf()
     try:
         controller = make_controller(name, sc)
         observer = AugmentedFaultObserver(model, sc.observer, np.asarray(sc.x0_hat))
     except DesignError as exc:
         t_end = perf()
-        return ControllerRun(name, cols, 0, "design_failed", {}, [], str(exc),
+        return ControllerRun(name, _log(cols, 0, sig, hist, empty_refs, meas_noise, sc.Ts), 0,
+                             "design_failed", {}, [], str(exc),
                              wall_s=t_end - t_start, design_s=t_end - t_design)
     except HftpcError:
         raise  # an unknown name or an invalid setting: the caller's input error
     except Exception as exc:  # noqa: BLE001 - a numerical failure at design time is a result
         t_end = perf()
-        return ControllerRun(name, cols, 0, "design_failed", {}, [],
+        return ControllerRun(name, _log(cols, 0, sig, hist, empty_refs, meas_noise, sc.Ts), 0,
+                             "design_failed", {}, [],
                              f"design raised {type(exc).__name__}: {exc}",
                              wall_s=t_end - t_start, design_s=t_end - t_design)
     describe = controller.describe() if hasattr(controller, "describe") else {}
@@ -218,14 +225,8 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
     # rows j..j+d_max (j = steps-1-k) are [x(k), x(k-1), ..., x(k-d_max)], newest first. The
     # controller gets a fresh copy each step (a controller or a caller recording contexts
     # may keep it); `hist` itself is never handed out.
-    hist = np.empty((steps + D, n))
-    hist[steps:] = x_hat
     u_prev = np.zeros(m)
     sleep_s = _sleep_hook(name)
-    # the vector signals, one row per step; split into the named columns after the loop
-    sig = {key: np.empty((steps, size)) for key, size in
-           (("ytrue", p), ("yfaulty", p), ("x", n), ("u", m), ("ueff", m),
-            ("fa_hat", m), ("fs_hat", p))}
     YT, YF, X, U, UE, FAH, FSH = sig.values()
     mode_col, mode_ctrl_col = cols["mode"], cols["mode_ctrl"]
     delay_col, delays = cols["delay"], plant.delays
@@ -286,16 +287,15 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
             events.append({"k": k, "t": t, "event": "controller_error"})
             break
         t1, c1 = perf(), cpu()
-        info = res.info
-        if info.get("event"):
-            events.append({"k": k, "t": t, "event": info["event"]})
+        if res.event:
+            events.append({"k": k, "t": t, "event": res.event})
         u_eff = injector.actuate(u, t)
         x_next = plant.step(x, u_eff, k)
         t2 = perf()
         ctrl_total += t1 - t0
         plant_total += (t2 - t1) + (tb - ta)
         obs_total += tc - tb
-        # record step k (the vector signals as rows; see _split)
+        # record step k (the vector signals as rows; see _log)
         mode_col[k] = w_plant.argmax()
         mode_ctrl_col[k] = w_ctrl.argmax()
         YT[k] = y_true
@@ -317,13 +317,11 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
         failed_col[k] = res.failed
         det_col[k] = detected
         status_col[k] = res.status
-        if not isinstance(info, dict):
-            info = {}
-        word = info.get("solver_status") or info.get("backend_status")
+        word = res.solver_status
         word_col[k] = None if word is None else str(word)
-        error_col[k] = str(info["error"])[:500] if info.get("error") else None
+        error_col[k] = str(res.error)[:500] if res.error else None
         vset_col[k] = res.vertex_set
-        gain = res.info.get("F")
+        gain = res.gain
         if gain is None:
             gain_col[k] = None
         elif type(gain) is ndarray and gain.dtype == float64:
@@ -334,8 +332,7 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
             progress(1)
         if flush is not None and (t2 >= next_flush or (
                 k + 1 - flushed >= FLUSH_STEPS and t2 >= flush_after)):
-            _split(cols, k + 1, sig, hist, refs, meas_noise, Ts, start=flushed)
-            flush(flushed, k + 1, cols)
+            flush(flushed, k + 1, _log(cols, k + 1, sig, hist, refs, meas_noise, Ts))
             flushed, t3 = k + 1, perf()
             flush_total += t3 - t2
             next_flush, flush_after = t3 + FLUSH_SECONDS, t3 + FLUSH_MIN_SECONDS
@@ -355,39 +352,39 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
     else:
         k = steps
     steps_run = k
-    _split(cols, steps_run, sig, hist, refs, meas_noise, Ts)
-    if status == "ok" and steps_run and cols["failed"][:steps_run].all():
+    log = _log(cols, steps_run, sig, hist, refs, meas_noise, Ts)
+    if status == "ok" and steps_run and log.failed.all():
         status = "failed"
         message = "no step had a usable solution"
     if hasattr(controller, "describe"):  # again: the counters of the run (rebuilds, ...)
         describe = controller.describe()
-    return ControllerRun(name, cols, steps_run, status, describe, events, message,
+    return ControllerRun(name, log, steps_run, status, describe, events, message,
                          perf() - t_start, ctrl_total, plant_total, design_s, obs_total,
                          flush_total)
 
 
-def _split(cols: dict[str, np.ndarray], steps_run: int, sig: dict[str, np.ndarray],
-           hist: np.ndarray, refs: np.ndarray, meas_noise: np.ndarray, Ts: float,
-           start: int = 0) -> None:
-    """The recorded rows start..steps_run-1 into the named per-channel columns (x_0, x_1,
-    ...); the rows after them keep their initial values, as if written step by step."""
-    a, s = start, steps_run
-    if s <= a:
-        return
-    steps = len(cols["k"])
-    ks = np.arange(a, s)
-    cols["k"][a:s] = ks
-    cols["t"][a:s] = ks * Ts
-    if a == 0:
-        cols["warmup"][0] = True
-    derived = {"y": sig["yfaulty"][a:s] + meas_noise[a:s],  # as y_meas was formed in the loop
-               "fs_true": sig["yfaulty"][a:s] - sig["ytrue"][a:s],
-               "fa_true": sig["ueff"][a:s] - sig["u"][a:s],
-               "xhat": hist[steps - s:steps - a][::-1],
-               "r": refs[a:s]}
-    for prefix, rows in (("r", derived["r"]), ("y", derived["y"]), ("ytrue", sig["ytrue"][a:s]),
-                         ("x", sig["x"][a:s]), ("xhat", derived["xhat"]), ("u", sig["u"][a:s]),
-                         ("fa_true", derived["fa_true"]), ("fa_hat", sig["fa_hat"][a:s]),
-                         ("fs_true", derived["fs_true"]), ("fs_hat", sig["fs_hat"][a:s])):
-        for i in range(rows.shape[1]):
-            cols[f"{prefix}_{i}"][a:s] = rows[:, i]
+def _log(cols: dict[str, np.ndarray], steps_run: int, sig: dict[str, np.ndarray],
+         hist: np.ndarray, refs: np.ndarray, meas_noise: np.ndarray, Ts: float) -> StepLog:
+    """The recorded rows 0..steps_run-1 as a StepLog (views of the loop's arrays, plus the
+    signals derived from them: the measurement, the applied faults, x_hat in step order)."""
+    s = steps_run
+    steps = len(cols["mode"])
+    ks = np.arange(0, s)
+    warmup = np.zeros(s, dtype=bool)
+    if s:
+        warmup[0] = True
+    return StepLog(
+        k=ks, t=ks * Ts, mode=cols["mode"][:s], mode_ctrl=cols["mode_ctrl"][:s],
+        r=refs[:s],
+        y=sig["yfaulty"][:s] + meas_noise[:s],  # as y_meas was formed in the loop
+        y_true=sig["ytrue"][:s], x=sig["x"][:s],
+        x_hat=hist[steps - s:steps][::-1],
+        u=sig["u"][:s],
+        fa_true=sig["ueff"][:s] - sig["u"][:s], fa_hat=sig["fa_hat"][:s],
+        fs_true=sig["yfaulty"][:s] - sig["ytrue"][:s], fs_hat=sig["fs_hat"][:s],
+        **{name: cols[name][:s] for name in (
+            "solve_ms", "step_ms", "step_cpu_ms", "gamma", "certified", "residual", "plant_ms",
+            "delay", "iterations", "failed", "fault_detected")},
+        warmup=warmup,
+        **{name: cols[name][:s] for name in (
+            "status", "solver_status", "error", "vertex_set", "gain")})

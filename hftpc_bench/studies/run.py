@@ -15,11 +15,11 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-import numpy as np
-
 from hftpc_bench.controllers.trajectory import resolve_target
 from hftpc_bench.errors import InputError, RunFailedError, UnknownNameError
-from hftpc_bench.evaluation.metrics import json_safe, summarize_controller
+from hftpc_bench.evaluation.json_values import json_safe
+from hftpc_bench.evaluation.step_log import StepLog
+from hftpc_bench.evaluation.summary import ControllerSummary, summarize_controller
 from hftpc_bench.loop.closed_loop import ControllerRun, StopFlag, rows_frame, simulate_controller
 from hftpc_bench.model.records import Scenario
 from hftpc_bench.model.references import setpoint_steps
@@ -30,6 +30,13 @@ from hftpc_bench.storage.run_dir import (
     utc_now,
     write_json,
     write_parquet,
+)
+from hftpc_bench.studies.summaries import (
+    RunSummary,
+    ScenarioMeta,
+    StepTimeRatios,
+    SummaryFailure,
+    true_closed_loop_radius,
 )
 from hftpc_bench.world.faults import FaultInjector
 
@@ -45,11 +52,11 @@ class RunOutcome:
     errors: list[str] = field(default_factory=list)  # what failed after the loops
 
 
-def scenario_meta(sc: Scenario, controllers: list[str]) -> dict:
+def scenario_record(sc: Scenario, controllers: list[str]) -> ScenarioMeta:
     """What the report needs besides the step rows (stored in summary.json)."""
     b = sc.model.bounds
     ti = sc.metrics.tracked_output
-    return json_safe({
+    return ScenarioMeta.from_values({
         "scenario": sc.name,
         "Ts": sc.Ts,
         "steps": sc.steps,
@@ -73,6 +80,12 @@ def scenario_meta(sc: Scenario, controllers: list[str]) -> dict:
     })
 
 
+def scenario_meta(sc: Scenario, controllers: list[str]) -> dict:
+    """`scenario_record` as summary.json's `meta` dict (a thin adapter for the studies that
+    hand it to `summarize_run`)."""
+    return scenario_record(sc, controllers).to_dict()
+
+
 def preview_lead_s(sc: Scenario) -> float:
     """How far ahead a controller sees the reference: the preview r(k..k+N) (simulate.py)."""
     return max(sc.qp_mpc.horizon, 1) * sc.Ts
@@ -82,63 +95,52 @@ def _sizes(sc: Scenario) -> dict[str, int]:
     return {"states": sc.model.n, "inputs": sc.model.m, "outputs": sc.model.p}
 
 
-def summarize_run(sc: Scenario, run: ControllerRun, meta: dict, steps_total: int) -> dict:
-    df = run.frame()
+def controller_summary(sc: Scenario, run: ControllerRun, meta: ScenarioMeta | None,
+                       steps_total: int) -> ControllerSummary:
+    """One controller's typed summary: its metrics from the step log, then the loop's own
+    facts (status, events, design, wall time)."""
+    if meta is None:
+        raise ValueError("no scenario meta to summarize against (it failed)")
     if run.steps_run == 0:
-        out = {"status": "failed", "metrics": {}, "timing": {}, "failed_steps": 0,
-               "uncertified_steps": 0, "steps_run": 0, "steps_total": steps_total}
+        out = ControllerSummary(status="failed", metrics=None, timing=None, failed_steps=0,
+                                uncertified_steps=0, steps_run=0, steps_total=steps_total)
     else:
         b = sc.model.bounds
         out = summarize_controller(
-            df, Ts=sc.Ts, tracked_output=meta["tracked_output"],
-            reference_index=meta["reference_index"], band_abs=sc.metrics.band_abs,
-            band_rel=sc.metrics.band_rel, fault_onsets=meta["fault_onsets"],
+            run.log, Ts=sc.Ts, tracked_output=meta.tracked_output,
+            reference_index=meta.reference_index, band_abs=sc.metrics.band_abs,
+            band_rel=sc.metrics.band_rel, fault_onsets=meta.fault_onsets,
             steps_total=steps_total, u_min=b.u_min, u_max=b.u_max, y_min=b.y_min, y_max=b.y_max,
-            setpoint_times=meta.get("setpoint_steps"),
-            anticipation_s=meta.get("anticipation_s") or 0.0)
-        if isinstance(out.get("stability"), dict):
-            out["stability"]["spectral_radius"] = true_closed_loop_radius(
-                sc, df, int(out["stability"].get("window_steps") or 0))
+            setpoint_times=meta.setpoint_steps, anticipation_s=meta.anticipation_s or 0.0)
+        if out.stability is not None:
+            radius = true_closed_loop_radius(sc, run.log.gain,
+                                             int(out.stability.window_steps or 0))
+            out = out.with_run(stability=replace(out.stability, spectral_radius=radius))
+    status = out.status
     if run.status in ("diverged", "failed", "design_failed"):
-        out["status"] = "diverged" if run.status == "diverged" else "failed"
-    out["run_status"] = run.status
-    if run.steps_run and "solver_status" in df.columns:  # the backends' own words, counted
-        words = df["solver_status"].dropna().astype(str)
-        out["solver_status_counts"] = {k: int(v) for k, v in sorted(words.value_counts().items())}
-    out["message"] = run.message
-    out["events"] = run.events
-    out["design"] = run.describe
-    out["wall"] = wall_partition(run)
-    return json_safe(out)
+        status = "diverged" if run.status == "diverged" else "failed"
+    return out.with_run(status=status, run_status=run.status,
+                        solver_status_counts=_word_counts(run.log) if run.steps_run else None,
+                        message=run.message, events=run.events, design=run.describe,
+                        wall=wall_partition(run))
 
 
-def true_closed_loop_radius(sc: Scenario, df, window: int) -> float | None:
-    """rho(A_true + B_true F) when that is the true closed loop: a single-mode linear plant
-    with a fixed (or no) parameter, no delay, the measured state fed back, and one gain F
-    applied (to 1e-6 relative) on every step of the last `window` steps
-    (metrics.closed_loop_growth). Else None: with an observer, switching, delays or a
-    varying gain, A + BF is not the loop."""
-    pl = sc.plant
-    if (pl.kind != "linear" or len(pl.modes) != 1 or sc.observer.design != "measured_state"
-            or (pl.parameter is not None and pl.parameter.draw != "fixed")
-            or sc.delay.kind != "constant" or sc.delay.value != 0
-            or window < 1 or "gain" not in df.columns):
-        return None
-    md = pl.modes[0]
-    if np.any(md.Ad):
-        return None
-    gains = df["gain"].to_numpy(dtype=object)[-(window + 1):]
-    if any(g is None or np.size(g) != md.m * md.n for g in gains):
-        return None
-    G = np.array([np.asarray(g, float).ravel() for g in gains])
-    if not np.all(np.isfinite(G)) or np.ptp(G, axis=0).max() > 1e-6 * max(1.0, np.abs(G).max()):
-        return None
-    A, B = md.A, md.B
-    if pl.parameter is not None:
-        A = A + pl.parameter.value * pl.parameter.A_coeff
-        B = B + pl.parameter.value * pl.parameter.B_coeff
-    F = G[-1].reshape(md.m, md.n)
-    return float(np.max(np.abs(np.linalg.eigvals(A + B @ F))))
+def _word_counts(log: StepLog) -> dict[str, int]:
+    """The backends' own status words, counted (steps without one left out)."""
+    counts: dict[str, int] = {}
+    for w in log.solver_status:
+        if w is not None and w == w:
+            counts[str(w)] = counts.get(str(w), 0) + 1
+    return {k: counts[k] for k in sorted(counts)}
+
+
+def summarize_run(sc: Scenario, run: ControllerRun, meta: ScenarioMeta | dict,
+                  steps_total: int) -> dict:
+    """`controller_summary` as summary.json's dict (a thin adapter for the studies; `meta`
+    may be `scenario_meta`'s dict)."""
+    if not isinstance(meta, ScenarioMeta):
+        meta = ScenarioMeta(**meta)
+    return controller_summary(sc, run, meta, steps_total).to_dict()
 
 
 def wall_partition(run: ControllerRun) -> dict:
@@ -194,24 +196,6 @@ class ThrottledProgress:
         if self.pending:
             n, self.pending = self.pending, 0
             self._advance(n)
-
-
-def add_ratios(summary: dict) -> None:
-    """hftpc / qp-mpc median step time, each over its solver steps (the counts beside it)."""
-    ctrls = summary["controllers"]
-    if "hftpc" in ctrls and "qp-mpc" in ctrls:
-        th = ctrls["hftpc"].get("timing") or {}
-        tq = ctrls["qp-mpc"].get("timing") or {}
-        a = (th.get("step_ms") or {}).get("median")
-        b = (tq.get("step_ms") or {}).get("median")
-        summary["ratios"] = {
-            "step_time_hftpc_over_qp_mpc": (a / b) if a is not None and b else None,
-            "step_set": "solver_steps",
-            "faster_per_solved_step": (None if a is None or not b or a == b
-                                       else "hftpc" if a < b else "qp-mpc"),
-            "solver_steps": {"hftpc": (th.get("step_ms") or {}).get("n"),
-                             "qp-mpc": (tq.get("step_ms") or {}).get("n")},
-        }
 
 
 @contextmanager
@@ -371,7 +355,7 @@ def _solver_of(run: ControllerRun) -> str | None:
     return d.get("solver") or d.get("backend")
 
 
-def _flusher(run_dir: Path, name: str) -> Callable[[int, int, dict], None]:
+def _flusher(run_dir: Path, name: str) -> Callable[[int, int, StepLog], None]:
     """Writes each chunk of rows a running loop hands over to steps.partial/ (atomically), so
     a killed run keeps every step up to the last flush."""
     import pyarrow  # noqa: F401 - imported here, not in the first flush inside the loop
@@ -379,14 +363,14 @@ def _flusher(run_dir: Path, name: str) -> Callable[[int, int, dict], None]:
     part_dir = run_dir / PARTIAL_DIR
     failed: list[str] = []
 
-    def flush(start: int, stop: int, columns: dict) -> None:
+    def flush(start: int, stop: int, log: StepLog) -> None:
         if failed:  # one failure (a full disk, ...) stops the flushing, never the loop
             return
         try:
             refuse_symlink(part_dir)
             part_dir.mkdir(exist_ok=True)
             write_parquet(part_dir / f"{name}-{start:09d}.parquet",
-                          rows_frame(name, columns, start, stop))
+                          rows_frame(name, log, start, stop))
         except Exception as exc:  # noqa: BLE001 - the rows stay in memory for steps.parquet
             failed.append(f"{type(exc).__name__}: {exc}")
 
@@ -417,36 +401,37 @@ def _write_results(sc: Scenario, run_dir: Path, runs: list[ControllerRun], statu
     shutil.rmtree(run_dir / PARTIAL_DIR, ignore_errors=True)  # all of it is in steps.parquet
     errors: list[str] = []
     summary = build_summary(sc, runs, status, errors)
-    write_json(run_dir / "summary.json", json_safe(summary))
+    write_json(run_dir / "summary.json", summary)
     from hftpc_bench.reporting.report import write_report
 
     _guarded(errors, "report", write_report, run_dir, summary, df, plots=plots)
     return RunOutcome(run_dir, summary, runs, "incomplete" if errors else status, errors)
 
 
-def build_summary(sc: Scenario, runs: list[ControllerRun], status: str,
-                  errors: list[str] | None = None) -> dict:
+def build_run_summary(sc: Scenario, runs: list[ControllerRun], status: str,
+                      errors: list[str] | None = None) -> RunSummary:
     """summary.json's content: per-controller metrics and timing, the meta, the ratios.
 
     Each part is guarded: a failure is appended to `errors` (and to the summary's
     `errors`), and the controller's entry says so, so a failing metric never loses the
     steps (the run directory's steps.parquet is written before this)."""
     errors = [] if errors is None else errors
-    meta = _guarded(errors, "scenario meta", scenario_meta, sc,
-                    [r.controller for r in runs]) or {}
-    ctrls = {}
+    meta = _guarded(errors, "scenario meta", scenario_record, sc, [r.controller for r in runs])
+    ctrls: dict[str, ControllerSummary | SummaryFailure] = {}
     for r in runs:
-        c = _guarded(errors, f"summary of {r.controller}", summarize_run, sc, r, meta, sc.steps)
-        ctrls[r.controller] = c if c is not None else json_safe({
-            "status": "failed", "run_status": r.status, "message": r.message,
-            "summary_error": errors[-1], "steps_run": r.steps_run, "steps_total": sc.steps,
-            "metrics": {}, "timing": {}})
-    summary = {"scenario": sc.name, "scenario_hash": sc.content_hash, "seed": sc.seed,
-               "status": status, "meta": meta, "controllers": ctrls}
-    _guarded(errors, "step-time ratios", add_ratios, summary)
-    if errors:
-        summary["errors"] = list(errors)
-    return summary
+        c = _guarded(errors, f"summary of {r.controller}", controller_summary, sc, r, meta,
+                     sc.steps)
+        ctrls[r.controller] = c if c is not None else SummaryFailure(
+            r.status, r.message, errors[-1], r.steps_run, sc.steps)
+    ratios = _guarded(errors, "step-time ratios", StepTimeRatios.of, ctrls)
+    return RunSummary(sc.name, sc.content_hash, sc.seed, status, meta, ctrls, ratios,
+                      list(errors) or None)
+
+
+def build_summary(sc: Scenario, runs: list[ControllerRun], status: str,
+                  errors: list[str] | None = None) -> dict:
+    """`build_run_summary` as summary.json's dict."""
+    return build_run_summary(sc, runs, status, errors).to_dict()
 
 
 def vars_of(obj) -> dict:
@@ -454,6 +439,3 @@ def vars_of(obj) -> dict:
 
     return asdict(obj) if is_dataclass(obj) else dict(obj)
 
-
-def finite_or_none(x):
-    return None if x is None or not np.isfinite(x) else float(x)

@@ -272,7 +272,7 @@ class HFTPCOffline:
             status = "interpolated"
             inside = True
         return ControlResult(u, status, lookup_s, steps, bool(self.certified and inside),
-                             float(self.gamma[max(i, 0)]), not inside, "healthy", info)
+                             float(self.gamma[max(i, 0)]), not inside, "healthy", info, gain=F)
 
     def describe(self) -> dict:
         holds = (self.cond14 > 0) if self.cond14.size else np.zeros((0, self.vset.size), bool)

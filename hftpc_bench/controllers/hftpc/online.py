@@ -660,7 +660,9 @@ class HFTPC:
             info.setdefault("spectral_radius_max", float("nan"))
             info["step_s"] = time.perf_counter() - t_start
             return ControlResult(np.asarray(u, float), status, solve_time, iterations, certified,
-                                 gamma, failed, vs.name, info)
+                                 gamma, failed, vs.name, info, event=info.get("event"),
+                                 error=info.get("error"), gain=F,
+                                 solver_status=info.get("solver_status") or None)
 
         v, w = deviation_bounds(self.model, prob.struct, mode, center, x_ss)
         if (v <= 0).any() or (w <= 0).any():

@@ -863,7 +863,8 @@ class QPMPC:
                 "backend_status": out.backend_status, "warm_started": initvals is not None,
                 "prediction_reused": reused}
         return ControlResult(u, out.status, out.solve_time_s, out.iterations, None,
-                             failed=True, vertex_set=pred.mode_name, info=info)
+                             failed=True, vertex_set=pred.mode_name, info=info,
+                             error=out.error, solver_status=out.backend_status)
 
     def reset(self) -> None:
         """Forget the previous plan and the last blended prediction (a new run)."""

@@ -392,7 +392,8 @@ class RobustQPMPC:
         info.update({"objective": float("nan"), "fallback": how, "error": out.error,
                      "backend_status": out.backend_status})
         return ControlResult(u, out.status, out.solve_time_s, out.iterations, None, failed=True,
-                             vertex_set=mode.name, info=info)
+                             vertex_set=mode.name, info=info, error=out.error,
+                             solver_status=out.backend_status)
 
     def reset(self) -> None:
         self._plan, self._age, self._theta = None, 0, None

@@ -13,8 +13,7 @@ from typer.testing import CliRunner
 from hftpc_bench.cli import app
 from hftpc_bench.spec.scenario import load_scenario
 from hftpc_bench.studies.run import run_scenario
-
-from .conftest import SCENARIOS, SEED_SCENARIOS
+from tests.conftest import SCENARIOS, SEED_SCENARIOS
 
 pytestmark = pytest.mark.slow  # closed loops of every seed scenario
 TABLE_ROWS = ["Chattering interval of position", "Convergence time (s)",

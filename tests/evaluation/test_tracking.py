@@ -13,17 +13,22 @@ import hftpc_bench.controllers.qp_mpc.controller as Q
 from hftpc_bench.controllers.trajectory import resolve_target, trajectory_map
 from hftpc_bench.evaluation import metrics as M
 from hftpc_bench.evaluation import tracking as T
+from hftpc_bench.evaluation.step_log import StepLog
 from hftpc_bench.loop.closed_loop import simulate_controller
 from hftpc_bench.model.records import ReferenceSpec, Switching
 from hftpc_bench.model.references import setpoint_steps
 from hftpc_bench.spec.scenario import load_scenario, load_scenario_text
-
-from .conftest import scenario_path
-from .qp_problems import make_mode, make_model
-from .test_scenario import MINIMAL
+from tests.conftest import scenario_path
+from tests.qp_problems import make_mode, make_model
+from tests.test_scenario import MINIMAL
 
 TS = 0.02
 OMEGA = 2 * np.pi * 0.5
+
+
+def summarize(df, **kw) -> dict:
+    """summarize_controller of a steps table, as summary.json's dict."""
+    return M.summarize_controller(StepLog.from_frame(df), **kw).to_dict()
 
 
 def double_integrator():
@@ -244,8 +249,8 @@ def _anticipating_run() -> tuple[object, dict]:
 
 def test_convergence_is_not_spoiled_by_anticipating_a_known_step() -> None:
     df, kw = _anticipating_run()
-    ahead = M.summarize_controller(df, setpoint_times=[2.0], anticipation_s=0.2, **kw)
-    blind = M.summarize_controller(df, setpoint_times=[2.0], anticipation_s=0.0, **kw)
+    ahead = summarize(df, setpoint_times=[2.0], anticipation_s=0.2, **kw)
+    blind = summarize(df, setpoint_times=[2.0], anticipation_s=0.0, **kw)
     assert ahead["metrics"]["convergence_time_s"] == pytest.approx(0.5)
     assert blind["metrics"]["convergence_time_s"] is None  # left the band before the step
     assert ahead["metrics"]["setpoint_steps_s"] == [2.0]
@@ -261,7 +266,7 @@ def test_summary_has_per_onset_rows_and_the_output_interval() -> None:
     e = np.where(t >= 1.0 - 1e-9, 0.1 * np.exp(-(t - 1.0) / 0.1), 0.0)
     df = pd.DataFrame({"k": np.arange(300), "t": t, "r_0": r, "ytrue_0": r + e,
                        "u_0": np.zeros(300), "solve_ms": 1.0, "step_ms": 1.0})
-    s = M.summarize_controller(df, Ts=Ts, band_abs=0.02, band_rel=0.0, fault_onsets=[1.0],
+    s = summarize(df, Ts=Ts, band_abs=0.02, band_rel=0.0, fault_onsets=[1.0],
                                steps_total=300, setpoint_times=[])
     m = s["metrics"]
     assert m["output_interval"] == [0.5, 0.5]

@@ -16,8 +16,7 @@ from hftpc_bench.model.records import FaultEvent
 from hftpc_bench.spec.scenario import load_scenario
 from hftpc_bench.studies.run import ThrottledProgress, run_scenario, wall_partition
 from hftpc_bench.world.faults import FaultInjector
-
-from .conftest import SCENARIOS
+from tests.conftest import SCENARIOS
 
 
 def _channels(cols, prefix: str, k: int) -> np.ndarray:
@@ -147,7 +146,7 @@ def test_gain_column_holds_python_float_lists(recording):
     (rec,) = recording
     gains = run.columns["gain"][:run.steps_run]
     for g, res in zip(gains, rec.results, strict=True):
-        F = res.info.get("F")
+        F = res.gain
         if F is None:
             assert g is None
         else:
@@ -156,7 +155,7 @@ def test_gain_column_holds_python_float_lists(recording):
     assert any(g is not None for g in gains)
 
 
-def test_frame_columns_dtypes_and_the_unrecorded_tail():
+def test_frame_columns_dtypes_of_an_interrupted_run():
     sc = replace(load_scenario(SCENARIOS / "switched_process.yaml"), steps=30)
     stop = StopFlag()
     seen = []
@@ -169,15 +168,10 @@ def test_frame_columns_dtypes_and_the_unrecorded_tail():
     run = simulate_controller(sc, "qp-mpc", stop=stop, progress=progress)
     assert run.status == "interrupted" and run.steps_run == 7 and seen == [1] * 7
     cols = run.columns
-    fresh = simulate._allocate(sc, sc.steps)
-    assert list(cols) == list(fresh)  # same names, same order
-    for name, col in cols.items():
-        assert col.dtype == fresh[name].dtype and col.shape == fresh[name].shape, name
-        tail, init = col[7:], fresh[name][7:]
-        if col.dtype == object:
-            assert all(v is None for v in tail), name
-        else:
-            np.testing.assert_array_equal(tail, init, err_msg=name)
+    full = simulate_controller(sc, "qp-mpc", steps=9).columns
+    assert list(cols) == list(full)  # same names, same order
+    for name, col in cols.items():  # only the recorded rows, with the full run's dtypes
+        assert col.dtype == full[name].dtype and col.shape == (7,), name
     df = run.frame()
     assert list(df.columns) == ["controller", *cols] and len(df) == 7
     for prefix in ("x", "xhat", "y", "ytrue", "u", "fa_true", "fa_hat", "fs_true", "fs_hat",

@@ -17,7 +17,7 @@ from hftpc_bench.evaluation import metrics as M
 from hftpc_bench.reporting import report
 from hftpc_bench.reporting.compare import compare_runs
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 VALIDATION = ROOT / "scenarios" / "validation"
 
 
