@@ -15,6 +15,7 @@ exactly as the command writes it.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -22,8 +23,11 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 from hftpc_bench.errors import InputError, UnknownNameError
+from hftpc_bench.evaluation.summary import ControllerSummary as RunControllerSummary
+from hftpc_bench.evaluation.timing import TimingStats
 from hftpc_bench.model.records import CONTROLLER_NAMES, Scenario
 from hftpc_bench.spec.scenario import load_scenario, shipped_names
+from hftpc_bench.studies.summaries import RunSummary, SummaryFailure
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import pandas as pd
@@ -41,9 +45,14 @@ class Stats:
     n: int
 
     @classmethod
-    def of(cls, d: Mapping | None) -> Stats:
-        d = d or {}
-        return cls(d.get("median"), d.get("p99"), d.get("max"), int(d.get("n") or 0))
+    def of(cls, stats: TimingStats | None) -> Stats:
+        if stats is None:
+            return cls(None, None, None, 0)
+        return cls(_finite(stats.median), _finite(stats.p99), _finite(stats.max), stats.n)
+
+
+def _finite(v: float) -> float | None:
+    return v if math.isfinite(v) else None
 
 
 @dataclass(frozen=True)
@@ -64,17 +73,22 @@ class ControllerSummary:
     message: str
 
     @classmethod
-    def of(cls, name: str, c: Mapping) -> ControllerSummary:
-        timing = c.get("timing") or {}
-        return cls(name=name, status=str(c.get("status")), steps_run=int(c.get("steps_run") or 0),
-                   steps_total=int(c.get("steps_total") or 0),
-                   failed_steps=int(c.get("failed_steps") or 0),
-                   uncertified_steps=int(c.get("uncertified_steps") or 0),
-                   deadline_misses=timing.get("deadline_misses"),
-                   step_ms=Stats.of(timing.get("step_ms")),
-                   solve_ms=Stats.of(timing.get("solve_ms")),
-                   metrics=MappingProxyType(dict(c.get("metrics") or {})),
-                   message=str(c.get("message") or ""))
+    def of(cls, name: str, c: RunControllerSummary | SummaryFailure) -> ControllerSummary:
+        """From the run's typed summary of one controller (studies/summaries.py)."""
+        if isinstance(c, SummaryFailure):
+            return cls(name=name, status="failed", steps_run=c.steps_run,
+                       steps_total=c.steps_total, failed_steps=0, uncertified_steps=0,
+                       deadline_misses=None, step_ms=Stats.of(None), solve_ms=Stats.of(None),
+                       metrics=MappingProxyType({}), message=c.message)
+        timing = c.timing
+        return cls(name=name, status=c.status, steps_run=c.steps_run,
+                   steps_total=c.steps_total, failed_steps=c.failed_steps,
+                   uncertified_steps=c.uncertified_steps,
+                   deadline_misses=None if timing is None else timing.deadline_misses,
+                   step_ms=Stats.of(None if timing is None else timing.step_ms),
+                   solve_ms=Stats.of(None if timing is None else timing.solve_ms),
+                   metrics=MappingProxyType(c.to_dict()["metrics"]),
+                   message=c.message or "")
 
 
 @dataclass(frozen=True)
@@ -133,7 +147,7 @@ def run(scenario: Scenario | str | Path, controllers: Sequence[str] | None = Non
                                force=force, argv=["hftpc_bench.api.run"])
         sc = replace(sc, steps=int(steps)) if steps is not None else sc
         sc = replace(sc, seed=int(seed)) if seed is not None else sc
-        return _result(sc, outcome.summary, outcome.runs, outcome.status, outcome.run_dir)
+        return _result(sc, outcome.typed, outcome.runs, outcome.status, outcome.run_dir)
     for name in names:
         if name not in CONTROLLER_NAMES:
             raise UnknownNameError(f"unknown controller '{name}'; known: "
@@ -146,22 +160,20 @@ def run(scenario: Scenario | str | Path, controllers: Sequence[str] | None = Non
         if not 0 <= int(seed) < 2**63:
             raise InputError(f"seed must be an integer >= 0; got {seed}", key="seed")
         sc = replace(sc, seed=int(seed))
-    from hftpc_bench.evaluation.metrics import json_safe
     from hftpc_bench.loop.closed_loop import simulate_controller
-    from hftpc_bench.studies.run import build_summary, single_threaded_blas
+    from hftpc_bench.studies.run import build_run_summary, single_threaded_blas
 
     with single_threaded_blas():
         runs = [simulate_controller(sc, name) for name in names]
-    summary = json_safe(build_summary(sc, runs, "complete"))
-    return _result(sc, summary, runs, "complete", None)
+    return _result(sc, build_run_summary(sc, runs, "complete"), runs, "complete", None)
 
 
-def _result(sc: Scenario, summary: dict, runs: list, status: str,
+def _result(sc: Scenario, summary: RunSummary, runs: list, status: str,
             run_dir: Path | None) -> Result:
     import pandas as pd
 
     frames = [r.frame() for r in runs]
     df = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
-    ctrls = {n: ControllerSummary.of(n, c) for n, c in (summary.get("controllers") or {}).items()}
+    ctrls = {n: ControllerSummary.of(n, c) for n, c in summary.controllers.items()}
     return Result(scenario=sc, status=status, steps=df, controllers=MappingProxyType(ctrls),
-                  summary=MappingProxyType(summary), run_dir=run_dir)
+                  summary=MappingProxyType(summary.to_dict()), run_dir=run_dir)

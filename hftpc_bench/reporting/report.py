@@ -17,6 +17,7 @@ from typing import Any
 
 from hftpc_bench.errors import InputError
 from hftpc_bench.evaluation.metrics import METRIC_DEFINITIONS
+from hftpc_bench.evaluation.timing import step_time_ratio
 from hftpc_bench.evaluation.tracking import TRACKING_DEFINITIONS
 from hftpc_bench.storage.run_dir import write_atomic
 
@@ -314,7 +315,7 @@ def _speed_sentence(ctrls: Mapping[str, Mapping], a: str, b: str) -> str:
     ta, tb = _median_step(ctrls[a]), _median_step(ctrls[b])
     if not (math.isfinite(ta) and math.isfinite(tb)) or ta <= 0 or tb <= 0:
         return f"Per-step time of {a} and {b} cannot be compared (timing missing)."
-    ratio = ta / tb
+    ratio = step_time_ratio(ta, tb)
     over = (f"over the steps that called a solver ({a}: {_solver_steps_text(ctrls[a])}; "
             f"{b}: {_solver_steps_text(ctrls[b])})")
     if ta == tb:
@@ -394,7 +395,8 @@ def table_rows(summary: Mapping, meta: Mapping) -> list[tuple[str, list[str]]]:
     ]
     if "hftpc" in ctrls and "qp-mpc" in ctrls:
         th, tq = _median_step(ctrls["hftpc"]), _median_step(ctrls["qp-mpc"])
-        ratio = f"{th / tq:.3g}" if math.isfinite(th) and math.isfinite(tq) and tq > 0 else DASH
+        r = step_time_ratio(th, tq)
+        ratio = DASH if r is None else f"{r:.3g}"
         rows.append(
             (
                 RATIO_ROW,

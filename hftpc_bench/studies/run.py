@@ -50,6 +50,7 @@ class RunOutcome:
     runs: list[ControllerRun]
     status: str  # complete | interrupted | incomplete (a part of the results failed)
     errors: list[str] = field(default_factory=list)  # what failed after the loops
+    typed: RunSummary | None = None  # `summary` as its typed record
 
 
 def scenario_record(sc: Scenario, controllers: list[str]) -> ScenarioMeta:
@@ -400,12 +401,13 @@ def _write_results(sc: Scenario, run_dir: Path, runs: list[ControllerRun], statu
     write_parquet(run_dir / "steps.parquet", df)
     shutil.rmtree(run_dir / PARTIAL_DIR, ignore_errors=True)  # all of it is in steps.parquet
     errors: list[str] = []
-    summary = build_summary(sc, runs, status, errors)
+    typed = build_run_summary(sc, runs, status, errors)
+    summary = typed.to_dict()
     write_json(run_dir / "summary.json", summary)
     from hftpc_bench.reporting.report import write_report
 
     _guarded(errors, "report", write_report, run_dir, summary, df, plots=plots)
-    return RunOutcome(run_dir, summary, runs, "incomplete" if errors else status, errors)
+    return RunOutcome(run_dir, summary, runs, "incomplete" if errors else status, errors, typed)
 
 
 def build_run_summary(sc: Scenario, runs: list[ControllerRun], status: str,

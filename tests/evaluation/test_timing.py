@@ -37,3 +37,20 @@ def test_shifted_geometric_mean() -> None:
     assert M.shifted_geometric_mean(x) == pytest.approx(expected)
     with pytest.raises(ValueError):
         M.shifted_geometric_mean([-20.0])
+
+
+def test_step_time_ratio_needs_two_finite_times() -> None:
+    assert M.step_time_ratio(3.0, 1.5) == 2.0
+    assert M.step_time_ratio(0.0, 2.0) == 0.0
+    for a, b in ((None, 1.0), (1.0, None), (1.0, 0.0), (float("nan"), 1.0), (1.0, math.inf)):
+        assert M.step_time_ratio(a, b) is None
+
+
+def test_typed_timing_is_the_dict_of_the_arrays_api() -> None:
+    solve = np.array([50.0, 1.0, np.nan, 3.0])
+    step = np.array([60.0, 1.5, 0.01, 3.5])
+    kw = dict(statuses=["optimal", "optimal", "at_target", "optimal"],
+              failed=np.zeros(4, bool), warmup=np.arange(4) == 0, Ts=0.1)
+    typed = M.step_set_summary(solve, step, **kw)
+    assert typed.as_dict() == M.step_set_timing(solve, step, **kw)
+    assert typed.step_ms.n == 2 and typed.counts.at_target == 1 and typed.step_set == "solver_steps"

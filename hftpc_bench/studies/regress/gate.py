@@ -42,6 +42,7 @@ import numpy as np
 
 from hftpc_bench.errors import HftpcError, InputError, NoBaselineError, RunFailedError
 from hftpc_bench.evaluation.metrics import json_safe, timing_stats
+from hftpc_bench.evaluation.timing import step_time_ratio
 from hftpc_bench.reporting.report import fmt_value
 from hftpc_bench.storage.run_dir import environment, read_json, utc_now, write_atomic
 from hftpc_bench.studies.regress import timing_gate as tg
@@ -993,8 +994,8 @@ def timing_rows(name: str, base_sd: Mapping, judged: Mapping[tuple[str, str, str
             out.append(TimingCheck(name, ctrl, sig, bm, cm, js[0].change, js[0].p_value, final,
                                    thr, verdicts, [j.change for j in js], "; ".join(notes)))
     if len(medians) == 2 and all(b > 0 and c > 0 for b, c in medians.values()):
-        rb = medians["hftpc"][0] / medians["qp-mpc"][0]
-        rc = medians["hftpc"][1] / medians["qp-mpc"][1]
+        rb = step_time_ratio(medians["hftpc"][0], medians["qp-mpc"][0])
+        rc = step_time_ratio(medians["hftpc"][1], medians["qp-mpc"][1])
         rows = {t.subject: t for t in out if t.signal == "step"}
         if any(rows[c].passes[0] == "busy" for c in CONTROLLERS):
             out.append(TimingCheck(name, "hftpc/qp-mpc", "step", rb, rc, None, None, "busy",

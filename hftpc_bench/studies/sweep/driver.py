@@ -1185,6 +1185,7 @@ def build_report(out_dir: str | Path, tasks: pd.DataFrame | None = None, *,
                  figures: bool = True) -> dict:
     """aggregate.json, aggregate.md and figures/ from tasks.parquet (rebuilt from the parts)."""
     from hftpc_bench.evaluation.metrics import json_safe, shifted_geometric_mean
+    from hftpc_bench.evaluation.timing import step_time_ratio
     from hftpc_bench.storage.run_dir import refuse_symlink, write_atomic, write_json
 
     out_dir = Path(out_dir)
@@ -1219,7 +1220,7 @@ def build_report(out_dir: str | Path, tasks: pd.DataFrame | None = None, *,
         agg["controllers"][c] = entry
     sg = {c: agg["controllers"][c].get("step_ms_median_sgm") for c in controllers}
     if sg.get("hftpc") and sg.get("qp-mpc"):
-        agg["step_time_sgm_ratio_hftpc_over_qp_mpc"] = sg["hftpc"] / sg["qp-mpc"]
+        agg["step_time_sgm_ratio_hftpc_over_qp_mpc"] = step_time_ratio(sg["hftpc"], sg["qp-mpc"])
     if figures and tasks is not None and len(tasks):
         agg["figures"] = [str(p.relative_to(out_dir)) for p in
                           _figures(tasks, plan, out_dir / "figures")]
