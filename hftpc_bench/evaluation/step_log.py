@@ -2,7 +2,7 @@
 
 The closed loop (loop/closed_loop.py) produces a `StepLog`; the metrics (summary.py) read
 its arrays directly. The per-channel named columns of steps.parquet (x_0, x_1, ..., the
-user-facing file format, docs/outputs.md) are produced from it only when it is written
+user-facing file format, README.md) are produced from it only when it is written
 (`columns`, `frame`) and parsed back only when a file is read (`from_frame`).
 """
 

@@ -1,7 +1,7 @@
 """One controller's summary from its step log: the metrics, the timing, the counts, typed.
 
 `summarize_controller` reads a `StepLog` (step_log.py) and returns a `ControllerSummary`
-whose `to_dict()` is the controller's entry of summary.json (docs/outputs.md); the pieces
+whose `to_dict()` is the controller's entry of summary.json (README.md); the pieces
 are computed by the pure functions of performance.py, tracking.py and timing.py.
 """
 

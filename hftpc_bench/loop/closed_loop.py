@@ -175,28 +175,19 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
     meas_noise = np.random.default_rng(noise_ss).normal(size=(steps, p)) * sc.noise.measurement_std
     plant_setup_s = perf() - t_start  # the simulated world's random streams: plant side
     cols = _allocate(steps)
-    # the vector signals, one row per step (see _log)
-    sig = {key: np.empty((steps, size)) for key, size in
-           (("ytrue", p), ("yfaulty", p), ("x", n), ("u", m), ("ueff", m),
-            ("fa_hat", m), ("fs_hat", p))}
-    hist = np.empty((steps + model.delay.d_max + 1, n))
-    hist[steps:] = np.asarray(sc.x0_hat, float)
-    empty_refs = np.empty((0, len(model.tracked)))  # a loop that never ran has no rows
     t_design = perf()
     try:
         controller = make_controller(name, sc)
         observer = AugmentedFaultObserver(model, sc.observer, np.asarray(sc.x0_hat))
     except DesignError as exc:
         t_end = perf()
-        return ControllerRun(name, _log(cols, 0, sig, hist, empty_refs, meas_noise, sc.Ts), 0,
-                             "design_failed", {}, [], str(exc),
+        return ControllerRun(name, _empty_log(sc), 0, "design_failed", {}, [], str(exc),
                              wall_s=t_end - t_start, design_s=t_end - t_design)
     except HftpcError:
         raise  # an unknown name or an invalid setting: the caller's input error
     except Exception as exc:  # noqa: BLE001 - a numerical failure at design time is a result
         t_end = perf()
-        return ControllerRun(name, _log(cols, 0, sig, hist, empty_refs, meas_noise, sc.Ts), 0,
-                             "design_failed", {}, [],
+        return ControllerRun(name, _empty_log(sc), 0, "design_failed", {}, [],
                              f"design raised {type(exc).__name__}: {exc}",
                              wall_s=t_end - t_start, design_s=t_end - t_design)
     describe = controller.describe() if hasattr(controller, "describe") else {}
@@ -225,8 +216,14 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
     # rows j..j+d_max (j = steps-1-k) are [x(k), x(k-1), ..., x(k-d_max)], newest first. The
     # controller gets a fresh copy each step (a controller or a caller recording contexts
     # may keep it); `hist` itself is never handed out.
+    hist = np.empty((steps + D, n))
+    hist[steps:] = x_hat
     u_prev = np.zeros(m)
     sleep_s = _sleep_hook(name)
+    # the vector signals, one row per step; split into the named columns after the loop
+    sig = {key: np.empty((steps, size)) for key, size in
+           (("ytrue", p), ("yfaulty", p), ("x", n), ("u", m), ("ueff", m),
+            ("fa_hat", m), ("fs_hat", p))}
     YT, YF, X, U, UE, FAH, FSH = sig.values()
     mode_col, mode_ctrl_col = cols["mode"], cols["mode_ctrl"]
     delay_col, delays = cols["delay"], plant.delays
@@ -361,6 +358,17 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
     return ControllerRun(name, log, steps_run, status, describe, events, message,
                          perf() - t_start, ctrl_total, plant_total, design_s, obs_total,
                          flush_total)
+
+
+def _empty_log(sc: Scenario) -> StepLog:
+    """The log of a loop that never ran: no rows, the channels and dtypes of one that did."""
+    model = sc.model
+    n, m, p = model.n, model.m, model.p
+    sig = {key: np.empty((0, size)) for key, size in
+           (("ytrue", p), ("yfaulty", p), ("x", n), ("u", m), ("ueff", m),
+            ("fa_hat", m), ("fs_hat", p))}
+    return _log(_allocate(0), 0, sig, np.empty((0, n)), np.empty((0, len(model.tracked))),
+                np.empty((0, p)), sc.Ts)
 
 
 def _log(cols: dict[str, np.ndarray], steps_run: int, sig: dict[str, np.ndarray],

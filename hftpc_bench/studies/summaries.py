@@ -2,7 +2,7 @@
 summaries (evaluation/summary.py), the step-time ratio and the run as a whole.
 
 Each record's `to_dict()` is its part of summary.json, key for key (the regression gate
-compares it, the reports read it; docs/outputs.md).
+compares it, the reports read it; README.md).
 """
 
 from __future__ import annotations
