@@ -144,7 +144,7 @@ def test_closed_loop_tracks_a_sinusoid_with_the_trajectory_and_lags_without(name
             text + f"controllers:\n  hftpc: {{target: {target}}}\n  qp-mpc: {{target: {target}}}\n")
         run = simulate_controller(sc, name)
         assert run.status == "ok" and run.describe["target"] == target
-        e = run.columns["ytrue_0"] - run.columns["r_0"]
+        e = run.log.y_true[:, 0] - run.log.r[:, 0]
         worst[target] = float(np.abs(e[50:]).max())
         if name == "hftpc":
             assert run.describe["counts"]["uncertified"] == 0

@@ -144,7 +144,7 @@ def test_gain_column_holds_python_float_lists(recording):
     run = simulate_controller(sc, "hftpc-offline")
     assert run.status == "ok", run.message
     (rec,) = recording
-    gains = run.columns["gain"][:run.steps_run]
+    gains = run.log.gain
     for g, res in zip(gains, rec.results, strict=True):
         F = res.gain
         if F is None:
@@ -190,8 +190,8 @@ def test_wall_time_partition_is_consistent(name):
     assert sum(parts) <= run.wall_s
     assert run.harness_s == pytest.approx(run.wall_s - sum(parts))
     # plant_s includes sensing and the mode weights, so it is above the plant steps alone
-    assert run.plant_s >= np.nansum(run.columns["plant_ms"]) / 1e3
-    assert run.controller_s == pytest.approx(np.nansum(run.columns["step_ms"]) / 1e3)
+    assert run.plant_s >= np.nansum(run.log.plant_ms) / 1e3
+    assert run.controller_s == pytest.approx(np.nansum(run.log.step_ms) / 1e3)
     w = wall_partition(run)
     for key in ("total_s", "design_s", "controller_s", "observer_s", "plant_s", "harness_s",
                 "harness_ms_per_step", "harness_share", "harness_share_of_total",
