@@ -103,13 +103,9 @@ def _checkout_root() -> Path:
     return Path.cwd()
 
 
-def _channels(cols: Mapping[str, np.ndarray], prefix: str, n: int) -> dict[str, np.ndarray]:
-    out = {}
-    i = 0
-    while f"{prefix}_{i}" in cols:
-        out[f"{prefix}_{i}"] = np.asarray(cols[f"{prefix}_{i}"][:n], float)
-        i += 1
-    return out
+def _channels(signal: np.ndarray, prefix: str, n: int) -> dict[str, np.ndarray]:
+    """A (T, k) signal of the step log as the baseline file's named channels (x_0, ...)."""
+    return {f"{prefix}_{i}": np.asarray(signal[:n, i], float) for i in range(signal.shape[1])}
 
 
 def _solver_of(sc: Any, controller: str) -> str:
@@ -123,11 +119,12 @@ def _record(sc: Any, run: Any, steps: int) -> dict:
     from hftpc_bench.studies.run import scenario_meta, summarize_run
 
     n = int(run.steps_run)
-    cols = run.columns
-    status = [str(s) for s in cols["status"][:n]]
+    log = run.log
+    cols = run.columns  # the timing samples read steps.parquet's timing columns by name
+    status = [str(s) for s in log.status[:n]]
     uniq, counts = np.unique(np.array(status, dtype=object).astype(str), return_counts=True)
     status_counts = {str(k): int(v) for k, v in zip(uniq.tolist(), counts.tolist(), strict=True)}
-    cert = np.asarray(cols["certified"][:n], float)
+    cert = np.asarray(log.certified[:n], float)
     summary = summarize_run(sc, run, scenario_meta(sc, list(CONTROLLERS)), steps)
     metrics = summary.get("metrics") or {}
     return {
@@ -137,12 +134,12 @@ def _record(sc: Any, run: Any, steps: int) -> dict:
         "status_counts": status_counts,
         "certified_steps": int(np.count_nonzero(cert == 1.0)),
         "uncertified_steps": int(np.count_nonzero(cert == 0.0)),
-        "failed_steps": int(np.count_nonzero(np.asarray(cols["failed"][:n], bool))),
+        "failed_steps": int(np.count_nonzero(np.asarray(log.failed[:n], bool))),
         "solver": _solver_of(sc, run.controller),
-        "iterations": [int(v) for v in np.asarray(cols["iterations"][:n]).tolist()],
+        "iterations": [int(v) for v in np.asarray(log.iterations[:n]).tolist()],
         "metrics": {k: metrics.get(k) for k in HEADLINE_METRICS},
-        "x": _channels(cols, "x", n),
-        "u": _channels(cols, "u", n),
+        "x": _channels(log.x, "x", n),
+        "u": _channels(log.u, "u", n),
         "samples": _clean_samples(cols, n),
         "raw_samples": timing_samples(cols, n),
         "status_seq": status,

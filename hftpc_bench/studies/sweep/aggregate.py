@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from hftpc_bench.evaluation.timing import step_time_ratio
 from hftpc_bench.reporting.report import fmt_value
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
@@ -87,7 +88,8 @@ def aggregate(plan: dict, tasks: pd.DataFrame | None) -> dict:
         agg["controllers"][c] = entry
     sg = {c: agg["controllers"][c].get("step_ms_median_sgm") for c in controllers}
     if sg.get("hftpc") and sg.get("qp-mpc"):
-        agg["step_time_sgm_ratio_hftpc_over_qp_mpc"] = sg["hftpc"] / sg["qp-mpc"]
+        agg["step_time_sgm_ratio_hftpc_over_qp_mpc"] = step_time_ratio(sg["hftpc"],
+                                                                       sg["qp-mpc"])
     return agg
 
 
