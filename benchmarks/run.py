@@ -115,21 +115,23 @@ def timing_of(run, Ts: float) -> dict:
 
 def bench_scenario(name: str, steps: int | None, backends: list[str], work: Path) -> dict:
     from hftpc_bench.loop.closed_loop import simulate_controller
+    from hftpc_bench.model.records import with_settings
     from hftpc_bench.spec.scenario import load_scenario
     from hftpc_bench.studies.run import run_scenario, single_threaded_blas
 
     sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
     if steps is not None:
         sc = replace(sc, steps=min(int(steps), sc.steps))
-    res: dict = {"Ts": sc.Ts, "steps": sc.steps, "default_qp": sc.qp_mpc.qp_solver,
-                 "horizon": sc.qp_mpc.horizon, "delay_method": sc.hftpc.delay_method,
+    qp = sc.settings_of("qp-mpc")
+    res: dict = {"Ts": sc.Ts, "steps": sc.steps, "default_qp": qp.qp_solver,
+                 "horizon": qp.horizon, "delay_method": sc.settings_of("hftpc").delay_method,
                  "controllers": {}}
     t0 = time.perf_counter()
     out = run_scenario(sc, ["hftpc", "hftpc-offline", "qp-mpc"], out=work / name, plots=False,
                        force=True, argv=["benchmarks.run"])
     res["run_wall_s"] = time.perf_counter() - t0
     for run in out.runs:
-        key = run.controller if run.controller != "qp-mpc" else f"qp-mpc/{sc.qp_mpc.qp_solver}"
+        key = run.controller if run.controller != "qp-mpc" else f"qp-mpc/{qp.qp_solver}"
         t = timing_of(run, sc.Ts)
         s = out.summary["controllers"][run.controller]
         t["runner_wall"] = s.get("wall")
@@ -151,9 +153,9 @@ def bench_scenario(name: str, steps: int | None, backends: list[str], work: Path
             f"  observer {t['wall']['observer_share']:.3f}")
     with single_threaded_blas():
         for b in backends:
-            if b == sc.qp_mpc.qp_solver:
+            if b == qp.qp_solver:
                 continue
-            v = replace(sc, qp_mpc=replace(sc.qp_mpc, qp_solver=b))
+            v = with_settings(sc, "qp-mpc", qp_solver=b)
             run = simulate_controller(v, "qp-mpc")
             t = timing_of(run, sc.Ts)
             res["controllers"][f"qp-mpc/{b}"] = t
@@ -211,18 +213,15 @@ def bench_replay(name: str, n_naive: int, steps: int | None) -> tuple[dict, dict
     them timing wall and thread CPU time, (2) step hftpc and the naive baseline alternately
     through the first n_naive of them."""
     from benchmarks.naive import NaiveHFTPC
-    from hftpc_bench.controllers.base import _REGISTRY, controller_names
     from hftpc_bench.controllers.hftpc.online import HFTPC
     from hftpc_bench.loop.closed_loop import simulate_controller
     from hftpc_bench.spec.scenario import load_scenario
     from hftpc_bench.studies.run import single_threaded_blas
 
     sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
-    controller_names()
-    _REGISTRY["bench-hftpc-recorder"] = _recorder
     _RECORDED.clear()
     with single_threaded_blas():
-        simulate_controller(sc, "bench-hftpc-recorder", steps=steps)
+        simulate_controller(sc, "hftpc", steps=steps, controller=_recorder(sc))
         contexts = list(_RECORDED)
         # (1) wall and CPU time of every step, replayed
         ctrl = HFTPC(sc)
@@ -327,16 +326,16 @@ def bench_deadline(name: str, steps: int | None, fraction: float = 0.8) -> dict:
     """hftpc with a solve budget per step (`time_limit_s` = fraction * Ts): the real-time
     variant. Its results depend on the machine's speed (never used by a shipped scenario);
     the report counts the steps that ran out of time and kept the previous gain."""
-    from dataclasses import replace
 
     from hftpc_bench.evaluation.metrics import iae
     from hftpc_bench.loop.closed_loop import simulate_controller
+    from hftpc_bench.model.records import with_settings
     from hftpc_bench.spec.scenario import load_scenario
     from hftpc_bench.studies.run import single_threaded_blas
 
     sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
     limit = fraction * sc.Ts
-    sc = replace(sc, hftpc=replace(sc.hftpc, time_limit_s=limit))
+    sc = with_settings(sc, "hftpc", time_limit_s=limit)
     with single_threaded_blas():
         run = simulate_controller(sc, "hftpc", steps=steps)
     t = timing_of(run, sc.Ts)

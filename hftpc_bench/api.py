@@ -21,8 +21,9 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
-from hftpc_bench.errors import InputError, UnknownNameError
-from hftpc_bench.model.records import CONTROLLER_NAMES, Scenario
+from hftpc_bench.controllers.registry import entry
+from hftpc_bench.errors import InputError
+from hftpc_bench.model.records import Scenario
 from hftpc_bench.spec.scenario import load_scenario, shipped_names
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
@@ -135,9 +136,7 @@ def run(scenario: Scenario | str | Path, controllers: Sequence[str] | None = Non
         sc = replace(sc, seed=int(seed)) if seed is not None else sc
         return _result(sc, outcome.summary, outcome.runs, outcome.status, outcome.run_dir)
     for name in names:
-        if name not in CONTROLLER_NAMES:
-            raise UnknownNameError(f"unknown controller '{name}'; known: "
-                                   f"{', '.join(CONTROLLER_NAMES)}", key="controllers")
+        entry(name, key="controllers")
     if steps is not None:
         if int(steps) < 1:
             raise InputError(f"steps must be >= 1; got {steps}", key="steps")

@@ -19,6 +19,28 @@ def _fail(exc: HftpcError) -> None:
     raise typer.Exit(exc.exit_code)
 
 
+PLUGIN_HELP = ("a .py file registering extra controllers or plants (repeatable; "
+               "docs/extending.md); workers and fresh processes load it too")
+
+
+def _plugin_option():
+    return typer.Option(None, "--plugin", help=PLUGIN_HELP)
+
+
+def _use_plugins(files: list[Path] | None) -> None:
+    """Name the plugin files in HFTPC_BENCH_PLUGINS and load them now (exit 2 for a file
+    that is missing, fails to import or registers nothing)."""
+    from hftpc_bench.controllers.registry import controller_names
+    from hftpc_bench.plugins import add_plugin_files
+
+    try:
+        if files:
+            add_plugin_files([str(f) for f in files])
+        controller_names()  # discovery: the plugins' errors surface here, before any work
+    except HftpcError as exc:
+        _fail(exc)
+
+
 class _Progress:
     """Progress on stderr: a rich bar on a terminal, a plain line every `every` seconds when
     piped (CI, a log), nothing when quiet."""
@@ -165,12 +187,13 @@ def run(
     scenario: Path = typer.Argument(..., help="Scenario YAML file, or a shipped scenario's "
                                               "name (hftpc-bench list)"),
     controller: list[str] | None = typer.Option(None, "--controller", "-c",
-                                                   help="hftpc, hftpc-offline, qp-mpc, "
-                                                        "robust-qp-mpc (repeatable; default: "
-                                                        "the scenario's)"),
+                                                   help="a registered controller (hftpc-bench "
+                                                        "list; repeatable; default: the "
+                                                        "scenario's)"),
     qp_solver: str | None = typer.Option(None, help="QP backend for qp-mpc (default daqp)"),
     sdp_solver: str | None = typer.Option(None, help="SDP solver for hftpc (default clarabel)"),
-    horizon: int | None = typer.Option(None, help="qp-mpc horizon N"),
+    horizon: int | None = typer.Option(None, help="horizon N of every controller that has "
+                                                  "one (qp-mpc, robust-qp-mpc)"),
     steps: int | None = typer.Option(None, help="number of steps (default: the scenario's)"),
     seed: int | None = typer.Option(None, help="random seed (default: the scenario's)"),
     out: Path | None = typer.Option(None, help="run directory (default results/<name>-<time>)"),
@@ -182,11 +205,13 @@ def run(
                                                        "rows, the summary) on stdout; "
                                                        "everything else goes to stderr"),
     max_wall: float | None = typer.Option(None, help="wall-clock limit per controller (s)"),
+    plugin: list[Path] | None = _plugin_option(),
 ) -> None:
     """Run the controllers side by side on one scenario and write a run directory.
 
     Prints the comparison table and the run directory; table.md and report.html there hold
     the full definitions."""
+    _use_plugins(plugin)
     import json
 
     from hftpc_bench.spec.scenario import load_scenario, override_settings
@@ -225,8 +250,10 @@ def run(
 def validate(
     files: list[Path] = typer.Argument(..., help="Scenario YAML files"),
     design: bool = typer.Option(True, help="also check design-time LMI feasibility"),
+    plugin: list[Path] | None = _plugin_option(),
 ) -> None:
     """Check scenario files: schema, dimensions, weights, controllability, detectability."""
+    _use_plugins(plugin)
     from hftpc_bench.model.diagnostics import diagnose
     from hftpc_bench.spec.scenario import load_scenario
 
@@ -264,8 +291,9 @@ def validate(
 
 
 @app.command(name="list")
-def list_cmd() -> None:
+def list_cmd(plugin: list[Path] | None = _plugin_option()) -> None:
     """Shipped scenarios, controllers and the solvers installed here."""
+    _use_plugins(plugin)
     from hftpc_bench.backends.solvers import installed_qp_solvers, installed_sdp_solvers
     from hftpc_bench.controllers import controller_names
     from hftpc_bench.spec.scenario import shipped_scenarios
@@ -333,8 +361,10 @@ def sweep(
                                                       "the output directory and start anew"),
     steps: int | None = typer.Option(None, help="steps per task (overrides the sweep's)"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar, no summary"),
+    plugin: list[Path] | None = _plugin_option(),
 ) -> None:
     """Grid / Monte Carlo robustness study: every axis point x controller, in parallel."""
+    _use_plugins(plugin)
     from hftpc_bench.studies.sweep.driver import load_sweep, run_sweep
 
     try:
@@ -374,8 +404,10 @@ def suite(
     max_wall: float | None = typer.Option(None, help="wall-clock limit per task (s)"),
     no_plots: bool = typer.Option(False, "--no-plots", help="skip the performance profiles"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar, no table"),
+    plugin: list[Path] | None = _plugin_option(),
 ) -> None:
     """Every controller on every problem of a test set; qpbenchmark-style report."""
+    _use_plugins(plugin)
     from hftpc_bench.spec.testsets import load_testset
     from hftpc_bench.studies.suite import run_suite
 
@@ -431,8 +463,10 @@ def regress(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="print the verdict line only"),
     verbose: bool = typer.Option(False, "--verbose", "-v",
                                  help="per-run progress lines and the gates' full definitions"),
+    plugin: list[Path] | None = _plugin_option(),
 ) -> None:
     """CI regression gate: deterministic signals vs the baseline, and same-run timing ratios."""
+    _use_plugins(plugin)
     from hftpc_bench.errors import RegressionFound
     from hftpc_bench.studies.regress.gate import run_regress
 

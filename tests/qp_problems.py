@@ -16,16 +16,17 @@ import scipy.linalg as sla
 
 from hftpc_bench.controllers.base import ControlContext
 from hftpc_bench.controllers.common import tracking_target
+from hftpc_bench.controllers.qp_mpc.settings import QPMPCSettings
 from hftpc_bench.model.records import (
     Bounds,
     ControllerModel,
     DelayBounds,
     Mode,
-    QPMPCSettings,
     Scenario,
     Switching,
     Vertex,
     frozen_array,
+    with_settings,
 )
 from hftpc_bench.model.systems import delay_augment
 from hftpc_bench.spec.scenario import load_scenario
@@ -70,8 +71,8 @@ def make_model(modes, Q0, R0, u_min=None, u_max=None, y_min=None, y_max=None,
 def scenario_with(model: ControllerModel, **settings) -> Scenario:
     """The kothare scenario carrying another controller model and QP-MPC settings."""
     base = base_scenario()
-    return dataclasses.replace(base, model=model,
-                               qp_mpc=dataclasses.replace(QPMPCSettings(), **settings))
+    return with_settings(dataclasses.replace(base, model=model), "qp-mpc",
+                         **QPMPCSettings(**settings).model_dump())
 
 
 def context(model: ControllerModel, x_hist, u_prev=None, preview=None, fa_hat=None,

@@ -15,6 +15,7 @@ from hftpc_bench.controllers.base import ControlContext
 from hftpc_bench.controllers.hftpc.certificate import LMIData, certify
 from hftpc_bench.controllers.hftpc.online import HFTPC, KothareProblem, build, weight_factor
 from hftpc_bench.errors import DesignError
+from hftpc_bench.model.records import with_settings
 from hftpc_bench.spec.scenario import load_scenario, load_scenario_text
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -408,8 +409,7 @@ def test_inaccurate_status_is_failed_unless_certified_inaccurate_is_accepted(mon
 
     for accept, expected in ((False, "failed_kept_previous"), (True, "inaccurate_certified")):
         sc = load_scenario(VALIDATION / "kothare1996_angular.yaml")
-        sc = dataclasses.replace(sc, hftpc=dataclasses.replace(
-            sc.hftpc, accept_certified_inaccurate=accept))
+        sc = with_settings(sc, "hftpc", accept_certified_inaccurate=accept)
         ctrl = build(sc)
         ctrl.step(ctx([0.05, 0.0]))
         monkeypatch.setattr(KothareProblem, "solve", inaccurate)
@@ -432,8 +432,7 @@ def test_time_limit_is_passed_as_the_solvers_own_option(monkeypatch) -> None:
     monkeypatch.setattr(cp.Problem, "solve", spy)
     sc = load_scenario(VALIDATION / "kothare1996_angular.yaml")
     for solver, key in (("clarabel", "time_limit"), ("scs", "time_limit_secs")):
-        sc2 = dataclasses.replace(sc, hftpc=dataclasses.replace(
-            sc.hftpc, sdp_solver=solver, time_limit_s=0.5))
+        sc2 = with_settings(sc, "hftpc", sdp_solver=solver, time_limit_s=0.5)
         seen.clear()
         HFTPC(sc2, design=False).step(ctx([0.05, 0.0]))
         assert seen and 0.45 < seen[0][key] <= 0.5 and seen[0]["solver"] == solver.upper()
@@ -481,7 +480,7 @@ def test_time_limit_keeps_one_solver_object_over_the_steps() -> None:
     per step on an n = 8, L = 8 state-delay problem of the random set) and paid its setup.
     """
     sc = load_scenario(VALIDATION / "kothare1996_angular.yaml")
-    sc = dataclasses.replace(sc, hftpc=dataclasses.replace(sc.hftpc, time_limit_s=30.0))
+    sc = with_settings(sc, "hftpc", time_limit_s=30.0)
     ctrl = build(sc)
     x = np.array([0.05, 0.0])
     res = ctrl.step(ctx(x))
@@ -532,7 +531,7 @@ def test_a_solve_past_the_budget_is_recorded_as_an_overrun(monkeypatch) -> None:
         return out
 
     sc = load_scenario(VALIDATION / "kothare1996_angular.yaml")
-    sc = dataclasses.replace(sc, hftpc=dataclasses.replace(sc.hftpc, time_limit_s=30.0))
+    sc = with_settings(sc, "hftpc", time_limit_s=30.0)
     ctrl = build(sc)
     assert ctrl.step(ctx([0.05, 0.0])).info.get("over_budget_s") is None
     monkeypatch.setattr(KothareProblem, "solve", slow)
@@ -545,7 +544,7 @@ def test_a_solve_past_the_budget_is_recorded_as_an_overrun(monkeypatch) -> None:
 
 def test_a_design_solve_out_of_time_is_not_called_infeasible() -> None:
     sc = load_scenario(VALIDATION / "kothare1996_angular.yaml")
-    sc = dataclasses.replace(sc, hftpc=dataclasses.replace(sc.hftpc, time_limit_s=30.0))
+    sc = with_settings(sc, "hftpc", time_limit_s=30.0)
     ctrl = HFTPC(sc, design=False)
     from hftpc_bench.controllers.hftpc.lmi_problem import SolveOutcome
 
@@ -569,7 +568,7 @@ def _pendulum_step_data(method: str = "lk"):
     from hftpc_bench.controllers.hftpc.polytope import build_vertex_set
 
     sc = load_scenario(PENDULUM)
-    sc = dataclasses.replace(sc, hftpc=dataclasses.replace(sc.hftpc, delay_method=method))
+    sc = with_settings(sc, "hftpc", delay_method=method)
     ctrl = HFTPC(sc, design=False)
     vs = build_vertex_set(ctrl.model, None, faulty=True, method=ctrl.method, reduce_delay=True)
     struct = lmi_structure(ctrl.model, vs)
@@ -589,7 +588,7 @@ def test_direct_and_cvxpy_backends_agree() -> None:
     x = [0.05, 0.0]
     res = {}
     for backend in ("direct", "cvxpy"):
-        sc2 = dataclasses.replace(sc, hftpc=dataclasses.replace(sc.hftpc, backend=backend))
+        sc2 = with_settings(sc, "hftpc", backend=backend)
         ctrl = build(sc2)
         assert ctrl.describe()["backend"] == backend
         r = ctrl.step(ctx(x))
@@ -668,7 +667,7 @@ def test_solver_time_is_this_solves_own_and_within_the_step() -> None:
     above the controller step that contains it."""
     sc = load_scenario(VALIDATION / "kothare1996_constrained.yaml")
     for backend in ("direct", "cvxpy"):
-        sc2 = dataclasses.replace(sc, hftpc=dataclasses.replace(sc.hftpc, backend=backend))
+        sc2 = with_settings(sc, "hftpc", backend=backend)
         ctrl = build(sc2)
         x = np.array([1.0, 0.0])
         for k in range(4):
@@ -695,7 +694,8 @@ def test_state_scaling_falls_back_to_ones_when_the_dare_has_no_solution() -> Non
 def test_shipped_pendulum_and_arm_use_lyapunov_krasovskii() -> None:
     for name in ("fuzzy_pendulum", "hybrid_arm", "hybrid_arm_1hz", "hybrid_arm_case_b"):
         sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
-        assert sc.hftpc.delay_method == "lk" and sc.hftpc.accept_certified_inaccurate
+        st = sc.settings_of("hftpc")
+        assert st.delay_method == "lk" and st.accept_certified_inaccurate
 
 
 @pytest.mark.slow
@@ -723,4 +723,5 @@ def test_target_cache_keeps_the_blend_within_the_tolerance() -> None:
         assert np.array_equal(kept.pinv_B(md), np.linalg.pinv(md.B))
     assert exact.blends == 4
     sc = load_scenario(PENDULUM)
-    assert sc.hftpc.reblend_tolerance == sc.offline.reblend_tolerance == 1e-2
+    offline = sc.settings_of("hftpc-offline")
+    assert sc.settings_of("hftpc").reblend_tolerance == offline.reblend_tolerance == 1e-2

@@ -35,7 +35,8 @@ def test_table_condition14_and_cache_reuse(cache: Path) -> None:
     ctrl = build(sc)
     assert lmi_offline.TABLE_BUILDS["count"] == before + 1
     d = ctrl.describe()
-    assert d["table_source"] == "built" and d["n_ellipsoids"] == sc.offline.n_ellipsoids
+    assert d["table_source"] == "built"
+    assert d["n_ellipsoids"] == sc.settings_of("hftpc-offline").n_ellipsoids
     assert d["gamma_0"] == pytest.approx(33.887, rel=1e-3)  # the first point is Kothare's
     assert d["condition14_holds"] is True and d["condition14_failing"] == []
     assert ctrl.cond14.shape == (ctrl.n_table - 1, 2)

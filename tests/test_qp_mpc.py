@@ -12,11 +12,12 @@ import pytest
 import qpsolvers
 
 from hftpc_bench.backends.solvers import QP_WARM_START, installed_qp_solvers
-from hftpc_bench.controllers.base import _REGISTRY
 from hftpc_bench.controllers.common import tracking_target
 from hftpc_bench.controllers.qp_mpc import controller as Q
+from hftpc_bench.controllers.qp_mpc.settings import QPMPCSettings
+from hftpc_bench.controllers.registry import entry
 from hftpc_bench.errors import InputError, UnknownNameError
-from hftpc_bench.model.records import QPMPCSettings, Switching
+from hftpc_bench.model.records import Switching
 from hftpc_bench.model.systems import blend_modes
 from hftpc_bench.spec.scenario import load_scenario
 
@@ -73,7 +74,7 @@ def _model_key(sc) -> str:
     parts = [np.asarray(v).tobytes() for mode in md.modes
              for v in (mode.A, mode.B, mode.C, mode.Ad, mode.E, mode.c)]
     parts += [np.asarray(v).tobytes() for v in (md.Q0, md.R0, md.bounds.u_max, md.bounds.y_max)]
-    parts.append(repr((md.delay, sc.qp_mpc)).encode())
+    parts.append(repr((md.delay, sc.settings_of("qp-mpc"))).encode())
     return hashlib.sha256(b"".join(parts)).hexdigest()
 
 
@@ -113,7 +114,7 @@ def scenario_cases() -> list[Case]:
         if key in seen:
             continue
         seen.add(key)
-        md, st = sc.model, sc.qp_mpc
+        md, st = sc.model, sc.settings_of("qp-mpc")
         name = f.rsplit("/", 1)[-1].removesuffix(".yaml")
         modes = list(md.modes)
         if md.switching.kind == "fuzzy":
@@ -360,7 +361,7 @@ def test_solver_exception_is_recorded_and_the_shifted_plan_applied(monkeypatch) 
     first = ctl.step(context(model, [[1.0, 0.0]]))
     assert first.status == "optimal"
     plan = Q.solve_qp(Q.build_qp(model, model.modes[0], [[1.0, 0.0]], np.zeros(1),
-                                 np.zeros((1, 1)), np.zeros(1), sc.qp_mpc), "daqp").x
+                                 np.zeros((1, 1)), np.zeros(1), sc.settings_of("qp-mpc")), "daqp").x
 
     def boom(*args, **kwargs):
         raise RuntimeError("boom from the test")
@@ -472,10 +473,11 @@ def test_time_limit_is_passed_where_the_backend_has_one() -> None:
 
 def test_registered_and_described() -> None:
     sc = base_scenario()
-    assert _REGISTRY["qp-mpc"] is Q.build
+    assert entry("qp-mpc").factory is Q.build
     ctl = Q.build(sc)
     d = ctl.describe()
-    assert d["backend"] == sc.qp_mpc.qp_solver and d["horizon"] == sc.qp_mpc.horizon
+    st = sc.settings_of("qp-mpc")
+    assert d["backend"] == st.qp_solver and d["horizon"] == st.horizon
     assert d["delay_model"] == {"kind": "none"} and d["terminal_per_mode"] == {"angular": "dare"}
     res = ctl.step(context(sc.model, [[1.0, 0.0]]))
     assert res.certified is None and res.info["fallback"] is None

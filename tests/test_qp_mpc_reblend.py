@@ -11,8 +11,9 @@ from typer.testing import CliRunner
 
 from hftpc_bench.cli import app
 from hftpc_bench.controllers.qp_mpc import controller as Q
+from hftpc_bench.controllers.qp_mpc.settings import QPMPCSettings
 from hftpc_bench.errors import InputError
-from hftpc_bench.model.records import QPMPCSettings, Switching
+from hftpc_bench.model.records import Switching
 from hftpc_bench.model.systems import augment_cols, blend_modes, delay_augment
 from hftpc_bench.spec.scenario import load_scenario, load_scenario_text
 
@@ -117,9 +118,9 @@ def test_fast_prediction_matrices_equal_the_dense_construction_blended_pendulum(
     sc = load_scenario(SCENARIOS / "fuzzy_pendulum.yaml")
     mode = blend_modes(sc.model.modes, np.array([0.37, 0.63]))
     assert mode.name == "blend"
-    pred = Q.prediction_matrices(sc.model, mode, sc.qp_mpc, probe_target=False)
+    pred = Q.prediction_matrices(sc.model, mode, sc.settings_of("qp-mpc"), probe_target=False)
     assert pred.nz == 16 and pred.N == 20
-    assert_prediction_matches(pred, reference_prediction(sc.model, mode, sc.qp_mpc))
+    assert_prediction_matches(pred, reference_prediction(sc.model, mode, sc.settings_of("qp-mpc")))
 
 
 # ------------------------------------------------------------------ re-blending
@@ -242,7 +243,7 @@ def test_scenario_key_default_value_and_negative_value() -> None:
 @pytest.mark.parametrize("section", ["hftpc", "hftpc-offline"])
 def test_the_lmi_controllers_take_the_same_key(section: str) -> None:
     sc = load_scenario_text(MINIMAL + f"controllers:\n  {section}: {{reblend_tolerance: 0}}\n")
-    settings = sc.hftpc if section == "hftpc" else sc.offline
+    settings = sc.settings_of("hftpc") if section == "hftpc" else sc.settings_of("hftpc-offline")
     assert settings.reblend_tolerance == 0.0
     text = MINIMAL + f"controllers:\n  {section}: {{reblend_tolerance: -0.5}}\n"
     with pytest.raises(InputError) as info:

@@ -104,7 +104,7 @@ def test_tree_size_and_non_anticipativity():
     from hftpc_bench.controllers.qp_mpc.robust import branches_of, build_tree
 
     sc = load_scenario_text(TWO_VERTEX)
-    s = sc.robust_qp.__class__(horizon=5, robust_horizon=2)
+    s = sc.settings_of("robust-qp-mpc").__class__(horizon=5, robust_horizon=2)
     tree = build_tree(sc.model, branches_of(sc.model, sc.model.modes, s), s)
     # nodes: stage 0 shared (1), stage 1 per first vertex (2), stages 2..4 per scenario (4 x 3)
     assert tree.S == 4 and tree.n_theta == 1 + 2 + 4 * 3

@@ -188,11 +188,12 @@ def test_every_step_gets_a_reference_preview_of_the_horizon_length(monkeypatch) 
     from dataclasses import replace
 
     from hftpc_bench.loop import closed_loop as simulate
+    from hftpc_bench.model.records import with_settings
     from hftpc_bench.model.references import reference_table
     from hftpc_bench.spec.scenario import load_scenario
 
     sc = load_scenario(ROOT / "scenarios" / "switched_process.yaml")
-    sc = replace(sc, steps=30, qp_mpc=replace(sc.qp_mpc, horizon=7))
+    sc = with_settings(replace(sc, steps=30), "qp-mpc", horizon=7)
     seen: list[tuple[int, np.ndarray]] = []
     real = simulate.make_controller
 

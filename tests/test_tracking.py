@@ -100,7 +100,7 @@ def test_resolve_target() -> None:
 
 def test_target_setting_is_validated_in_the_yaml() -> None:
     sc = load_scenario_text(MINIMAL + "controllers:\n  hftpc: {target: static}\n")
-    assert sc.hftpc.target == "static" and sc.qp_mpc.target == "auto"
+    assert sc.settings_of("hftpc").target == "static" and sc.settings_of("qp-mpc").target == "auto"
     with pytest.raises(Exception, match="target"):
         load_scenario_text(MINIMAL + "controllers:\n  qp-mpc: {target: moving}\n")
 
@@ -112,7 +112,7 @@ def test_qp_mpc_stage_targets_are_the_trajectory_and_reach_r_k_plus_N() -> None:
     model = double_integrator()
     mode = model.modes[0]
     N = 10
-    st = dataclasses.replace(Q.QPMPCSettings(), horizon=N, target="trajectory")
+    st = Q.QPMPCSettings(horizon=N, target="trajectory")
     r = sine(0, N + 1)
     tm = trajectory_map(model, mode, N + 1, with_fault=True)
     tr = tm.at(r, np.zeros(1))

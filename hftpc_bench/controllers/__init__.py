@@ -1,10 +1,6 @@
-"""Controllers behind a small registry: `make_controller(name, scenario)`."""
+"""Controllers behind the registry (registry.py): `make_controller(name, scenario)`."""
 
-from hftpc_bench.controllers.base import (
-    ControlContext,
-    ControlResult,
-    controller_names,
-    make_controller,
-)
+from hftpc_bench.controllers.base import ControlContext, ControlResult
+from hftpc_bench.controllers.registry import controller_names, make_controller
 
 __all__ = ["ControlContext", "ControlResult", "controller_names", "make_controller"]

@@ -1,4 +1,4 @@
-"""What every controller receives and returns each step, and the registry of controllers.
+"""What every controller receives and returns each step (the registry: registry.py).
 
 A controller sees only the observer's estimates, its own model and the reference; never the
 plant's truth. Its `step(ctx) -> ControlResult` is timed by the closed loop as a whole; the
@@ -7,15 +7,10 @@ controller reports the solver's own time inside the result.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
-
-from hftpc_bench.errors import UnknownNameError
-from hftpc_bench.evaluation.metrics import STATUS_GROUPS
-from hftpc_bench.model.records import Scenario
 
 
 @dataclass(frozen=True, slots=True)
@@ -37,10 +32,6 @@ class ControlContext:
     @property
     def mode(self) -> int:
         return int(np.argmax(self.mode_weights))
-
-
-# status words shared by all controllers, grouped like cvxpy's (metrics.STATUS_GROUPS)
-OK_STATUSES = frozenset(w for w, g in STATUS_GROUPS.items() if g in ("solution", "inaccurate"))
 
 
 @dataclass(slots=True)
@@ -66,34 +57,3 @@ class Controller(Protocol):
     def describe(self) -> dict:
         """Settings and design-time facts for the manifest."""
         ...
-
-
-ControllerFactory = Callable[[Scenario], Controller]
-_REGISTRY: dict[str, ControllerFactory] = {}
-
-
-def register(name: str):
-    def deco(factory: ControllerFactory) -> ControllerFactory:
-        _REGISTRY[name] = factory
-        return factory
-
-    return deco
-
-
-def controller_names() -> list[str]:
-    from hftpc_bench.controllers import _load_all  # noqa: F401  (fills the registry)
-
-    return sorted(_REGISTRY)
-
-
-def make_controller(name: str, scenario: Scenario) -> Controller:
-    names = controller_names()
-    if name not in _REGISTRY:
-        raise UnknownNameError(f"unknown controller '{name}'; known: {', '.join(names)}",
-                               key="controller")
-    return _REGISTRY[name](scenario)
-
-
-def saturate(u: np.ndarray, scenario_or_bounds) -> np.ndarray:
-    b = getattr(scenario_or_bounds, "bounds", scenario_or_bounds)
-    return np.clip(u, b.u_min, b.u_max)

@@ -9,14 +9,15 @@ as one row per step, split into the named columns (x_0, x_1, ...) once after the
 from __future__ import annotations
 
 import math
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from hftpc_bench.controllers import ControlContext, make_controller
+from hftpc_bench.controllers import ControlContext
+from hftpc_bench.controllers.base import Controller
+from hftpc_bench.controllers.registry import make_controller, preview_steps
 from hftpc_bench.errors import DesignError, HftpcError
 from hftpc_bench.estimation.observer import AugmentedFaultObserver, FaultDetector
 from hftpc_bench.model.records import Scenario
@@ -24,11 +25,6 @@ from hftpc_bench.model.references import reference_table
 from hftpc_bench.model.switching import ModeSelector
 from hftpc_bench.world.faults import FaultInjector
 from hftpc_bench.world.plants import make_plant
-
-#: test-only hook: "NAME=SECONDS[,NAME=SECONDS]" adds a busy-wait (CPU work, like a real
-#: slowdown) inside that controller's step, so the regression gate's timing check can be
-#: exercised (never set in normal use)
-SLEEP_HOOK_ENV = "HFTPC_BENCH_TEST_SLEEP"
 
 
 @dataclass
@@ -110,22 +106,6 @@ class StopFlag:
         self.reason = reason
 
 
-def _sleep_hook(name: str) -> float:
-    spec = os.environ.get(SLEEP_HOOK_ENV, "")
-    for part in spec.split(","):
-        if "=" in part:
-            key, val = part.split("=", 1)
-            if key.strip() == name:
-                return float(val)
-    return 0.0
-
-
-def _spin(seconds: float) -> None:
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        pass
-
-
 def _allocate(sc: Scenario, steps: int) -> dict[str, np.ndarray]:
     n, m, p = sc.model.n, sc.model.m, sc.model.p
     q = len(sc.model.tracked)
@@ -156,7 +136,8 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
                         seed: int | None = None, stop: StopFlag | None = None,
                         progress: Callable[[int], None] | None = None,
                         max_wall_s: float | None = None,
-                        flush: Callable[[int, int, dict], None] | None = None) -> ControllerRun:
+                        flush: Callable[[int, int, dict], None] | None = None,
+                        controller: Controller | None = None) -> ControllerRun:
     """One closed loop of controller `name` on the scenario's plant. Never raises for a
     solver or numerical problem: those are recorded in the rows and the run's status.
 
@@ -165,7 +146,10 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
 
     `flush(start, stop, columns)`, if given, receives rows start..stop-1 every FLUSH_STEPS
     steps or FLUSH_SECONDS seconds while the loop runs (harness time); the rows are the final
-    ones (the same split as after the loop)."""
+    ones (the same split as after the loop).
+
+    `controller`, if given, is used instead of building controller `name` from the registry
+    (tests and studies that wrap or instrument one)."""
     perf = time.perf_counter
     t_start = perf()
     steps = sc.steps if steps is None else int(steps)
@@ -179,7 +163,8 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
     cols = _allocate(sc, steps)
     t_design = perf()
     try:
-        controller = make_controller(name, sc)
+        if controller is None:
+            controller = make_controller(name, sc)
         observer = AugmentedFaultObserver(model, sc.observer, np.asarray(sc.x0_hat))
     except DesignError as exc:
         t_end = perf()
@@ -204,8 +189,8 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
     watch_fa = est_kind == "actuator"
     detect = est_kind != "none"
     detector = FaultDetector(sc.observer.detection_threshold, sc.observer.detection_hold)
-    # the preview r(k..k+N): qp-mpc's N stages x_1..x_N and the trajectory's last sample
-    preview_len = max(sc.qp_mpc.horizon, 1) + 1
+    # the preview r(k..k+N): the N samples beyond k that this controller reads, and r(k)
+    preview_len = preview_steps(sc, name) + 1
     refs = reference_table(sc.references, model.switching, sc.Ts, steps + preview_len)
     Ts = sc.Ts
     x_max = sc.plant.x_max
@@ -221,7 +206,6 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
     hist = np.empty((steps + D, n))
     hist[steps:] = x_hat
     u_prev = np.zeros(m)
-    sleep_s = _sleep_hook(name)
     # the vector signals, one row per step; split into the named columns after the loop
     sig = {key: np.empty((steps, size)) for key, size in
            (("ytrue", p), ("yfaulty", p), ("x", n), ("u", m), ("ueff", m),
@@ -274,8 +258,6 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
         t0, c0 = perf(), cpu()
         try:
             res = controller.step(ctx)
-            if sleep_s:
-                _spin(sleep_s)
             u = np.asarray(res.u, float).reshape(m)
         except HftpcError as exc:  # a controller's own documented failure: recorded
             status, message = "failed", str(exc)

@@ -62,7 +62,7 @@ def lmi_size(sc: Scenario, name: str) -> tuple[int, int]:
 
     model = sc.model
     n, d_min, d_max = model.n, model.delay.d_min, model.delay.d_max
-    settings = sc.hftpc if name == "hftpc" else sc.offline
+    settings = sc.settings_of(name)
     method = getattr(settings, "delay_method", "augmented") if d_max else "none"
     if method == "augmented":
         keep = len(delayed_components(model)) if getattr(settings, "delay_reduce", True) else n
@@ -91,7 +91,7 @@ def estimates(sc: Scenario, controllers: tuple[str, ...] | list[str], steps: int
                                 ("model", "modes", 0, "A")))
         elif name == "qp-mpc":
             d = n * (1 + model.delay.d_max)
-            N = sc.qp_mpc.horizon
+            N = sc.settings_of("qp-mpc").horizon
             out.append(Estimate(f"qp-mpc's condensed QP (n_z = {d}, horizon {N})",
                                 48.0 * (d + m) * N * m * N,
                                 ("controllers", "qp-mpc", "horizon")))

@@ -6,10 +6,13 @@ are separate records: a controller never receives a `PlantSpec`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Literal
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field, replace
+from typing import Any, Literal
 
 import numpy as np
+
+from hftpc_bench.errors import UnknownNameError
 
 
 def frozen_array(value, ndim: int | None = None) -> np.ndarray:
@@ -220,9 +223,10 @@ class PolytopeDraw:
 
 @dataclass(frozen=True)
 class PlantSpec:
-    """The truth. `kind='linear'` uses `modes` (true matrices); others are named ODEs."""
+    """The truth. `kind` is a registered plant (world/plants/registry.py): `linear` uses
+    `modes` (true matrices); others are named ODEs of `parameters`."""
 
-    kind: Literal["linear", "cart_pendulum", "hybrid_actuator_arm"]
+    kind: str
     modes: tuple[Mode, ...] = ()
     parameter: ParameterDraw | None = None
     parameters: dict = field(default_factory=dict)  # named-plant physical parameters
@@ -303,65 +307,28 @@ class ObserverSettings:
     detection_hold: int = 3  # consecutive steps above threshold before the detector fires
 
 
-@dataclass(frozen=True)
-class RobustQPSettings:
-    """robust-qp-mpc: multi-stage (scenario-tree) MPC over the current mode's vertices."""
+class SettingsMap(Mapping):
+    """A read-only mapping controller name -> Settings (picklable, unlike a mappingproxy)."""
 
-    horizon: int = 20
-    robust_horizon: int = 1  # stages that branch per vertex; constant vertex afterwards
-    qp_solver: str = "daqp"
-    du_weight: float = 0.0
-    terminal: Literal["dare", "none"] = "dare"
-    warm_start: bool = True
-    max_scenarios: int = 512  # L**robust_horizon above this is refused at construction
-    fault_corners: bool = True  # branch on B diag(1 - loe_max) too (where loe_max > 0)
-    # the stage targets: qp-mpc's reference trajectory (trajectory.py) or static targets
-    target: Literal["trajectory", "static", "auto"] = "auto"
+    __slots__ = ("_items",)
 
+    def __init__(self, items: Mapping[str, Any]) -> None:
+        self._items = dict(items)
 
-@dataclass(frozen=True)
-class QPMPCSettings:
-    horizon: int = 20
-    qp_solver: str = "daqp"
-    du_weight: float = 0.0
-    terminal: Literal["dare", "none"] = "dare"
-    warm_start: bool = True
-    time_limit_s: float | None = None
-    # T-S models: reuse the blended prediction while max_i |h_i - h_i(last rebuild)| is at
-    # most this; 0 rebuilds it every step (exact). 1e-2: fuzzy_pendulum IAE within 0.07 %
-    # of the exact one, inputs within 0.05 % of the bound (docs/scenario-format.md)
-    reblend_tolerance: float = 1e-2
-    # stage targets: "trajectory" (trajectory.py), "static" (x_ss, u_ss per preview row) or
-    # "auto" (trajectory for smooth references: sine, raised cosine)
-    target: Literal["trajectory", "static", "auto"] = "auto"
+    def __getitem__(self, name: str) -> Any:
+        return self._items[name]
 
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._items)
 
-@dataclass(frozen=True)
-class HFTPCSettings:
-    sdp_solver: str = "clarabel"
-    fallback_solver: str | None = None
-    delay_method: Literal["augmented", "lk"] = "augmented"
-    delay_reduce: bool = True  # augmented: store only the delayed components Ad reads (exact)
-    # apply an "optimal_inaccurate" solution when the numpy certificate holds (the certificate,
-    # not the solver's word, is the guarantee; Kothare's proof needs feasibility only)
-    accept_certified_inaccurate: bool = True
-    fault_corners: bool = True  # add LOE corners once a fault is detected (Algorithm 3.2)
-    compensate: bool = True  # add u_comp from the fault estimate
-    certificate_tol: float = 1e-6  # relative smallest eigenvalue accepted
-    per_mode_remedy: bool = True  # if the all-modes set is infeasible, solve per active mode
-    time_limit_s: float | None = None  # the step's solve budget (all attempts together)
-    backend: Literal["auto", "direct", "cvxpy"] = "auto"  # auto: direct for clarabel, else cvxpy
-    reblend_tolerance: float = 1e-2  # T-S: keep the blended model (target) within this
-    # regulate to the reference trajectory or the static target (as qp-mpc's `target`)
-    target: Literal["trajectory", "static", "auto"] = "auto"
+    def __len__(self) -> int:
+        return len(self._items)
 
+    def __repr__(self) -> str:
+        return f"SettingsMap({self._items!r})"
 
-@dataclass(frozen=True)
-class OfflineSettings:
-    n_ellipsoids: int = 40
-    ratio: float = 0.9  # x_i = ratio**i x_0 along the initial state direction
-    sdp_solver: str = "clarabel"
-    reblend_tolerance: float = 1e-2  # T-S: keep the blended model (target) within this
+    def with_item(self, name: str, settings: Any) -> SettingsMap:
+        return SettingsMap({**self._items, name: settings})
 
 
 @dataclass(frozen=True)
@@ -409,14 +376,26 @@ class Scenario:
     x0_hat: np.ndarray
     noise: NoiseSpec
     observer: ObserverSettings
-    qp_mpc: QPMPCSettings
-    hftpc: HFTPCSettings
-    offline: OfflineSettings
     metrics: MetricSettings
     controllers: tuple[str, ...] = ("hftpc", "qp-mpc")
     annotations: dict = field(default_factory=dict)
     labels: SignalLabels = field(default_factory=SignalLabels)
-    robust_qp: RobustQPSettings = field(default_factory=RobustQPSettings)
+    # every registered controller's Settings (controllers/registry.py), from the YAML's
+    # `controllers.<name>` section or the Settings' defaults
+    controller_settings: SettingsMap = field(default_factory=lambda: SettingsMap({}))
+
+    def settings_of(self, name: str) -> Any:
+        """The Settings of controller `name` (a frozen pydantic model of that controller)."""
+        try:
+            return self.controller_settings[name]
+        except KeyError:
+            raise UnknownNameError(f"the scenario has no settings for controller '{name}'; "
+                                   f"known: {', '.join(self.controller_settings)}",
+                                   key="controller") from None
 
 
-CONTROLLER_NAMES: tuple[str, ...] = ("hftpc", "hftpc-offline", "qp-mpc", "robust-qp-mpc")
+def with_settings(sc: Scenario, name: str, **changes: Any) -> Scenario:
+    """`sc` with some fields of controller `name`'s Settings changed (not re-validated:
+    callers validate, as spec/overrides.py does)."""
+    new = sc.settings_of(name).model_copy(update=changes)
+    return replace(sc, controller_settings=sc.controller_settings.with_item(name, new))

@@ -145,7 +145,7 @@ def resolve_set(name_or_path: str | Path) -> Path:
 
 def load_testset(name_or_path: str | Path) -> TestSet:
     """Read and validate a set file; every problem's scenario is validated up front."""
-    from hftpc_bench.model.records import CONTROLLER_NAMES
+    from hftpc_bench.controllers.registry import controller_names, unknown_message
     from hftpc_bench.spec.scenario import scenario_from_doc
 
     path = resolve_set(name_or_path)
@@ -157,9 +157,8 @@ def load_testset(name_or_path: str | Path) -> TestSet:
         loc = tuple(x for x in err["loc"] if not (isinstance(x, str) and x[:1].isupper()))
         raise doc.error(str(err["msg"]).removeprefix("Value error, "), loc, InputError) from None
     for i, name in enumerate(st.controllers):
-        if name not in CONTROLLER_NAMES:
-            raise doc.error(f"unknown controller '{name}'; known: {', '.join(CONTROLLER_NAMES)}",
-                            ("controllers", i), InputError)
+        if name not in controller_names():
+            raise doc.error(unknown_message(name), ("controllers", i), InputError)
     problems: list[Problem] = []
     for i, pr in enumerate(st.problems):
         fpath = (path.parent / pr.file).resolve()
@@ -170,7 +169,7 @@ def load_testset(name_or_path: str | Path) -> TestSet:
         scenario_from_doc(SourceDoc(text, str(fpath)))  # invalid problems fail here
         ctrls = tuple(pr.controllers or st.controllers)
         for j, name in enumerate(ctrls):
-            if name not in CONTROLLER_NAMES:
+            if name not in controller_names():
                 raise doc.error(f"unknown controller '{name}'", ("problems", i, "controllers", j),
                                 InputError)
         known = tuple(Known(k.quantity, k.controller, tuple(np.atleast_1d(k.value).tolist()),

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from hftpc_bench.controllers.trajectory import resolve_target
-from hftpc_bench.errors import InputError, RunFailedError, UnknownNameError
+from hftpc_bench.errors import InputError, RunFailedError
 from hftpc_bench.evaluation.metrics import json_safe, summarize_controller
 from hftpc_bench.loop.closed_loop import ControllerRun, StopFlag, rows_frame, simulate_controller
 from hftpc_bench.model.records import Scenario
@@ -32,6 +32,7 @@ from hftpc_bench.storage.run_dir import (
     write_parquet,
 )
 from hftpc_bench.world.faults import FaultInjector
+from hftpc_bench.world.plants.registry import plant_entry
 
 PARTIAL_DIR = "steps.partial"  # the rows flushed while the loops run; removed once complete
 
@@ -61,11 +62,10 @@ def scenario_meta(sc: Scenario, controllers: list[str]) -> dict:
         "band_abs": sc.metrics.band_abs, "band_rel": sc.metrics.band_rel,
         "controllers": controllers,
         "dissertation_table": sc.annotations.get("dissertation_table"),
-        "output_unit": "rad" if sc.plant.kind in ("cart_pendulum", "hybrid_actuator_arm")
-        else "output units",
+        "output_unit": plant_entry(sc.plant.kind).output_unit,
         # set-point steps of the reference's specification, and the preview lead before them
         "setpoint_steps": setpoint_steps(sc.references, sc.model.switching, sc.Ts, sc.steps),
-        "anticipation_s": preview_lead_s(sc),
+        "anticipation_s": preview_lead_s(sc, controllers),
         "mode_names": [md.name for md in sc.model.modes],
         "labels": {
             "names": {k: sc.labels.names_of(k, size) for k, size in _sizes(sc).items()},
@@ -73,9 +73,12 @@ def scenario_meta(sc: Scenario, controllers: list[str]) -> dict:
     })
 
 
-def preview_lead_s(sc: Scenario) -> float:
-    """How far ahead a controller sees the reference: the preview r(k..k+N) (simulate.py)."""
-    return max(sc.qp_mpc.horizon, 1) * sc.Ts
+def preview_lead_s(sc: Scenario, controllers: list[str]) -> float:
+    """How far ahead the run's controllers see the reference: the longest of their previews
+    r(k..k+N) (each controller's own length; loop/closed_loop.py)."""
+    from hftpc_bench.controllers.registry import preview_steps
+
+    return max((preview_steps(sc, n) for n in controllers), default=0) * sc.Ts
 
 
 def _sizes(sc: Scenario) -> dict[str, int]:
@@ -260,12 +263,10 @@ def run_scenario(sc: Scenario, controllers: list[str] | None = None, *,
         raise InputError(f"--max-wall must be > 0 seconds; got {max_wall_s}", key="--max-wall")
     if steps is not None and int(steps) < 1:
         raise InputError(f"--steps must be >= 1; got {steps}", key="--steps")
-    from hftpc_bench.model.records import CONTROLLER_NAMES
+    from hftpc_bench.controllers.registry import entry
 
     for name in names:  # before anything is written
-        if name not in CONTROLLER_NAMES:
-            raise UnknownNameError(f"unknown controller '{name}'; known: "
-                                   f"{', '.join(CONTROLLER_NAMES)}", key="--controller")
+        entry(name, key="--controller")
     if len(set(names)) != len(names):
         twice = next(n for i, n in enumerate(names) if n in names[:i])
         raise InputError(f"controller '{twice}' is given twice", key="--controller")
@@ -299,14 +300,13 @@ def _run_locked(sc: Scenario, names: list[str], run_dir: Path, *, plots: bool,
         "scenario_hash": sc.content_hash, "seed": sc.seed, "steps": sc.steps,
         "controllers": names, "command_line": argv if argv is not None else sys.argv,
         "started": utc_now(), "finished": None, "status": "running", "pid": os.getpid(),
-        "settings": json_safe({"qp-mpc": vars_of(sc.qp_mpc), "hftpc": vars_of(sc.hftpc),
-                               "hftpc-offline": vars_of(sc.offline),
-                               "robust-qp-mpc": vars_of(sc.robust_qp),
+        "settings": json_safe({**{n: vars_of(s) for n, s in sc.controller_settings.items()},
                                "observer": vars_of(sc.observer)}),
         # each controller's target as resolved from its `target` setting (auto: the
         # trajectory for smooth references; trajectory.resolve_target)
         "targets": {n: resolve_target(s.target, sc.references)
-                    for n, s in (("hftpc", sc.hftpc), ("qp-mpc", sc.qp_mpc)) if n in names},
+                    for n, s in sc.controller_settings.items()
+                    if n in names and hasattr(s, "target")},
         **environment(),
     }
     stop = StopFlag()

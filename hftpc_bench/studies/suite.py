@@ -281,16 +281,14 @@ def run_suite(ts: TestSet, *, controllers: list[str] | None = None, workers: int
               max_wall_s: float | None = None, figures: bool = True,
               progress=None, argv: list[str] | None = None) -> SuiteOutcome:
     """Run every (problem, controller) task, then write report.json, report.md, figures."""
+    from hftpc_bench.controllers.registry import entry
     from hftpc_bench.loop.closed_loop import StopFlag
-    from hftpc_bench.model.records import CONTROLLER_NAMES
     from hftpc_bench.storage.run_dir import environment, utc_now, write_json
     from hftpc_bench.studies.run import stop_on_signals
     from hftpc_bench.studies.sweep.driver import THREAD_ENV, _restore_env
 
     for c in controllers or ():
-        if c not in CONTROLLER_NAMES:
-            raise InputError(f"unknown controller '{c}'; known: {', '.join(CONTROLLER_NAMES)}",
-                             key="--controllers")
+        entry(c, key="--controllers")
     workers = int(workers) if workers is not None else (os.cpu_count() or 1)
     if workers < 1:
         raise InputError("--workers must be >= 1", key="--workers")

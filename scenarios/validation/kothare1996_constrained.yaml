@@ -44,6 +44,8 @@ observer:
 controllers:
   run: [hftpc, qp-mpc]
   hftpc: {fault_corners: false, compensate: false}
+  # hftpc-offline read hftpc's `compensate` before each controller had its own settings
+  hftpc-offline: {compensate: false}
 metrics: {band_abs: 0.05, band_rel: 0.0}  # |theta| < 0.05 as in docs/formulations.md section 9
 sources:
   all: "Kothare, Balakrishnan, Morari (1996), Example 1"

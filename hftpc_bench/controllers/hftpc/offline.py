@@ -20,14 +20,13 @@ import json
 import os
 import tempfile
 import time
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hftpc_bench.backends.solvers import check_sdp_solver
-from hftpc_bench.controllers.base import ControlContext, ControlResult, register
+from hftpc_bench.controllers.base import ControlContext, ControlResult
 from hftpc_bench.controllers.hftpc.lmi_problem import settle_gc
 from hftpc_bench.controllers.hftpc.online import (
     AT_TARGET_NORM,
@@ -41,6 +40,8 @@ from hftpc_bench.controllers.hftpc.online import (
     solver_attempts,
 )
 from hftpc_bench.controllers.hftpc.polytope import build_vertex_set, lmi_state, resolve_method
+from hftpc_bench.controllers.hftpc.settings import OfflineSettings
+from hftpc_bench.controllers.registry import register
 from hftpc_bench.errors import DesignError
 from hftpc_bench.model.records import Scenario
 
@@ -58,9 +59,11 @@ def cache_dir() -> Path:
 
 
 def _settings_hash(scenario: Scenario) -> str:
-    key = {"format": TABLE_FORMAT, "offline": asdict(scenario.offline),
+    st = scenario.settings_of("hftpc-offline")
+    key = {"format": TABLE_FORMAT,
+           "offline": st.model_dump(exclude={"compensate", "accept_certified_inaccurate"}),
            "delay": "augmented-reduced", "tol": CERTIFICATE_TOL,
-           "accept_inaccurate": scenario.hftpc.accept_certified_inaccurate}
+           "accept_inaccurate": st.accept_certified_inaccurate}
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -94,10 +97,10 @@ class HFTPCOffline:
         t_init = time.perf_counter()
         self.scenario = scenario
         self.model = scenario.model
-        self.settings = scenario.offline
+        self.settings: OfflineSettings = scenario.settings_of("hftpc-offline")
         self.solver = check_sdp_solver(self.settings.sdp_solver)
-        self.compensate = scenario.hftpc.compensate
-        self.accept_inaccurate = scenario.hftpc.accept_certified_inaccurate
+        self.compensate = self.settings.compensate
+        self.accept_inaccurate = self.settings.accept_certified_inaccurate
         method = resolve_method(self.model, "augmented")
         self.vset = build_vertex_set(self.model, None, faulty=False, method=method,
                                      reduce_delay=True)
@@ -279,7 +282,7 @@ class HFTPCOffline:
         failing = [(int(i), int(j)) for i, j in zip(*np.nonzero(~holds), strict=True)]
         return {
             "name": self.name,
-            "settings": asdict(self.settings),
+            "settings": self.settings.model_dump(),
             "sdp_solver": self.solver,
             "vertex_set": self.vset.name,
             "vertices": self.vset.size,
@@ -304,7 +307,7 @@ class HFTPCOffline:
         }
 
 
-@register("hftpc-offline")
+@register("hftpc-offline", settings=OfflineSettings, aliases=("hftpc_offline",))
 def build(scenario: Scenario) -> HFTPCOffline:
     """Factory for the registry: solves (or loads) the ellipsoid table."""
     return HFTPCOffline(scenario)

@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from hftpc_bench.backends.solvers import check_sdp_solver
-from hftpc_bench.controllers.base import ControlContext, ControlResult, register
+from hftpc_bench.controllers.base import ControlContext, ControlResult
 from hftpc_bench.controllers.common import BlendKeeper, current_mode, tracking_target
 from hftpc_bench.controllers.hftpc.certificate import Certificate, LMIData, LMIStructure, certify
 from hftpc_bench.controllers.hftpc.lmi_problem import (
@@ -40,6 +40,8 @@ from hftpc_bench.controllers.hftpc.polytope import (
     lmi_state,
     resolve_method,
 )
+from hftpc_bench.controllers.hftpc.settings import HFTPCSettings
+from hftpc_bench.controllers.registry import register
 from hftpc_bench.controllers.trajectory import TrajectoryMap, TrajectoryMaps, resolve_target
 from hftpc_bench.errors import DesignError
 from hftpc_bench.model.records import ControllerModel, Mode, Scenario
@@ -383,7 +385,7 @@ class HFTPC:
         t0 = time.perf_counter()
         self.scenario = scenario
         self.model = scenario.model
-        self.settings = scenario.hftpc
+        self.settings: HFTPCSettings = scenario.settings_of("hftpc")
         st = self.settings
         self.solver = check_sdp_solver(st.sdp_solver)
         self.fallback = check_sdp_solver(st.fallback_solver) if st.fallback_solver else None
@@ -733,7 +735,7 @@ class HFTPC:
         sets = {p.struct.vset.name: p.struct.vset.size for p in self._problems.values()}
         return {
             "name": self.name,
-            "settings": asdict(self.settings),
+            "settings": self.settings.model_dump(),
             "sdp_solver": self.solver,
             "fallback_solver": self.fallback,
             "backend": KothareProblem.backend_for(self.solver, self.settings.backend),
@@ -758,7 +760,7 @@ class HFTPC:
         }
 
 
-@register("hftpc")
+@register("hftpc", settings=HFTPCSettings)
 def build(scenario: Scenario) -> HFTPC:
     """Factory for the registry: design-time checks run here (may raise DesignError)."""
     return HFTPC(scenario)

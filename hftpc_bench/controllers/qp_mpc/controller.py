@@ -47,8 +47,10 @@ import scipy.linalg as sla
 import scipy.sparse as spa
 
 from hftpc_bench.backends.solvers import QP_WARM_START, check_qp_solver
-from hftpc_bench.controllers.base import ControlContext, ControlResult, register
+from hftpc_bench.controllers.base import ControlContext, ControlResult
 from hftpc_bench.controllers.common import BlendKeeper, tracking_target
+from hftpc_bench.controllers.qp_mpc.settings import QPMPCSettings
+from hftpc_bench.controllers.registry import register
 from hftpc_bench.controllers.trajectory import (
     NO_STATIC_TARGET,
     StaticTargetMap,
@@ -57,7 +59,7 @@ from hftpc_bench.controllers.trajectory import (
     static_target_map,
     trajectory_map,
 )
-from hftpc_bench.model.records import ControllerModel, Mode, QPMPCSettings, Scenario
+from hftpc_bench.model.records import ControllerModel, Mode, Scenario
 from hftpc_bench.model.systems import augment_cols, delay_augment
 
 __all__ = ["DEFAULT_OPTIONS", "Prediction", "QPMPC", "QPOutcome", "as_sparse", "build",
@@ -735,11 +737,11 @@ class QPMPC:
                  settings: QPMPCSettings | None = None) -> None:
         self.scenario = scenario
         self.model: ControllerModel = scenario.model
-        settings = settings or scenario.qp_mpc
+        settings = settings or scenario.settings_of("qp-mpc")
         # "auto" resolved against the scenario's references (trajectory for smooth ones)
         self.target_setting = settings.target
         self.target = resolve_target(settings.target, scenario.references)
-        self.settings: QPMPCSettings = replace(settings, target=self.target)
+        self.settings: QPMPCSettings = settings.model_copy(update={"target": self.target})
         if int(self.settings.horizon) < 1:
             raise ValueError(f"qp-mpc horizon must be >= 1; found {self.settings.horizon}")
         self.backend = check_qp_solver(self.settings.qp_solver)
@@ -934,7 +936,7 @@ class QPMPC:
         }
 
 
-@register("qp-mpc")
+@register("qp-mpc", settings=QPMPCSettings, aliases=("qp_mpc",))
 def build(scenario: Scenario) -> QPMPC:
     """Registry factory."""
     return QPMPC(scenario)

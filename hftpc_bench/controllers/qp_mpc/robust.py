@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -39,7 +39,7 @@ import scipy.linalg as sla
 import scipy.sparse as spa
 
 from hftpc_bench.backends.solvers import QP_WARM_START, check_qp_solver
-from hftpc_bench.controllers.base import ControlContext, ControlResult, register
+from hftpc_bench.controllers.base import ControlContext, ControlResult
 from hftpc_bench.controllers.common import BlendKeeper, tracking_target
 from hftpc_bench.controllers.qp_mpc.controller import (
     DEFAULT_OPTIONS,
@@ -48,8 +48,10 @@ from hftpc_bench.controllers.qp_mpc.controller import (
     QPOutcome,
     solve_qp,
 )
+from hftpc_bench.controllers.qp_mpc.settings import RobustQPSettings
+from hftpc_bench.controllers.registry import register
 from hftpc_bench.controllers.trajectory import TrajectoryMaps, resolve_target, static_target_map
-from hftpc_bench.model.records import ControllerModel, Mode, RobustQPSettings, Scenario
+from hftpc_bench.model.records import ControllerModel, Mode, Scenario
 from hftpc_bench.model.systems import augment_cols, delay_augment
 
 __all__ = ["Branch", "RobustQPMPC", "Tree", "build", "build_tree"]
@@ -256,12 +258,12 @@ class RobustQPMPC:
                  solver_options: Mapping[str, Any] | None = None) -> None:
         self.scenario = scenario
         self.model: ControllerModel = scenario.model
-        settings = settings or scenario.robust_qp
+        settings = settings or scenario.settings_of("robust-qp-mpc")
         # "auto" resolved against the scenario's references, as qp-mpc's (trajectory for
         # smooth ones): the same dynamically consistent stage targets as qp-mpc's
         self.target_setting = settings.target
         self.target = resolve_target(settings.target, scenario.references)
-        self.settings = replace(settings, target=self.target)
+        self.settings = settings.model_copy(update={"target": self.target})
         # per (mode, preview length): the modes of a switched model, the kept T-S blends
         self._trajectories = TrajectoryMaps(self.model, with_fault=True, max_maps=64)
         self.backend = check_qp_solver(self.settings.qp_solver)
@@ -275,7 +277,7 @@ class RobustQPMPC:
         self._trees = [build_tree(self.model, branches_of(self.model, g, self.settings),
                                   self.settings) for g in groups]
         # T-S: the nominal model (target) kept like qp-mpc's, within its reblend_tolerance
-        self._keeper = BlendKeeper(self.model, scenario.qp_mpc.reblend_tolerance)
+        self._keeper = BlendKeeper(self.model, self.settings.reblend_tolerance)
         self._delayed = self.model.delay.d_max > 0
         b = self.model.bounds
         self._u_lo, self._u_hi = np.asarray(b.u_min, float), np.asarray(b.u_max, float)
@@ -427,7 +429,7 @@ def _weighted(free: np.ndarray, tree: Tree) -> float:
     return float(np.einsum("sni,snij,snj->", F, tree.Qb, F))
 
 
-@register("robust-qp-mpc")
+@register("robust-qp-mpc", settings=RobustQPSettings, aliases=("robust_qp_mpc",))
 def build(scenario: Scenario) -> RobustQPMPC:
     """Registry factory."""
     return RobustQPMPC(scenario)

@@ -334,9 +334,8 @@ def _channels(cols: Mapping[str, np.ndarray], prefix: str, n: int) -> dict[str, 
 
 
 def _solver_of(sc: Any, controller: str) -> str:
-    if controller == "qp-mpc":
-        return str(sc.qp_mpc.qp_solver)
-    return str(sc.hftpc.sdp_solver)
+    settings = sc.settings_of(controller)
+    return str(getattr(settings, "qp_solver", None) or getattr(settings, "sdp_solver", ""))
 
 
 def _record(sc: Any, run: Any, steps: int) -> dict:

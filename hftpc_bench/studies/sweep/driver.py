@@ -359,7 +359,7 @@ def load_sweep(path: str | Path, *, steps: int | None = None) -> Sweep:
 
     `steps` (the command line's --steps) overrides the sweep's and the scenario's steps.
     """
-    from hftpc_bench.model.records import CONTROLLER_NAMES
+    from hftpc_bench.controllers.registry import controller_names, unknown_message
     from hftpc_bench.spec.scenario import resolve_shipped, scenario_from_doc
 
     if steps is not None and steps < 1:
@@ -373,9 +373,8 @@ def load_sweep(path: str | Path, *, steps: int | None = None) -> Sweep:
     except ValidationError as exc:
         raise _sweep_error(doc, exc) from None
     for i, name in enumerate(spec.controllers):
-        if name not in CONTROLLER_NAMES:
-            raise doc.error(f"unknown controller '{name}'; known: {', '.join(CONTROLLER_NAMES)}",
-                            ("controllers", i), InputError)
+        if name not in controller_names():
+            raise doc.error(unknown_message(name), ("controllers", i), InputError)
         if name in spec.controllers[:i]:
             raise doc.error(f"controller '{name}' is listed twice", ("controllers", i),
                             InputError)
@@ -680,7 +679,7 @@ class _LocalExecutor(_Executor):
             ctx.set_forkserver_preload(["hftpc_bench.studies.sweep.driver",
                                         "hftpc_bench.studies.run",
                                         "hftpc_bench.loop.closed_loop",
-                                        "hftpc_bench.controllers._load_all"])
+                                        "hftpc_bench.controllers.registry"])
         self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
                                         initializer=_init_worker)
         self.capacity = workers

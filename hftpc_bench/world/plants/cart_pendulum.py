@@ -13,6 +13,7 @@ import numpy as np
 from hftpc_bench.model.records import Scenario
 from hftpc_bench.world.plants.base import Plant
 from hftpc_bench.world.plants.ode import integrate_sample
+from hftpc_bench.world.plants.registry import register
 
 CART_PENDULUM_DEFAULTS = {
     "g": 9.8,  # derived (docs/scenario-sources.md section 3)
@@ -60,3 +61,7 @@ class CartPendulumPlant(Plant):
         x_next = x_next + self.process_noise()
         self._record(x_next)
         return x_next
+
+
+register("cart_pendulum", factory=CartPendulumPlant, defaults=CART_PENDULUM_DEFAULTS, dims=(4, 1),
+         output_unit="rad")

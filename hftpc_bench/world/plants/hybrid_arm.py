@@ -16,6 +16,7 @@ import numpy as np
 from hftpc_bench.model.records import Scenario
 from hftpc_bench.world.plants.base import Plant
 from hftpc_bench.world.plants.ode import integrate_sample
+from hftpc_bench.world.plants.registry import register
 
 ARM_DEFAULTS = {
     "m": 1.5,  # stand-in, kg
@@ -62,3 +63,7 @@ class HybridActuatorArmPlant(Plant):
         x_next = integrate_sample(rhs, x, self.Ts) + self.process_noise()
         self._record(x_next)
         return x_next
+
+
+register("hybrid_actuator_arm", factory=HybridActuatorArmPlant, defaults=ARM_DEFAULTS, dims=(3, 2),
+         output_unit="rad")

@@ -13,6 +13,7 @@ import numpy as np
 
 from hftpc_bench.model.records import PolytopeDraw, Scenario
 from hftpc_bench.world.plants.linear import LinearPlant
+from hftpc_bench.world.plants.registry import register
 
 
 def draw_weights(u: PolytopeDraw, L: int, steps: int, rng: np.random.Generator) -> np.ndarray:
@@ -64,3 +65,14 @@ class PolytopicPlant(LinearPlant):
         x_next = x_next + self.process_noise()
         self._record(x_next)
         return x_next
+
+
+def linear_plant(scenario: Scenario, rng: np.random.Generator) -> LinearPlant:
+    """kind `linear`: the switched, delayed, parameter-varying plant of plant.modes, or with
+    plant.uncertainty the one drawn over the polytope's vertices."""
+    if scenario.plant.uncertainty is not None:
+        return PolytopicPlant(scenario, rng)
+    return LinearPlant(scenario, rng)
+
+
+register("linear", factory=linear_plant)

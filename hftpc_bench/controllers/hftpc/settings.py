@@ -1,0 +1,43 @@
+"""Settings of hftpc and hftpc-offline (the YAML's `controllers.hftpc` and
+`controllers.hftpc-offline`; docs/scenario-format.md)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, FiniteFloat
+
+from hftpc_bench.controllers.settings import Count, ReblendSettings
+
+
+class HFTPCSettings(ReblendSettings):
+    sdp_solver: str = "clarabel"
+    fallback_solver: str | None = None
+    delay_method: Literal["augmented", "lk"] = "augmented"
+    delay_reduce: bool = True  # augmented: store only the delayed components Ad reads (exact)
+    # apply an "optimal_inaccurate" solution when the numpy certificate holds (the certificate,
+    # not the solver's word, is the guarantee; Kothare's proof needs feasibility only)
+    accept_certified_inaccurate: bool = True
+    fault_corners: bool = True  # add LOE corners once a fault is detected (Algorithm 3.2)
+    compensate: bool = True  # add u_comp from the fault estimate
+    certificate_tol: FiniteFloat = Field(1e-6, gt=0)  # relative smallest eigenvalue accepted
+    per_mode_remedy: bool = True  # if the all-modes set is infeasible, solve per active mode
+    time_limit_s: FiniteFloat | None = Field(None, gt=0)  # the step's solve budget
+    backend: Literal["auto", "direct", "cvxpy"] = "auto"  # auto: direct for clarabel
+    # regulate to the reference trajectory or the static target (as qp-mpc's `target`)
+    target: Literal["trajectory", "static", "auto"] = "auto"
+    # the reference samples beyond k the trajectory target is computed over (20: the value
+    # it had when the preview was sized from qp-mpc's horizon)
+    trajectory_window: Count = Field(20, ge=1, le=500)
+
+    def preview_steps(self) -> int:
+        return self.trajectory_window
+
+
+class OfflineSettings(ReblendSettings):
+    n_ellipsoids: Count = Field(40, ge=2, le=500)
+    ratio: float = Field(0.9, gt=0, lt=1)  # x_i = ratio**i x_0 along the initial state
+    sdp_solver: str = "clarabel"
+    # were read from hftpc's settings of the same names (same defaults)
+    compensate: bool = True  # add u_comp from the fault estimate
+    accept_certified_inaccurate: bool = True  # an inaccurate solve with a holding certificate

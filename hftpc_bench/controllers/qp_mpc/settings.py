@@ -1,0 +1,47 @@
+"""Settings of qp-mpc and robust-qp-mpc (the YAML's `controllers.qp-mpc` and
+`controllers.robust-qp-mpc`; docs/scenario-format.md)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, FiniteFloat
+
+from hftpc_bench.controllers.settings import ControllerSettings, Count, ReblendSettings
+
+
+class QPMPCSettings(ReblendSettings):
+    horizon: Count = Field(20, ge=1, le=500)
+    qp_solver: str = "daqp"
+    du_weight: FiniteFloat = Field(0.0, ge=0)
+    terminal: Literal["dare", "none"] = "dare"
+    warm_start: bool = True
+    time_limit_s: FiniteFloat | None = Field(None, gt=0)
+    # stage targets: "trajectory" (trajectory.py), "static" (x_ss, u_ss per preview row) or
+    # "auto" (trajectory for smooth references: sine, raised cosine)
+    target: Literal["trajectory", "static", "auto"] = "auto"
+
+    def preview_steps(self) -> int:
+        """r(k..k+N): the N stages x_1..x_N and the trajectory's last sample."""
+        return max(self.horizon, 1)
+
+
+class RobustQPSettings(ControllerSettings):
+    """robust-qp-mpc: multi-stage (scenario-tree) MPC over the current mode's vertices."""
+
+    horizon: int = Field(20, ge=1, le=500)
+    robust_horizon: int = Field(1, ge=1, le=20)  # stages that branch per vertex
+    qp_solver: str = "daqp"
+    du_weight: FiniteFloat = Field(0.0, ge=0)
+    terminal: Literal["dare", "none"] = "dare"
+    warm_start: bool = True
+    max_scenarios: int = Field(512, ge=1, le=100_000)  # L**robust_horizon above: refused
+    fault_corners: bool = True  # branch on B diag(1 - loe_max) too (where loe_max > 0)
+    # the stage targets: qp-mpc's reference trajectory (trajectory.py) or static targets
+    target: Literal["trajectory", "static", "auto"] = "auto"
+    # T-S models: keep the blended model within this membership change (was read from
+    # qp-mpc's setting of the same name, with the same default)
+    reblend_tolerance: FiniteFloat = Field(1e-2, ge=0)
+
+    def preview_steps(self) -> int:
+        return max(self.horizon, 1)

@@ -1,0 +1,148 @@
+"""The registry of controllers: the one list of them.
+
+Each controller module registers itself next to its class: its name, the spellings its
+YAML section may also use (aliases), its Settings model (controllers/settings.py; the
+Settings' `preview_steps()` is its reference preview length) and a factory. Discovery, on
+first use: every module under the `hftpc_bench.controllers` package, the entry-point group
+`hftpc_bench.controllers`, then the plugin files of HFTPC_BENCH_PLUGINS (plugins.py).
+docs/extending.md shows a complete controller in one file.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from hftpc_bench import plugins
+from hftpc_bench.controllers.base import Controller
+from hftpc_bench.controllers.settings import ControllerSettings
+from hftpc_bench.errors import InputError, UnknownNameError
+from hftpc_bench.model.records import Scenario
+
+ENTRY_POINT_GROUP = "hftpc_bench.controllers"
+
+ControllerFactory = Callable[[Scenario], Controller]
+
+
+@dataclass(frozen=True)
+class ControllerEntry:
+    """One registered controller."""
+
+    name: str
+    settings: type[ControllerSettings]
+    factory: ControllerFactory
+    aliases: tuple[str, ...] = ()
+
+    @property
+    def section_keys(self) -> tuple[str, ...]:
+        """The keys its YAML section may have under `controllers:` (name first)."""
+        ident = self.name.replace("-", "_")
+        return tuple(dict.fromkeys((self.name, *self.aliases, ident)))
+
+
+_entries: dict[str, ControllerEntry] = {}
+_state = {"builtins": False, "discovering": False, "plugins": False}
+
+
+def register(name: str, *, settings: type[ControllerSettings], aliases: tuple[str, ...] = (),
+             replace: bool = False) -> Callable[[ControllerFactory], ControllerFactory]:
+    """Decorator for a controller's factory `factory(scenario) -> controller`.
+
+    A name that is registered already is refused unless `replace=True` (a plugin that wraps
+    or substitutes a shipped controller says so)."""
+    if not (isinstance(settings, type) and issubclass(settings, ControllerSettings)):
+        raise InputError(f"controller '{name}': settings must be a ControllerSettings "
+                         "subclass (hftpc_bench.controllers.settings)")
+
+    def deco(factory: ControllerFactory) -> ControllerFactory:
+        _ensure_builtins()
+        if name in _entries and not replace:
+            raise InputError(f"controller '{name}' is registered already; pass replace=True "
+                             "to substitute it")
+        _entries[name] = ControllerEntry(name, settings, factory, tuple(aliases))
+        plugins.note_registration()
+        return factory
+
+    return deco
+
+
+def _ensure_builtins() -> None:
+    """Import the package's modules and the entry points once (each registers itself)."""
+    if _state["builtins"] or _state["discovering"]:
+        return
+    _state["discovering"] = True
+    try:
+        import hftpc_bench.controllers as package
+
+        for info in pkgutil.walk_packages(package.__path__, package.__name__ + "."):
+            importlib.import_module(info.name)
+        from importlib.metadata import entry_points
+
+        for ep in entry_points(group=ENTRY_POINT_GROUP):
+            ep.load()
+    finally:
+        _state["discovering"] = False
+    _state["builtins"] = True
+
+
+def _ensure_loaded() -> None:
+    _ensure_builtins()
+    if not _state["plugins"]:
+        _state["plugins"] = True
+        plugins.load_plugins()
+
+
+def entries() -> dict[str, ControllerEntry]:
+    """Every registered controller by name, sorted."""
+    _ensure_loaded()
+    return dict(sorted(_entries.items()))
+
+
+def controller_names() -> list[str]:
+    return list(entries())
+
+
+def entry(name: str, key: str = "controller") -> ControllerEntry:
+    """The controller `name` (UnknownNameError naming `key` and the known names)."""
+    known = entries()
+    if name not in known:
+        raise UnknownNameError(unknown_message(name), key=key)
+    return known[name]
+
+
+def unknown_message(name: str) -> str:
+    import difflib
+
+    names = controller_names()
+    close = difflib.get_close_matches(name, names, n=1, cutoff=0.6)
+    hint = f" (did you mean '{close[0]}'?)" if close else ""
+    return f"unknown controller '{name}'{hint}; known: {', '.join(names)}"
+
+
+def check_names(names, key: str) -> None:
+    """Every name registered, none twice (UnknownNameError / InputError at `key`)."""
+    known = entries()
+    for i, name in enumerate(names):
+        if name not in known:
+            raise UnknownNameError(unknown_message(name), key=key)
+        if name in names[:i]:
+            raise InputError(f"controller '{name}' is given twice", key=key)
+
+
+def default_settings() -> dict[str, ControllerSettings]:
+    """Every controller's Settings with its defaults (a scenario that does not mention it)."""
+    return {name: e.settings() for name, e in entries().items()}
+
+
+def preview_steps(sc: Scenario, name: str) -> int:
+    """How many reference samples beyond step k controller `name` reads (0 for a name the
+    scenario has no settings of: an injected controller outside the registry)."""
+    if name not in sc.controller_settings:
+        return 0
+    return int(sc.settings_of(name).preview_steps())
+
+
+def make_controller(name: str, scenario: Scenario) -> Controller:
+    return entry(name).factory(scenario)

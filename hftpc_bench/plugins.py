@@ -1,0 +1,84 @@
+"""Plugin files: extra controllers and plants in .py files named in HFTPC_BENCH_PLUGINS.
+
+The CLI's `--plugin FILE.py` puts the files into the environment variable (os.pathsep
+between them), so fresh processes and pool workers load the same plugins as their parent.
+Each file is executed once per process; it registers through the public registries
+(`hftpc_bench.controllers.registry.register`, `hftpc_bench.world.plants.registry.register`).
+See docs/extending.md.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import sys
+from pathlib import Path
+
+from hftpc_bench.errors import InputError
+
+PLUGINS_ENV = "HFTPC_BENCH_PLUGINS"
+
+_loaded: set[str] = set()
+_registrations = {"count": 0}
+
+
+def note_registration() -> None:
+    """Called by the registries for every name registered (a plugin must register one)."""
+    _registrations["count"] += 1
+
+
+def plugin_files() -> list[str]:
+    return [p for p in os.environ.get(PLUGINS_ENV, "").split(os.pathsep) if p.strip()]
+
+
+def add_plugin_files(paths: list[str]) -> None:
+    """Append `paths` (made absolute) to the environment variable, for this process and every
+    process it starts."""
+    given = plugin_files()
+    for p in paths:
+        path = str(Path(p).resolve())
+        if not Path(path).is_file():
+            raise InputError("plugin file not found", file=p, key="--plugin")
+        if path not in given:
+            given.append(path)
+    os.environ[PLUGINS_ENV] = os.pathsep.join(given)
+
+
+def module_name(path: str) -> str:
+    """A stable module name per file, so pickled objects of a plugin resolve in workers."""
+    digest = hashlib.sha256(path.encode()).hexdigest()[:12]
+    return f"hftpc_bench_plugin_{Path(path).stem}_{digest}"
+
+
+def load_plugins() -> None:
+    """Execute every plugin file not executed yet in this process (InputError, exit 2, for
+    a file that is missing, fails to import or registers nothing)."""
+    for raw in plugin_files():
+        path = str(Path(raw).resolve())
+        if path in _loaded:
+            continue
+        _loaded.add(path)
+        if not Path(path).is_file():
+            raise InputError(f"plugin file not found (from {PLUGINS_ENV})", file=raw)
+        name = module_name(path)
+        spec = importlib.util.spec_from_file_location(name, path)
+        if spec is None or spec.loader is None:
+            raise InputError("not a Python file that can be imported as a plugin", file=raw)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        before = _registrations["count"]
+        try:
+            spec.loader.exec_module(module)
+        except InputError:
+            sys.modules.pop(name, None)
+            raise
+        except Exception as exc:  # noqa: BLE001 - any failure of the user's file is input
+            sys.modules.pop(name, None)
+            raise InputError(f"the plugin failed to import: {type(exc).__name__}: {exc}",
+                             file=raw) from None
+        if _registrations["count"] == before:
+            raise InputError("the plugin registers no controller and no plant (call "
+                             "hftpc_bench.controllers.registry.register or "
+                             "hftpc_bench.world.plants.registry.register; docs/extending.md)",
+                             file=raw)
