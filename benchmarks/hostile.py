@@ -347,7 +347,10 @@ def sigkill_case(base: Path) -> tuple[str, str]:
 
     work = Path(tempfile.mkdtemp(dir=base))
     w(work, "s.yaml", tiny(steps=3000))
-    env = {**os.environ, "MPLBACKEND": "Agg", "HFTPC_BENCH_TEST_SLEEP": "qp-mpc=0.004"}
+    # a plugin qp-mpc with a 4 ms busy-wait per step (tests/plugins/slow_qp_mpc.py)
+    env = {**os.environ, "MPLBACKEND": "Agg", "SLOW_QP_MPC_S": "0.004",
+           "HFTPC_BENCH_PLUGINS": str(Path(__file__).resolve().parent.parent / "tests"
+                                      / "plugins" / "slow_qp_mpc.py")}
     p = subprocess.Popen(cli("run", "s.yaml", "-c", "qp-mpc", "--out", "o", "-q"), cwd=work,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
     deadline = time.time() + 60

@@ -18,3 +18,30 @@ def _isolated_cache(tmp_path, monkeypatch):
 def scenario_path(name: str) -> Path:
     p = SCENARIOS / f"{name}.yaml"
     return p if p.exists() else SCENARIOS / "validation" / f"{name}.yaml"
+
+
+SLOW_QP_MPC_PLUGIN = Path(__file__).resolve().parent / "plugins" / "slow_qp_mpc.py"
+
+
+@pytest.fixture
+def slow_qp_mpc(tmp_path, monkeypatch):
+    """A plugin file (a fresh copy per test, so this process executes it again) that
+    replaces qp-mpc by one with a busy-wait of `seconds` per step; returns
+    `use(seconds) -> path`, which also names the file in HFTPC_BENCH_PLUGINS for fresh
+    processes. The shipped qp-mpc is registered back afterwards."""
+    from hftpc_bench.controllers.registry import entry, register
+    from hftpc_bench.plugins import PLUGINS_ENV, load_plugins
+
+    original = entry("qp-mpc")
+    path = tmp_path / "slow_qp_mpc.py"
+    path.write_text(SLOW_QP_MPC_PLUGIN.read_text(encoding="utf-8"), encoding="utf-8")
+
+    def use(seconds: float) -> Path:
+        monkeypatch.setenv("SLOW_QP_MPC_S", f"{seconds:.6f}")
+        monkeypatch.setenv(PLUGINS_ENV, str(path))
+        load_plugins()
+        return path
+
+    yield use
+    register(original.name, settings=original.settings, aliases=original.aliases,
+             replace=True)(original.factory)

@@ -499,7 +499,7 @@ def test_time_limit_keeps_one_solver_object_over_the_steps() -> None:
     _, in_effect, build_s = next(iter(prob._direct._solvers.values()))
     assert kept[0].get_settings().time_limit == in_effect
     assert 29.0 < in_effect - build_s <= 30.0
-    ctrl.settings = dataclasses.replace(ctrl.settings, time_limit_s=None)
+    ctrl.settings = ctrl.settings.model_copy(update={"time_limit_s": None})
     assert ctrl.step(ctx(0.5 * x, 12)).status == "optimal"
     assert _clarabel_objects(ctrl)[0].get_settings().time_limit == float("inf")
 

@@ -225,10 +225,10 @@ def test_negative_tolerance_is_refused() -> None:
 
 
 def test_scenario_key_default_value_and_negative_value() -> None:
-    assert load_scenario_text(MINIMAL).qp_mpc.reblend_tolerance == 1e-2
+    assert load_scenario_text(MINIMAL).settings_of("qp-mpc").reblend_tolerance == 1e-2
     assert QPMPCSettings().reblend_tolerance == 1e-2
     good = MINIMAL + "controllers:\n  qp-mpc: {reblend_tolerance: 0}\n"
-    assert load_scenario_text(good).qp_mpc.reblend_tolerance == 0.0
+    assert load_scenario_text(good).settings_of("qp-mpc").reblend_tolerance == 0.0
     text = MINIMAL + "controllers:\n  qp-mpc: {reblend_tolerance: -0.01}\n"
     with pytest.raises(InputError) as info:
         load_scenario_text(text, file="bad.yaml")

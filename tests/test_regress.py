@@ -16,7 +16,6 @@ from typer.testing import CliRunner
 
 from hftpc_bench.cli import app
 from hftpc_bench.errors import InputError, NoBaselineError, RunFailedError
-from hftpc_bench.loop.closed_loop import SLEEP_HOOK_ENV
 from hftpc_bench.studies.regress import gate as rg
 from hftpc_bench.studies.regress import timing_gate as tg
 
@@ -237,12 +236,14 @@ def test_status_change_is_caught(baseline: Path, monkeypatch) -> None:
 
 
 @pytest.mark.slow
-def test_slowdown_fails_only_with_fail_on_timing(baseline: Path, monkeypatch) -> None:
+def test_slowdown_fails_only_with_fail_on_timing(baseline: Path, slow_qp_mpc) -> None:
     doc = json.loads(baseline.read_text())
     median_ms = doc["scenarios"][SCEN]["controllers"]["qp-mpc"]["timing"]["step_ms"]["median"]
-    monkeypatch.setenv(SLEEP_HOOK_ENV, f"qp-mpc={median_ms / 1000:.6f}")  # about 2x
+    # a plugin qp-mpc that busy-waits about one step more (2x), in the fresh processes too
+    plugin = slow_qp_mpc(median_ms / 1000)
     # judged whatever the neighbours do: qp-mpc's sub-millisecond steps are rarely preempted
-    args = ("--baseline", str(baseline), "--scenarios", SCEN, "--min-cpu-share", "0")
+    args = ("--baseline", str(baseline), "--scenarios", SCEN, "--min-cpu-share", "0",
+            "--plugin", str(plugin))
     res = _cli(*args, "--fail-on-timing")
     assert res.exit_code == 1, res.output
     assert "confirmed slower (failing: --fail-on-timing)" in res.output

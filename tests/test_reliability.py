@@ -24,6 +24,8 @@ from hftpc_bench.spec.scenario import load_scenario
 from hftpc_bench.storage.run_dir import write_json, write_parquet
 from hftpc_bench.studies.run import RunOutcome, run_scenario
 
+from .conftest import SLOW_QP_MPC_PLUGIN
+
 TINY = """\
 name: tiny
 Ts: 0.1
@@ -476,8 +478,8 @@ def test_per_step_time_limit_through_the_solver_option(tmp_path, controller, set
     _assert_counts_agree(out.run_dir, df, summary)
 
 
-def test_run_level_wall_clock_limit(tmp_path, monkeypatch):
-    monkeypatch.setenv("HFTPC_BENCH_TEST_SLEEP", "qp-mpc=0.02")  # a solver that hangs
+def test_run_level_wall_clock_limit(tmp_path, slow_qp_mpc):
+    slow_qp_mpc(0.02)  # a solver that hangs
     path = _write(tmp_path, runtime_yaml(steps=400, controllers="  run: [qp-mpc]"))
     res = _cli("run", path, "--out", tmp_path / "run", "--no-plots", "--quiet",
                "--max-wall", "0.3")
@@ -548,10 +550,11 @@ LONG_STEPS = 3000
 
 @pytest.fixture(scope="module")
 def interrupted_runs(tmp_path_factory):
-    """Two long runs in subprocesses, stopped by SIGINT and by SIGTERM (concurrently)."""
+    """Two long runs in subprocesses, stopped by SIGINT and by SIGTERM (concurrently); a
+    plugin qp-mpc busy-waits 5 ms per step (tests/plugins/slow_qp_mpc.py)."""
     base = tmp_path_factory.mktemp("interrupt")
     scenario = _write(base, runtime_yaml(steps=LONG_STEPS, controllers="  run: [qp-mpc]"))
-    env = {**os.environ, "HFTPC_BENCH_TEST_SLEEP": "qp-mpc=0.005",
+    env = {**os.environ, "HFTPC_BENCH_PLUGINS": str(SLOW_QP_MPC_PLUGIN), "SLOW_QP_MPC_S": "0.005",
            "HFTPC_BENCH_CACHE": str(base / "cache")}
     procs = {}
     for sig in (signal.SIGINT, signal.SIGTERM):

@@ -30,7 +30,7 @@ from hftpc_bench.studies.sweep.driver import (
     parse_key_path,
 )
 
-from .conftest import ROOT, scenario_path
+from .conftest import ROOT, SLOW_QP_MPC_PLUGIN, scenario_path
 
 KOTHARE = scenario_path("kothare1996_constrained")
 ARM = scenario_path("hybrid_arm")
@@ -332,7 +332,9 @@ axes:
     values: [1, 2, 3, 4, 5]
 """)
     out = tmp_path / "out"
-    env = dict(os.environ, HFTPC_BENCH_TEST_SLEEP="qp-mpc=0.04", MPLBACKEND="Agg")
+    # a plugin qp-mpc that busy-waits 40 ms per step (tests/plugins/slow_qp_mpc.py)
+    env = dict(os.environ, HFTPC_BENCH_PLUGINS=str(SLOW_QP_MPC_PLUGIN), SLOW_QP_MPC_S="0.04",
+               MPLBACKEND="Agg")
     cmd = [sys.executable, "-m", "hftpc_bench.cli", "sweep", str(f), "--workers", "1",
            "--out", str(out), "--quiet"]
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE,

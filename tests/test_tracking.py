@@ -121,7 +121,7 @@ def test_qp_mpc_stage_targets_are_the_trajectory_and_reach_r_k_plus_N() -> None:
                       "daqp")
     assert np.allclose(plan.x, tr.u[:N, 0], atol=1e-6)
     # the static target's terminal stage reads r(k+N), the last row of the preview
-    static = dataclasses.replace(st, target="static")
+    static = st.model_copy(update={"target": "static"})
     moved = r.copy()
     moved[N] += 0.1
     q1 = Q.build_qp(model, mode, [[0.0, 0.0]], np.zeros(1), r, np.zeros(1), static)

@@ -43,7 +43,7 @@ class ControllerEntry:
 
 
 _entries: dict[str, ControllerEntry] = {}
-_state = {"builtins": False, "discovering": False, "plugins": False}
+_state = {"builtins": False, "discovering": False}
 
 
 def register(name: str, *, settings: type[ControllerSettings], aliases: tuple[str, ...] = (),
@@ -88,10 +88,9 @@ def _ensure_builtins() -> None:
 
 
 def _ensure_loaded() -> None:
+    """The built-ins, then every plugin file named since the last call (each runs once)."""
     _ensure_builtins()
-    if not _state["plugins"]:
-        _state["plugins"] = True
-        plugins.load_plugins()
+    plugins.load_plugins()
 
 
 def entries() -> dict[str, ControllerEntry]:

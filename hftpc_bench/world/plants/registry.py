@@ -42,7 +42,7 @@ class PlantEntry:
 
 
 _entries: dict[str, PlantEntry] = {}
-_state = {"builtins": False, "discovering": False, "plugins": False}
+_state = {"builtins": False, "discovering": False}
 
 
 def register(kind: str, *, factory: PlantFactory, defaults: Mapping[str, float] | None = None,
@@ -83,9 +83,7 @@ def _ensure_builtins() -> None:
 def entries() -> dict[str, PlantEntry]:
     """Every registered plant kind, sorted."""
     _ensure_builtins()
-    if not _state["plugins"]:
-        _state["plugins"] = True
-        plugins.load_plugins()
+    plugins.load_plugins()  # every plugin file named since the last call (each runs once)
     return dict(sorted(_entries.items()))
 
 
