@@ -70,9 +70,11 @@ def load_plugins() -> None:
         before = _registrations["count"]
         try:
             spec.loader.exec_module(module)
-        except InputError:
+        except InputError as exc:  # e.g. a name registered twice: say which file did it
             sys.modules.pop(name, None)
-            raise
+            if exc.file:
+                raise
+            raise InputError(exc.detail, file=raw, key=exc.key, line=exc.line) from None
         except Exception as exc:  # noqa: BLE001 - any failure of the user's file is input
             sys.modules.pop(name, None)
             raise InputError(f"the plugin failed to import: {type(exc).__name__}: {exc}",

@@ -45,7 +45,7 @@ class Plant:
         d = int(self.delays[min(k, len(self.delays) - 1)])
         return self.history[d], d
 
-    def _record(self, x_next: np.ndarray) -> None:
+    def record(self, x_next: np.ndarray) -> None:
         self.history.appendleft(x_next)
 
     def process_noise(self) -> np.ndarray:

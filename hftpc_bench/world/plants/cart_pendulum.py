@@ -59,7 +59,7 @@ class CartPendulumPlant(Plant):
         xd, _ = self.delayed_state(k)
         x_next = integrate_sample(self.rhs_factory(float(u[0]), float(xd[3])), x, self.Ts)
         x_next = x_next + self.process_noise()
-        self._record(x_next)
+        self.record(x_next)
         return x_next
 
 

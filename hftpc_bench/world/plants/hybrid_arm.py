@@ -61,7 +61,7 @@ class HybridActuatorArmPlant(Plant):
             return np.array([om, dom, (-pr + up) / tau_p])
 
         x_next = integrate_sample(rhs, x, self.Ts) + self.process_noise()
-        self._record(x_next)
+        self.record(x_next)
         return x_next
 
 

@@ -52,5 +52,5 @@ class LinearPlant(Plant):
                 B = B + pval * self.parameter.B_coeff
             x_next += w[i] * (A @ x + md.Ad @ xd + B @ u + md.c)
         x_next = x_next + self.process_noise()
-        self._record(x_next)
+        self.record(x_next)
         return x_next

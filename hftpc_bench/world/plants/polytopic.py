@@ -63,7 +63,7 @@ class PolytopicPlant(LinearPlant):
             x_next += w[i] * (lam @ nxt)
         self.applied.append(lam)
         x_next = x_next + self.process_noise()
-        self._record(x_next)
+        self.record(x_next)
         return x_next
 
 
