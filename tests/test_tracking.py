@@ -17,10 +17,10 @@ from hftpc_bench.loop.closed_loop import simulate_controller
 from hftpc_bench.model.records import ReferenceSpec, Switching
 from hftpc_bench.model.references import setpoint_steps
 from hftpc_bench.spec.scenario import load_scenario, load_scenario_text
+from tests.spec.test_scenario import MINIMAL
 
 from .conftest import scenario_path
 from .qp_problems import make_mode, make_model
-from .test_scenario import MINIMAL
 
 TS = 0.02
 OMEGA = 2 * np.pi * 0.5

@@ -147,7 +147,8 @@ def schema_check(model: type[BaseModel], field: str, value: Any, key: str) -> No
     """A command-line override checked by the same schema field as the file's value."""
     info = model.model_fields[field]
     try:
-        TypeAdapter(Annotated[(info.annotation, *info.metadata)]).validate_python(value)
+        kind = Annotated[(info.annotation, *info.metadata)] if info.metadata else info.annotation
+        TypeAdapter(kind).validate_python(value)
     except ValidationError as exc:
         err = exc.errors()[0]
         raise InputError(f"{str(err['msg']).removeprefix('Value error, ')} (got {value!r}; "

@@ -12,8 +12,7 @@ from hftpc_bench.model.systems import delay_augment, zoh
 from hftpc_bench.spec.scenario import load_scenario
 from hftpc_bench.world.plants import make_plant
 from hftpc_bench.world.plants.base import draw_delays
-
-from .conftest import SCENARIOS
+from tests.conftest import SCENARIOS
 
 G, L, M_PEND, M_CART = 9.8, 0.5, 0.35, 0.95
 

@@ -22,8 +22,7 @@ from typer.testing import CliRunner
 from hftpc_bench.cli import app
 from hftpc_bench.errors import InputError
 from hftpc_bench.spec.scenario import load_scenario_text
-
-from .conftest import SCENARIOS
+from tests.conftest import SCENARIOS
 
 SHIPPED = sorted(p for p in SCENARIOS.rglob("*.yaml") if p.name != "set.yaml")
 SHIPPED_DATA = {p.name: yaml.safe_load(p.read_text(encoding="utf-8")) for p in SHIPPED}

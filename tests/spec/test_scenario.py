@@ -11,8 +11,7 @@ from typer.testing import CliRunner
 from hftpc_bench.cli import app
 from hftpc_bench.errors import DimensionError, InputError
 from hftpc_bench.spec.scenario import load_scenario, load_scenario_text
-
-from .conftest import SCENARIOS
+from tests.conftest import SCENARIOS
 
 MINIMAL = textwrap.dedent("""\
     name: tiny

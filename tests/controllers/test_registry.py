@@ -1,0 +1,87 @@
+"""The controller registry: the one list of controllers, each with its own Settings and
+preview length; the scenario's settings mapping and the command-line overrides."""
+
+from __future__ import annotations
+
+import pickle
+
+import pytest
+
+from hftpc_bench.controllers.hftpc.settings import HFTPCSettings, OfflineSettings
+from hftpc_bench.controllers.qp_mpc.settings import QPMPCSettings, RobustQPSettings
+from hftpc_bench.controllers.registry import (
+    controller_names,
+    default_settings,
+    entry,
+    preview_steps,
+    register,
+)
+from hftpc_bench.errors import InputError, UnknownNameError
+from hftpc_bench.model.records import with_settings
+from hftpc_bench.spec.scenario import load_scenario, load_scenario_text, override_settings
+from tests.conftest import SCENARIOS
+from tests.spec.test_scenario import MINIMAL
+
+
+def test_the_shipped_controllers_and_their_settings_models() -> None:
+    assert controller_names() == ["hftpc", "hftpc-offline", "qp-mpc", "robust-qp-mpc"]
+    assert {n: type(s) for n, s in default_settings().items()} == {
+        "hftpc": HFTPCSettings, "hftpc-offline": OfflineSettings, "qp-mpc": QPMPCSettings,
+        "robust-qp-mpc": RobustQPSettings}
+    assert entry("qp-mpc").section_keys == ("qp-mpc", "qp_mpc")
+    with pytest.raises(UnknownNameError, match="unknown controller 'qp-mcp' \\(did you mean"):
+        entry("qp-mcp")
+
+
+def test_replacing_a_name_needs_replace_true() -> None:
+    original = entry("qp-mpc")
+    with pytest.raises(InputError, match="registered already; pass replace=True"):
+        register("qp-mpc", settings=QPMPCSettings)(original.factory)
+    register("qp-mpc", settings=QPMPCSettings, aliases=("qp_mpc",), replace=True)(
+        original.factory)
+    assert entry("qp-mpc") == original
+    with pytest.raises(InputError, match="ControllerSettings subclass"):
+        register("x", settings=dict)  # type: ignore[arg-type]
+
+
+def test_every_controller_gets_settings_defaults_for_the_unmentioned() -> None:
+    sc = load_scenario_text(MINIMAL)
+    assert set(sc.controller_settings) == set(controller_names())
+    assert sc.settings_of("hftpc-offline") == OfflineSettings()
+    with pytest.raises(UnknownNameError, match="no settings for controller 'lqr'"):
+        sc.settings_of("lqr")
+    with pytest.raises(TypeError):
+        sc.controller_settings["qp-mpc"] = QPMPCSettings()  # type: ignore[index]
+    assert pickle.loads(pickle.dumps(sc)).controller_settings == sc.controller_settings
+
+
+def test_each_controller_sizes_its_own_preview() -> None:
+    sc = load_scenario_text(MINIMAL)
+    assert [preview_steps(sc, n) for n in controller_names()] == [20, 0, 20, 20]
+    sc = with_settings(with_settings(sc, "qp-mpc", horizon=7), "hftpc", trajectory_window=5)
+    assert preview_steps(sc, "qp-mpc") == 7 and preview_steps(sc, "hftpc") == 5
+    assert preview_steps(sc, "robust-qp-mpc") == 20  # no longer follows qp-mpc's horizon
+    assert preview_steps(sc, "an-injected-controller") == 0
+
+
+def test_overrides_set_the_field_in_every_controller_that_has_it() -> None:
+    sc = override_settings(load_scenario(SCENARIOS / "hybrid_arm.yaml"), horizon=9,
+                           qp_solver="osqp", sdp_solver="scs")
+    assert sc.settings_of("qp-mpc").horizon == sc.settings_of("robust-qp-mpc").horizon == 9
+    assert sc.settings_of("qp-mpc").qp_solver == sc.settings_of("robust-qp-mpc").qp_solver
+    assert sc.settings_of("hftpc").sdp_solver == sc.settings_of("hftpc-offline").sdp_solver
+    assert sc.settings_of("hftpc").sdp_solver == "scs"
+    assert sc.settings_of("hftpc").fallback_solver is None  # a field of another name
+    with pytest.raises(InputError, match="the file's key 'horizon' has the same limit"):
+        override_settings(sc, horizon=501)
+    with pytest.raises(UnknownNameError, match="key '--controller'"):
+        override_settings(sc, controllers=["nosuch"])
+
+
+def test_decoupled_settings_keep_their_old_defaults() -> None:
+    assert RobustQPSettings().reblend_tolerance == QPMPCSettings().reblend_tolerance
+    assert OfflineSettings().compensate == HFTPCSettings().compensate
+    assert (OfflineSettings().accept_certified_inaccurate
+            == HFTPCSettings().accept_certified_inaccurate)
+    text = MINIMAL + "controllers:\n  qp_mpc: {horizon: 5}\n"  # the underscore spelling
+    assert load_scenario_text(text).settings_of("qp-mpc").horizon == 5
