@@ -14,6 +14,7 @@ import importlib
 import pkgutil
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 from hftpc_bench import plugins
 from hftpc_bench.controllers.base import Controller
@@ -74,9 +75,9 @@ def _ensure_builtins() -> None:
         return
     _state["discovering"] = True
     try:
-        import hftpc_bench.controllers as package
-
-        for info in pkgutil.walk_packages(package.__path__, package.__name__ + "."):
+        # this package's folder, read without importing the package (no import cycle)
+        here = str(Path(__file__).resolve().parent)
+        for info in pkgutil.walk_packages([here], "hftpc_bench.controllers."):
             importlib.import_module(info.name)
         from importlib.metadata import entry_points
 

@@ -13,6 +13,7 @@ import importlib
 import pkgutil
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -67,9 +68,9 @@ def _ensure_builtins() -> None:
         return
     _state["discovering"] = True
     try:
-        import hftpc_bench.world.plants as package
-
-        for info in pkgutil.walk_packages(package.__path__, package.__name__ + "."):
+        # this package's folder, read without importing the package (no import cycle)
+        here = str(Path(__file__).resolve().parent)
+        for info in pkgutil.walk_packages([here], "hftpc_bench.world.plants."):
             importlib.import_module(info.name)
         from importlib.metadata import entry_points
 
