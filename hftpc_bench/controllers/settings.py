@@ -30,6 +30,12 @@ class ControllerSettings(BaseModel):
     def preview_steps(self) -> int:
         return 0
 
+    def memory_estimate(self, sc: Any, name: str) -> tuple[str, float, tuple] | None:
+        """(what, bytes, the file's key that drives the size) of this controller's largest
+        design-time array, checked up front against the memory limit (loop/guards.py);
+        None: nothing large."""
+        return None
+
 
 class ReblendSettings(ControllerSettings):
     """T-S models: the largest membership change for which a controller keeps what it

@@ -12,7 +12,9 @@ raises. The estimates are deliberately simple and measured, not exact:
 * qp-mpc: 48 bytes x (n_z + m) N x m N (the condensed prediction and cost matrices);
 * the closed loop: per step the recorded columns, their DataFrame and the concatenated table.
 
-Because the limit bounds the largest LMI up front, a solver call that cannot be interrupted
+The per-controller estimates are the controllers' own (`memory_estimate` of their Settings:
+controllers/hftpc/settings.py, controllers/qp_mpc/settings.py). Because the limit bounds the
+largest LMI up front, a solver call that cannot be interrupted
 (a signal waits until it returns) is bounded too.
 """
 
@@ -26,7 +28,6 @@ from hftpc_bench.model.records import Scenario
 
 MEMORY_LIMIT_ENV = "HFTPC_BENCH_MAX_MEMORY_GB"
 DEFAULT_LIMIT_GB = 2.0
-LMI_BYTES_PER_NZ4 = 700.0
 
 
 @dataclass(frozen=True)
@@ -53,28 +54,6 @@ def memory_limit_bytes() -> float:
     return gb * 1e9
 
 
-def lmi_size(sc: Scenario, name: str) -> tuple[int, int]:
-    """(n_z, L): the LMI state dimension and the vertex count of the largest vertex set,
-    counted as polytope.build_vertex_set builds them (before duplicates are removed)."""
-    import numpy as np
-
-    from hftpc_bench.controllers.hftpc.polytope import delayed_components
-
-    model = sc.model
-    n, d_min, d_max = model.n, model.delay.d_min, model.delay.d_max
-    settings = sc.settings_of(name)
-    method = getattr(settings, "delay_method", "augmented") if d_max else "none"
-    if method == "augmented":
-        keep = len(delayed_components(model)) if getattr(settings, "delay_reduce", True) else n
-        nz = n + keep * d_max
-        realizations = d_max - d_min + 1
-    else:
-        nz, realizations = n, 1
-    corners = 2 ** int(np.count_nonzero(np.asarray(model.loe_max) > 0))
-    L = sum(len(md.vertices) for md in model.modes) * corners * realizations
-    return nz, L
-
-
 def estimates(sc: Scenario, controllers: tuple[str, ...] | list[str], steps: int) -> list[Estimate]:
     model = sc.model
     n, m, p, q = model.n, model.m, model.p, len(model.tracked)
@@ -83,18 +62,11 @@ def estimates(sc: Scenario, controllers: tuple[str, ...] | list[str], steps: int
     per_step = 8 * cols + 40 * m * n + 200  # + the applied gain as a list of Python floats
     out.append(Estimate(f"the closed loop's recorded steps ({steps} steps, {cols} columns)",
                         3.0 * steps * per_step * max(len(controllers), 1), ("steps",)))
-    for name in controllers:
-        if name in ("hftpc", "hftpc-offline"):
-            nz, L = lmi_size(sc, name)
-            out.append(Estimate(f"{name}'s LMI (n_z = {nz} states, {L} vertices)",
-                                LMI_BYTES_PER_NZ4 * L * float(nz) ** 4,
-                                ("model", "modes", 0, "A")))
-        elif name == "qp-mpc":
-            d = n * (1 + model.delay.d_max)
-            N = sc.settings_of("qp-mpc").horizon
-            out.append(Estimate(f"qp-mpc's condensed QP (n_z = {d}, horizon {N})",
-                                48.0 * (d + m) * N * m * N,
-                                ("controllers", "qp-mpc", "horizon")))
+    for name in controllers:  # each controller's own estimate (its Settings)
+        if name in sc.controller_settings:
+            own = sc.settings_of(name).memory_estimate(sc, name)
+            if own is not None:
+                out.append(Estimate(*own))
     return out
 
 

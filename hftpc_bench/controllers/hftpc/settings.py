@@ -3,11 +3,41 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field, FiniteFloat
 
 from hftpc_bench.controllers.settings import Count, ReblendSettings
+
+LMI_BYTES_PER_NZ4 = 700.0  # measured: loop/guards.py
+
+
+def lmi_size(sc: Any, settings: Any) -> tuple[int, int]:
+    """(n_z, L): the LMI state dimension and the vertex count of the largest vertex set,
+    counted as polytope.build_vertex_set builds them (before duplicates are removed)."""
+    import numpy as np
+
+    from hftpc_bench.controllers.hftpc.polytope import delayed_components
+
+    model = sc.model
+    n, d_min, d_max = model.n, model.delay.d_min, model.delay.d_max
+    method = getattr(settings, "delay_method", "augmented") if d_max else "none"
+    if method == "augmented":
+        keep = len(delayed_components(model)) if getattr(settings, "delay_reduce", True) else n
+        nz = n + keep * d_max
+        realizations = d_max - d_min + 1
+    else:
+        nz, realizations = n, 1
+    corners = 2 ** int(np.count_nonzero(np.asarray(model.loe_max) > 0))
+    L = sum(len(md.vertices) for md in model.modes) * corners * realizations
+    return nz, L
+
+
+def lmi_estimate(sc: Any, settings: Any, name: str) -> tuple[str, float, tuple]:
+    """700 bytes x L x n_z^4 (the LMI's dense symmetric-basis maps)."""
+    nz, L = lmi_size(sc, settings)
+    return (f"{name}'s LMI (n_z = {nz} states, {L} vertices)",
+            LMI_BYTES_PER_NZ4 * L * float(nz) ** 4, ("model", "modes", 0, "A"))
 
 
 class HFTPCSettings(ReblendSettings):
@@ -33,6 +63,9 @@ class HFTPCSettings(ReblendSettings):
     def preview_steps(self) -> int:
         return self.trajectory_window
 
+    def memory_estimate(self, sc: Any, name: str) -> tuple[str, float, tuple]:
+        return lmi_estimate(sc, self, name)
+
 
 class OfflineSettings(ReblendSettings):
     n_ellipsoids: Count = Field(40, ge=2, le=500)
@@ -41,3 +74,6 @@ class OfflineSettings(ReblendSettings):
     # were read from hftpc's settings of the same names (same defaults)
     compensate: bool = True  # add u_comp from the fault estimate
     accept_certified_inaccurate: bool = True  # an inaccurate solve with a holding certificate
+
+    def memory_estimate(self, sc: Any, name: str) -> tuple[str, float, tuple]:
+        return lmi_estimate(sc, self, name)

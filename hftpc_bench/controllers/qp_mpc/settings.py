@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field, FiniteFloat
 
@@ -24,6 +24,13 @@ class QPMPCSettings(ReblendSettings):
     def preview_steps(self) -> int:
         """r(k..k+N): the N stages x_1..x_N and the trajectory's last sample."""
         return max(self.horizon, 1)
+
+    def memory_estimate(self, sc: Any, name: str) -> tuple[str, float, tuple]:
+        """48 bytes x (n_z + m) N x m N: the condensed prediction and cost matrices."""
+        model = sc.model
+        d, m, N = model.n * (1 + model.delay.d_max), model.m, self.horizon
+        return (f"{name}'s condensed QP (n_z = {d}, horizon {N})", 48.0 * (d + m) * N * m * N,
+                ("controllers", name, "horizon"))
 
 
 class RobustQPSettings(ControllerSettings):
