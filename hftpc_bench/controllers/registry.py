@@ -121,16 +121,6 @@ def unknown_message(name: str) -> str:
     return f"unknown controller '{name}'{hint}; known: {', '.join(names)}"
 
 
-def check_names(names, key: str) -> None:
-    """Every name registered, none twice (UnknownNameError / InputError at `key`)."""
-    known = entries()
-    for i, name in enumerate(names):
-        if name not in known:
-            raise UnknownNameError(unknown_message(name), key=key)
-        if name in names[:i]:
-            raise InputError(f"controller '{name}' is given twice", key=key)
-
-
 def default_settings() -> dict[str, ControllerSettings]:
     """Every controller's Settings with its defaults (a scenario that does not mention it)."""
     return {name: e.settings() for name, e in entries().items()}

@@ -23,8 +23,6 @@ from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationError
 from hftpc_bench.errors import InputError
 from hftpc_bench.spec.yaml_source import SourceDoc
 
-QUANTITIES = ("gamma0", "F0", "norm_F0", "radius_F0", "settling_time", "max_abs_u")
-
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
