@@ -207,7 +207,7 @@ def test_objective_reported_is_the_mpc_cost() -> None:
     for backend in ("daqp", "piqp"):  # solver's own objective / recomputed
         if backend not in BACKENDS:
             continue
-        sc = scenario_with(case.model, **dict(dataclasses.asdict(case.settings),
+        sc = scenario_with(case.model, **dict(case.settings.model_dump(),
                                               qp_solver=backend))
         ctl = Q.QPMPC(sc)
         ctx = dataclasses.replace(context(case.model, case.x_hist, case.u_prev, case.preview,
