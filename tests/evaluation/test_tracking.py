@@ -12,17 +12,18 @@ import pytest
 import hftpc_bench.controllers.qp_mpc.controller as Q
 from hftpc_bench.backends.qp_solve import solve_qp
 from hftpc_bench.controllers.qp_mpc.problem import build_qp
+from hftpc_bench.controllers.qp_mpc.settings import QPMPCSettings
 from hftpc_bench.controllers.trajectory import resolve_target, trajectory_map
 from hftpc_bench.evaluation import metrics as M
 from hftpc_bench.evaluation import tracking as T
 from hftpc_bench.evaluation.step_log import StepLog
 from hftpc_bench.loop.closed_loop import simulate_controller
-from hftpc_bench.model.records import QPMPCSettings, ReferenceSpec, Switching
+from hftpc_bench.model.records import ReferenceSpec, Switching
 from hftpc_bench.model.references import setpoint_steps
 from hftpc_bench.spec.scenario import load_scenario, load_scenario_text
 from tests.conftest import scenario_path
 from tests.controllers.qp_mpc.qp_problems import make_mode, make_model
-from tests.test_scenario import MINIMAL
+from tests.spec.test_scenario import MINIMAL
 
 TS = 0.02
 OMEGA = 2 * np.pi * 0.5
@@ -107,7 +108,7 @@ def test_resolve_target() -> None:
 
 def test_target_setting_is_validated_in_the_yaml() -> None:
     sc = load_scenario_text(MINIMAL + "controllers:\n  hftpc: {target: static}\n")
-    assert sc.hftpc.target == "static" and sc.qp_mpc.target == "auto"
+    assert sc.settings_of("hftpc").target == "static" and sc.settings_of("qp-mpc").target == "auto"
     with pytest.raises(Exception, match="target"):
         load_scenario_text(MINIMAL + "controllers:\n  qp-mpc: {target: moving}\n")
 
@@ -119,7 +120,7 @@ def test_qp_mpc_stage_targets_are_the_trajectory_and_reach_r_k_plus_N() -> None:
     model = double_integrator()
     mode = model.modes[0]
     N = 10
-    st = dataclasses.replace(QPMPCSettings(), horizon=N, target="trajectory")
+    st = QPMPCSettings(horizon=N, target="trajectory")
     r = sine(0, N + 1)
     tm = trajectory_map(model, mode, N + 1, with_fault=True)
     tr = tm.at(r, np.zeros(1))
@@ -128,7 +129,7 @@ def test_qp_mpc_stage_targets_are_the_trajectory_and_reach_r_k_plus_N() -> None:
                     "daqp")
     assert np.allclose(plan.x, tr.u[:N, 0], atol=1e-6)
     # the static target's terminal stage reads r(k+N), the last row of the preview
-    static = dataclasses.replace(st, target="static")
+    static = st.model_copy(update={"target": "static"})
     moved = r.copy()
     moved[N] += 0.1
     q1 = build_qp(model, mode, [[0.0, 0.0]], np.zeros(1), r, np.zeros(1), static)

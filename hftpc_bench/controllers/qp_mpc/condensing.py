@@ -34,6 +34,7 @@ import qpsolvers
 import scipy.linalg as sla
 import scipy.sparse as spa
 
+from hftpc_bench.controllers.qp_mpc.settings import QPMPCSettings
 from hftpc_bench.controllers.trajectory import (
     NO_STATIC_TARGET,
     StaticTargetMap,
@@ -41,7 +42,7 @@ from hftpc_bench.controllers.trajectory import (
     static_target_map,
     trajectory_map,
 )
-from hftpc_bench.model.records import ControllerModel, Mode, QPMPCSettings
+from hftpc_bench.model.records import ControllerModel, Mode
 from hftpc_bench.model.systems import augment_cols, delay_augment
 
 __all__ = ["Prediction", "StepMaps", "prediction_matrices", "stage_rows", "steady_tile",

@@ -21,12 +21,14 @@ import numpy as np
 
 from hftpc_bench.backends.qp import check_qp_solver, qp_backend
 from hftpc_bench.backends.qp_solve import FEAS_TOL, QPOutcome, solve_qp
-from hftpc_bench.controllers.base import ControlContext, ControlResult, register
+from hftpc_bench.controllers.base import ControlContext, ControlResult
 from hftpc_bench.controllers.common import BlendKeeper
 from hftpc_bench.controllers.qp_mpc.condensing import Prediction, prediction_matrices
 from hftpc_bench.controllers.qp_mpc.problem import plan_cost, step_vectors
+from hftpc_bench.controllers.qp_mpc.settings import QPMPCSettings
+from hftpc_bench.controllers.registry import register
 from hftpc_bench.controllers.trajectory import resolve_target, static_target_map
-from hftpc_bench.model.records import ControllerModel, Mode, QPMPCSettings, Scenario
+from hftpc_bench.model.records import ControllerModel, Mode, Scenario
 
 __all__ = ["QPMPC", "build"]
 
@@ -56,11 +58,11 @@ class QPMPC:
                  settings: QPMPCSettings | None = None) -> None:
         self.scenario = scenario
         self.model: ControllerModel = scenario.model
-        settings = settings or scenario.qp_mpc
+        settings = settings or scenario.settings_of("qp-mpc")
         # "auto" resolved against the scenario's references (trajectory for smooth ones)
         self.target_setting = settings.target
         self.target = resolve_target(settings.target, scenario.references)
-        self.settings: QPMPCSettings = replace(settings, target=self.target)
+        self.settings: QPMPCSettings = settings.model_copy(update={"target": self.target})
         if int(self.settings.horizon) < 1:
             raise ValueError(f"qp-mpc horizon must be >= 1; found {self.settings.horizon}")
         self.backend = check_qp_solver(self.settings.qp_solver)
@@ -257,7 +259,7 @@ class QPMPC:
         }
 
 
-@register("qp-mpc")
+@register("qp-mpc", settings=QPMPCSettings, aliases=("qp_mpc",))
 def build(scenario: Scenario) -> QPMPC:
     """Registry factory."""
     return QPMPC(scenario)

@@ -19,7 +19,8 @@ from hftpc_bench.controllers.qp_mpc.condensing import (
     stage_rows,
     steady_tile,
 )
-from hftpc_bench.model.records import ControllerModel, Mode, QPMPCSettings
+from hftpc_bench.controllers.qp_mpc.settings import QPMPCSettings
+from hftpc_bench.model.records import ControllerModel, Mode
 
 __all__ = ["StepQP", "build_qp", "plan_cost", "step_vectors"]
 

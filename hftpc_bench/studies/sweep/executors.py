@@ -72,7 +72,7 @@ class LocalExecutor(Executor):
             ctx.set_forkserver_preload(["hftpc_bench.studies.sweep.worker",
                                         "hftpc_bench.studies.run",
                                         "hftpc_bench.loop.closed_loop",
-                                        "hftpc_bench.controllers._load_all"])
+                                        "hftpc_bench.controllers.registry"])
         self.worker_pids = ctx.SimpleQueue()  # each worker puts its pid here as it starts
         self.pids: set[int] = set()  # the pids read from it so far
         self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,

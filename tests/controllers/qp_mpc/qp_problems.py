@@ -21,17 +21,18 @@ from hftpc_bench.backends.qp_solve import solve_qp
 from hftpc_bench.controllers.base import ControlContext
 from hftpc_bench.controllers.common import tracking_target
 from hftpc_bench.controllers.qp_mpc.problem import build_qp
+from hftpc_bench.controllers.qp_mpc.settings import QPMPCSettings
 from hftpc_bench.errors import InputError
 from hftpc_bench.model.records import (
     Bounds,
     ControllerModel,
     DelayBounds,
     Mode,
-    QPMPCSettings,
     Scenario,
     Switching,
     Vertex,
     frozen_array,
+    with_settings,
 )
 from hftpc_bench.model.systems import blend_modes, delay_augment
 from hftpc_bench.spec.scenario import load_scenario
@@ -76,8 +77,8 @@ def make_model(modes, Q0, R0, u_min=None, u_max=None, y_min=None, y_max=None,
 def scenario_with(model: ControllerModel, **settings) -> Scenario:
     """The kothare scenario carrying another controller model and QP-MPC settings."""
     base = base_scenario()
-    return dataclasses.replace(base, model=model,
-                               qp_mpc=dataclasses.replace(QPMPCSettings(), **settings))
+    return with_settings(dataclasses.replace(base, model=model), "qp-mpc",
+                         **QPMPCSettings(**settings).model_dump())
 
 
 def context(model: ControllerModel, x_hist, u_prev=None, preview=None, fa_hat=None,
@@ -220,7 +221,7 @@ def _model_key(sc) -> str:
     parts = [np.asarray(v).tobytes() for mode in md.modes
              for v in (mode.A, mode.B, mode.C, mode.Ad, mode.E, mode.c)]
     parts += [np.asarray(v).tobytes() for v in (md.Q0, md.R0, md.bounds.u_max, md.bounds.y_max)]
-    parts.append(repr((md.delay, sc.qp_mpc)).encode())
+    parts.append(repr((md.delay, sc.settings_of("qp-mpc"))).encode())
     return hashlib.sha256(b"".join(parts)).hexdigest()
 
 
@@ -260,7 +261,7 @@ def scenario_cases() -> list[Case]:
         if key in seen:
             continue
         seen.add(key)
-        md, st = sc.model, sc.qp_mpc
+        md, st = sc.model, sc.settings_of("qp-mpc")
         name = f.rsplit("/", 1)[-1].removesuffix(".yaml")
         modes = list(md.modes)
         if md.switching.kind == "fuzzy":

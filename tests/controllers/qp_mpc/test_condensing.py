@@ -9,7 +9,7 @@ import pytest
 import scipy.linalg as sla
 
 from hftpc_bench.controllers.qp_mpc.condensing import Prediction, prediction_matrices
-from hftpc_bench.model.records import QPMPCSettings
+from hftpc_bench.controllers.qp_mpc.settings import QPMPCSettings
 from hftpc_bench.model.systems import augment_cols, blend_modes, delay_augment
 from hftpc_bench.spec.scenario import load_scenario
 
@@ -111,9 +111,9 @@ def test_fast_prediction_matrices_equal_the_dense_construction_blended_pendulum(
     sc = load_scenario(SCENARIOS / "fuzzy_pendulum.yaml")
     mode = blend_modes(sc.model.modes, np.array([0.37, 0.63]))
     assert mode.name == "blend"
-    pred = prediction_matrices(sc.model, mode, sc.qp_mpc, probe_target=False)
+    pred = prediction_matrices(sc.model, mode, sc.settings_of("qp-mpc"), probe_target=False)
     assert pred.nz == 16 and pred.N == 20
-    assert_prediction_matches(pred, reference_prediction(sc.model, mode, sc.qp_mpc))
+    assert_prediction_matches(pred, reference_prediction(sc.model, mode, sc.settings_of("qp-mpc")))
 
 
 def test_augmented_prediction_matches_direct_delayed_simulation() -> None:

@@ -8,10 +8,10 @@ import numpy as np
 import qpsolvers
 
 from hftpc_bench.backends.qp_solve import solve_qp
-from hftpc_bench.controllers.base import _REGISTRY
 from hftpc_bench.controllers.common import tracking_target
 from hftpc_bench.controllers.qp_mpc import controller as Q
 from hftpc_bench.controllers.qp_mpc.problem import build_qp
+from hftpc_bench.controllers.registry import entry
 from hftpc_bench.model.records import Switching
 from hftpc_bench.model.systems import blend_modes
 
@@ -121,7 +121,7 @@ def test_solver_exception_is_recorded_and_the_shifted_plan_applied(monkeypatch) 
     first = ctl.step(context(model, [[1.0, 0.0]]))
     assert first.status == "optimal"
     plan = solve_qp(build_qp(model, model.modes[0], [[1.0, 0.0]], np.zeros(1),
-                                 np.zeros((1, 1)), np.zeros(1), sc.qp_mpc), "daqp").x
+                                 np.zeros((1, 1)), np.zeros(1), sc.settings_of("qp-mpc")), "daqp").x
 
     def boom(*args, **kwargs):
         raise RuntimeError("boom from the test")
@@ -184,10 +184,11 @@ def test_dare_failure_falls_back_to_q0_and_is_described() -> None:
 
 def test_registered_and_described() -> None:
     sc = base_scenario()
-    assert _REGISTRY["qp-mpc"] is Q.build
+    assert entry("qp-mpc").factory is Q.build
     ctl = Q.build(sc)
     d = ctl.describe()
-    assert d["backend"] == sc.qp_mpc.qp_solver and d["horizon"] == sc.qp_mpc.horizon
+    st = sc.settings_of("qp-mpc")
+    assert d["backend"] == st.qp_solver and d["horizon"] == st.horizon
     assert d["delay_model"] == {"kind": "none"} and d["terminal_per_mode"] == {"angular": "dare"}
     res = ctl.step(context(sc.model, [[1.0, 0.0]]))
     assert res.certified is None and res.info["fallback"] is None

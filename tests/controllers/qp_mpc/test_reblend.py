@@ -12,13 +12,14 @@ from hftpc_bench.backends.qp_solve import solve_qp
 from hftpc_bench.cli import app
 from hftpc_bench.controllers.qp_mpc import controller as Q
 from hftpc_bench.controllers.qp_mpc.problem import build_qp
+from hftpc_bench.controllers.qp_mpc.settings import QPMPCSettings
 from hftpc_bench.errors import InputError
-from hftpc_bench.model.records import QPMPCSettings, Switching
+from hftpc_bench.model.records import Switching
 from hftpc_bench.model.systems import blend_modes
 from hftpc_bench.spec.scenario import load_scenario, load_scenario_text
+from tests.spec.test_scenario import MINIMAL
 
 from ...conftest import SCENARIOS
-from ...test_scenario import MINIMAL
 from .qp_problems import context, make_mode, make_model, scenario_with
 
 # ------------------------------------------------------------------ re-blending
@@ -123,10 +124,10 @@ def test_negative_tolerance_is_refused() -> None:
 
 
 def test_scenario_key_default_value_and_negative_value() -> None:
-    assert load_scenario_text(MINIMAL).qp_mpc.reblend_tolerance == 1e-2
+    assert load_scenario_text(MINIMAL).settings_of("qp-mpc").reblend_tolerance == 1e-2
     assert QPMPCSettings().reblend_tolerance == 1e-2
     good = MINIMAL + "controllers:\n  qp-mpc: {reblend_tolerance: 0}\n"
-    assert load_scenario_text(good).qp_mpc.reblend_tolerance == 0.0
+    assert load_scenario_text(good).settings_of("qp-mpc").reblend_tolerance == 0.0
     text = MINIMAL + "controllers:\n  qp-mpc: {reblend_tolerance: -0.01}\n"
     with pytest.raises(InputError) as info:
         load_scenario_text(text, file="bad.yaml")
@@ -141,7 +142,7 @@ def test_scenario_key_default_value_and_negative_value() -> None:
 @pytest.mark.parametrize("section", ["hftpc", "hftpc-offline"])
 def test_the_lmi_controllers_take_the_same_key(section: str) -> None:
     sc = load_scenario_text(MINIMAL + f"controllers:\n  {section}: {{reblend_tolerance: 0}}\n")
-    settings = sc.hftpc if section == "hftpc" else sc.offline
+    settings = sc.settings_of("hftpc") if section == "hftpc" else sc.settings_of("hftpc-offline")
     assert settings.reblend_tolerance == 0.0
     text = MINIMAL + f"controllers:\n  {section}: {{reblend_tolerance: -0.5}}\n"
     with pytest.raises(InputError) as info:
