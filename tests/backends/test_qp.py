@@ -164,7 +164,7 @@ def test_every_installed_backend_has_a_record_whose_options_it_accepts() -> None
         assert check_qp_solver(backend) == backend
         if spec.time_limit_option is not None:  # the option is accepted where it is named
             opts = {**spec.options, spec.time_limit_option: 1.0}
-            qp = build_qp(*_one_qp(), base_scenario().qp_mpc)
+            qp = build_qp(*_one_qp(), base_scenario().settings_of("qp-mpc"))
             assert solve_qp(qp, backend, options=opts).status == "optimal", backend
 
 
@@ -203,7 +203,7 @@ def test_the_regress_gate_compares_iterations_of_the_deterministic_backends() ->
 
 
 def test_solve_qp_reports_the_backend_objective_only_where_it_is_trusted() -> None:
-    qp = build_qp(*_one_qp(), base_scenario().qp_mpc)
+    qp = build_qp(*_one_qp(), base_scenario().settings_of("qp-mpc"))
     for backend in BACKENDS:
         out = solve_qp(qp, backend)
         assert out.status == "optimal", backend
