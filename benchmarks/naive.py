@@ -29,10 +29,16 @@ import warnings
 import cvxpy as cp
 import numpy as np
 
-from hftpc_bench.controllers.hftpc.certificate import LMIData, LMISolution, LMIStructure, certify
-from hftpc_bench.controllers.hftpc.lmi_problem import KothareProblem, SolveOutcome, state_scaling
-from hftpc_bench.controllers.hftpc.online import (
-    HFTPC,
+from hftpc_bench.controllers.hftpc.certificate import certify
+from hftpc_bench.controllers.hftpc.lmi_problem import KothareProblem, state_scaling
+from hftpc_bench.controllers.hftpc.lmi_records import (
+    LMIData,
+    LMISolution,
+    LMIStructure,
+    SolveOutcome,
+)
+from hftpc_bench.controllers.hftpc.online import HFTPC
+from hftpc_bench.controllers.hftpc.solve_attempts import (
     SOLVER_ATTEMPTS,
     CertifiedSolve,
     acceptable,

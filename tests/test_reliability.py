@@ -328,9 +328,9 @@ def test_infeasible_sdp_is_recorded(tmp_path):
 
 
 def test_uncertified_lmi_solution_is_counted_and_not_applied(tmp_path, monkeypatch):
-    from hftpc_bench.controllers.hftpc import online as lmi_minmax
+    from hftpc_bench.controllers.hftpc import solve_attempts
 
-    real = lmi_minmax.certify
+    real = solve_attempts.certify
     calls = {"n": 0}
 
     def flaky(*args, **kwargs):  # the design solve and step 0 pass, every later one fails
@@ -339,7 +339,7 @@ def test_uncertified_lmi_solution_is_counted_and_not_applied(tmp_path, monkeypat
         return cert if calls["n"] <= 2 else dataclasses.replace(
             cert, certified=False, reason="forced by the test")
 
-    monkeypatch.setattr(lmi_minmax, "certify", flaky)
+    monkeypatch.setattr(solve_attempts, "certify", flaky)
     out, df, summary = _run(tmp_path, runtime_yaml(), ["hftpc"])
     c = summary["controllers"]["hftpc"]
     assert c["uncertified_steps"] >= 10 and c["status_counts"].get("uncertified_kept_previous")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from hftpc_bench.controllers.base import ControlContext
 from hftpc_bench.controllers.trajectory import static_target
 from hftpc_bench.model.records import ControllerModel, Mode
 from hftpc_bench.model.systems import blend_modes
@@ -64,7 +63,3 @@ def tracking_target(model: ControllerModel, mode: Mode, reference: np.ndarray,
     hence A + Ad.
     """
     return static_target(model, mode, reference, fa_hat)
-
-
-def reference_now(ctx: ControlContext) -> np.ndarray:
-    return ctx.reference

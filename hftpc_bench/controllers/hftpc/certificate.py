@@ -6,93 +6,24 @@ gain is certified only if every block passes (relative eigenvalue >= -tol), Q is
 definite and the input/output bound inequalities hold. The closed-loop spectral radius per
 vertex is computed for the report only: it is not part of the proof.
 
-The same `LMIStructure` describes the problem to the cvxpy builder (lmi_minmax.py) and to this
-check, so both see the same blocks; the blocks here are written out again in numpy on purpose.
+The blocks are those of textbook_blocks.py (the readable reference), filled into one stack
+laid out by `CertifyPlan` (lmi_records.py).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from functools import cached_property
+from dataclasses import dataclass
 
 import numpy as np
 
+from hftpc_bench.controllers.hftpc.lmi_records import (
+    CertifyPlan,
+    LMIData,
+    LMISolution,
+    LMIStructure,
+)
 from hftpc_bench.controllers.hftpc.polytope import VertexSet
-
-
-@dataclass(frozen=True)
-class LMIStructure:
-    """What defines one min-max LMI problem apart from the per-step data.
-
-    Wh: (r, nz) factor with Wh' Wh = state weight on the LMI's state; Rh: (m, m) with
-    Rh' Rh = R; u_rows / y_rows: indices of the bounded inputs / outputs; nested: an extra
-    Q <= Q_prev constraint (offline ellipsoid tables); lk_w_cap: the LK problem's
-    W <= lk_w_cap * dbar * Q, which keeps its optimum attained when Ad is rank-deficient.
-    """
-
-    vset: VertexSet
-    Wh: np.ndarray
-    Rh: np.ndarray
-    u_rows: tuple[int, ...] = ()
-    y_rows: tuple[int, ...] = ()
-    nested: bool = False
-    lk_w_cap: float = 100.0
-
-    @property
-    def lk(self) -> bool:
-        return self.vset.method == "lk"
-
-    @cached_property
-    def u_index(self) -> np.ndarray:
-        """u_rows as an index array (a step indexes with it; a tuple would be converted)."""
-        return np.array(self.u_rows, dtype=np.intp)
-
-    @cached_property
-    def y_index(self) -> np.ndarray:
-        return np.array(self.y_rows, dtype=np.intp)
-
-    @cached_property
-    def certify_plan(self) -> _Plan:
-        """The layout `certify` fills (built on first use, then kept with the structure)."""
-        return _Plan(self)
-
-
-@dataclass
-class LMISolution:
-    """Values returned by a solve, in the (scaled) coordinates the problem was solved in.
-
-    X and Z are the bound-normalised X~ = D X D, Z~ (see LMIData); diag <= 1 is the bound.
-    """
-
-    Q: np.ndarray
-    Y: np.ndarray
-    gamma: float
-    X: np.ndarray | None = None
-    Z: np.ndarray | None = None
-    W: np.ndarray | None = None
-    T: np.ndarray | None = None
-
-    @property
-    def F(self) -> np.ndarray:
-        """F = Y Q^-1 (solved, not inverted)."""
-        return np.linalg.solve(self.Q, self.Y.T).T
-
-
-@dataclass(frozen=True)
-class LMIData:
-    """The per-step data: scaled state, inverse scaled bounds, LK history factor, Q_prev.
-
-    The bounds enter as 1/u_max: Kothare's [X Y; Y' Q] >= 0, X_hh <= u_max^2 is used in the
-    congruent form [X~ D Y; Y'D Q] >= 0, X~_hh <= 1 with D = diag(1/u_max), so that a loose
-    bound (u_max/||x|| large near the target) does not put huge numbers into the problem.
-    """
-
-    x: np.ndarray  # (nz,)
-    u_inv: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (len(u_rows),) 1/u_max
-    y_inv: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (len(y_rows),) 1/y_max
-    G: np.ndarray | None = None  # (n, d_max): columns sqrt(n_j) x(k-j), LK only
-    Q_prev: np.ndarray | None = None  # nested tables only
 
 
 @dataclass(frozen=True)
@@ -114,163 +45,9 @@ class Certificate:
         return max(self.spectral_radius) if self.spectral_radius else float("nan")
 
 
-def _sym(M: np.ndarray) -> np.ndarray:
+def sym_part(M: np.ndarray) -> np.ndarray:
+    """The symmetric part of a matrix (or of a stack of them)."""
     return 0.5 * (M + np.swapaxes(M, -1, -2))
-
-
-def _sym_norm(M: np.ndarray) -> float:
-    """Spectral norm of the symmetric part (largest |eigenvalue|)."""
-    ev = np.linalg.eigvalsh(_sym(M))
-    return float(np.max(np.abs(ev))) if ev.size else 0.0
-
-
-def _vertex_blocks(struct: LMIStructure, sol: LMISolution) -> np.ndarray:
-    """(L, k, k) stack of the textbook vertex LMIs (docs/formulations.md 2 / 4(b)), by slices."""
-    vs = struct.vset
-    Q, Y, g = sol.Q, sol.Y, float(sol.gamma)
-    Wh, Rh = struct.Wh, struct.Rh
-    nz, m, r, L = vs.nz, vs.m, Wh.shape[0], vs.size
-    A = np.asarray(vs.A)
-    B = np.asarray(vs.B)
-    Phi = A @ Q + B @ Y  # (L, nz, nz)
-    QW, YR = Q @ Wh.T, Y.T @ Rh.T
-    n = nz
-    if struct.lk:
-        W = sol.W
-        Ad = np.asarray(vs.Ad)
-        k = 3 * n + r + m + n
-        M = np.zeros((L, k, k))
-        i1, i2, i3, i4, i5 = n, 2 * n, 3 * n, 3 * n + r, 3 * n + r + m
-        M[:, :i1, :i1] = Q
-        M[:, :i1, i2:i3] = np.swapaxes(Phi, 1, 2)
-        M[:, :i1, i3:i4] = QW
-        M[:, :i1, i4:i5] = YR
-        M[:, :i1, i5:] = Q
-        M[:, i1:i2, i1:i2] = W
-        M[:, i1:i2, i2:i3] = W @ np.swapaxes(Ad, 1, 2)
-        M[:, i2:i3, :i1] = Phi
-        M[:, i2:i3, i1:i2] = Ad @ W
-        M[:, i2:i3, i2:i3] = Q
-        M[:, i3:i4, :i1] = QW.T
-        M[:, i3:i4, i3:i4] = g * np.eye(r)
-        M[:, i4:i5, :i1] = YR.T
-        M[:, i4:i5, i4:i5] = g * np.eye(m)
-        M[:, i5:, :i1] = Q
-        M[:, i5:, i5:] = W / vs.dbar
-        return M
-    k = 2 * n + r + m
-    M = np.zeros((L, k, k))
-    M[:, :n, :n] = Q
-    M[:, :n, n:2 * n] = np.swapaxes(Phi, 1, 2)
-    M[:, :n, 2 * n:2 * n + r] = QW
-    M[:, :n, 2 * n + r:] = YR
-    M[:, n:2 * n, :n] = Phi
-    M[:, n:2 * n, n:2 * n] = Q
-    M[:, 2 * n:2 * n + r, :n] = QW.T
-    M[:, 2 * n:2 * n + r, 2 * n:2 * n + r] = g * np.eye(r)
-    M[:, 2 * n + r:, :n] = YR.T
-    M[:, 2 * n + r:, 2 * n + r:] = g * np.eye(m)
-    return M
-
-
-def _output_blocks(struct: LMIStructure, sol: LMISolution, data: LMIData) -> np.ndarray:
-    vs = struct.vset
-    Q, Y, Z = sol.Q, sol.Y, sol.Z
-    nz, L = vs.nz, vs.size
-    rows = list(struct.y_rows)
-    yi = np.asarray(data.y_inv, float)[:, None]
-    Cb = yi[None] * np.asarray(vs.C)[:, rows, :]  # (L, pb, nz)
-    CAQBY = Cb @ (np.asarray(vs.A) @ Q + np.asarray(vs.B) @ Y)
-    pb = len(rows)
-    if struct.lk:
-        W = sol.W
-        CAdW = Cb @ np.asarray(vs.Ad) @ W
-        k = pb + 2 * nz
-        M = np.zeros((L, k, k))
-        M[:, :pb, :pb] = Z
-        M[:, :pb, pb:pb + nz] = CAQBY
-        M[:, :pb, pb + nz:] = CAdW
-        M[:, pb:pb + nz, :pb] = np.swapaxes(CAQBY, 1, 2)
-        M[:, pb:pb + nz, pb:pb + nz] = Q
-        M[:, pb + nz:, :pb] = np.swapaxes(CAdW, 1, 2)
-        M[:, pb + nz:, pb + nz:] = W
-        return M
-    k = pb + nz
-    M = np.zeros((L, k, k))
-    M[:, :pb, :pb] = Z
-    M[:, :pb, pb:] = CAQBY
-    M[:, pb:, :pb] = np.swapaxes(CAQBY, 1, 2)
-    M[:, pb:, pb:] = Q
-    return M
-
-
-def _block_groups(struct: LMIStructure, sol: LMISolution, data: LMIData
-                  ) -> list[tuple[list[str], np.ndarray, float | None]]:
-    """The blocks as groups (names, (g, k, k) stack, scale): vertex and output blocks stacked."""
-    vs = struct.vset
-    Q = sol.Q
-    nz = vs.nz
-    x = np.asarray(data.x, float).reshape(nz)
-    groups: list[tuple[list[str], np.ndarray, float | None]] = []
-
-    def add(name: str, M: np.ndarray, *terms: np.ndarray) -> None:
-        scale = float(sum(_sym_norm(t) for t in terms)) if terms else None
-        groups.append(([name], M[None], scale))
-
-    def framed(corner: float) -> np.ndarray:
-        M = np.empty((nz + 1, nz + 1))
-        M[0, 0] = corner
-        M[0, 1:] = x
-        M[1:, 0] = x
-        M[1:, 1:] = Q
-        return M
-
-    if struct.lk:
-        W, T, G = sol.W, sol.T, data.G
-        if W is None or T is None or G is None:
-            raise ValueError("an LK solution needs W, T and the history factor G")
-        add("initial", framed(1.0 - float(np.trace(T))))
-        dm = T.shape[0]
-        H = np.empty((dm + nz, dm + nz))
-        H[:dm, :dm], H[:dm, dm:], H[dm:, :dm], H[dm:, dm:] = T, G.T, G, W
-        add("history", H)
-        cap = struct.lk_w_cap * vs.dbar * Q
-        add("lk_cap", cap - W, cap, W)
-    else:
-        add("initial", framed(1.0))
-    groups.append(([f"vertex {j}" for j in range(vs.size)], _vertex_blocks(struct, sol), None))
-    if struct.u_rows:
-        X = sol.X
-        if X is None:
-            raise ValueError("a solution with input bounds needs X")
-        DY = np.asarray(data.u_inv, float)[:, None] * sol.Y[list(struct.u_rows)]
-        mb = X.shape[0]
-        M = np.empty((mb + nz, mb + nz))
-        M[:mb, :mb], M[:mb, mb:], M[mb:, :mb], M[mb:, mb:] = X, DY, DY.T, Q
-        add("input", M)
-    if struct.y_rows:
-        if sol.Z is None:
-            raise ValueError("a solution with output bounds needs Z")
-        groups.append(([f"output {j}" for j in range(vs.size)],
-                       _output_blocks(struct, sol, data), None))
-    if struct.nested:
-        if data.Q_prev is None:
-            raise ValueError("a nested problem needs Q_prev")
-        add("nested", data.Q_prev - Q, data.Q_prev, Q)
-    return groups
-
-
-def lmi_blocks(struct: LMIStructure, sol: LMISolution, data: LMIData
-               ) -> list[tuple[str, np.ndarray, float | None]]:
-    """Every matrix inequality block at `sol` (each must be >= 0), with its reference scale.
-
-    The scale (None) is the block's own norm, except for a difference of two terms: when
-    such a constraint is active the block is ~0 and its own norm says nothing, so the sum
-    of the terms' norms is used. Vertex and output blocks are the textbook ones
-    (docs/formulations.md 2 and 4(b)), whatever form the solver was given.
-    """
-    return [(name, M, scale) for names, stack, scale in _block_groups(struct, sol, data)
-            for name, M in zip(names, stack, strict=True)]
 
 
 def closed_loop_radii(vs: VertexSet, F: np.ndarray) -> tuple[float, ...]:
@@ -294,161 +71,12 @@ def closed_loop_radii(vs: VertexSet, F: np.ndarray) -> tuple[float, ...]:
     return tuple(float(r) for r in rho.reshape(len(delays), L).max(axis=0))
 
 
-class _Plan:
-    """Per-structure layout of the one (N, k, k) eigenvalue stack that `certify` fills.
-
-    Rows: the blocks of `_block_groups` in its order, then Q (absolute scale), then W and
-    Q_prev (norms only: the scales of the difference blocks). A step computes the few
-    products the blocks are made of ("ingredients"), concatenates them and scatters them
-    into the stack with index arrays built here once, then makes one eigvalsh call: a
-    handful of numpy calls instead of one per sub-block (the step-time budget of an online
-    controller). `lmi_blocks` stays the readable reference the tests compare this against.
-    """
-
-    def __init__(self, struct: LMIStructure) -> None:
-        vs = struct.vset
-        self.A = np.asarray(vs.A, float)
-        self.B = np.asarray(vs.B, float)
-        self.Ad = np.asarray(vs.Ad, float)
-        nz, m, L, dm = vs.nz, vs.m, vs.size, vs.d_max
-        r = struct.Wh.shape[0]
-        self.WhT, self.RhT = struct.Wh.T, struct.Rh.T
-        self.lk, self.nested = struct.lk, struct.nested
-        self.u_index, self.y_index = struct.u_index, struct.y_index
-        mb, pb = len(struct.u_rows), len(struct.y_rows)
-        self.Cy = np.asarray(vs.C, float)[:, self.y_index, :] if pb else None
-        self.cap = struct.lk_w_cap * vs.dbar
-        self.dbar = vs.dbar
-        shapes: dict[str, tuple[int, ...]] = {"c": (1, 1), "g": (1, 1), "x": (1, nz),
-                                              "Q": (nz, nz), "Phi": (L, nz, nz),
-                                              "QW": (nz, r), "YR": (nz, m)}
-        if self.lk:
-            shapes.update(W=(nz, nz), AdW=(L, nz, nz), T=(dm, dm), G=(nz, dm),
-                          capW=(nz, nz), Wd=(nz, nz))
-        if mb:
-            shapes.update(X=(mb, mb), DY=(mb, nz))
-        if pb:
-            shapes["Z"] = (pb, pb)
-            shapes["CP"] = (L, pb, nz)
-            if self.lk:
-                shapes["CAdW"] = (L, pb, nz)
-        if self.nested:
-            shapes.update(Qd=(nz, nz), Qp=(nz, nz))
-        self.ingredients = tuple(shapes)
-        offset, at = {}, 0
-        for name, shp in shapes.items():
-            offset[name] = at
-            at += int(np.prod(shp))
-        self.vec_size = at
-        # blocks: (name, order, placements (ingredient, vertex, row, col, transposed),
-        # diagonal runs of gamma (start, count))
-        blocks: list[tuple[str, int, list[tuple], list[tuple[int, int]]]] = []
-        blocks.append(("initial", nz + 1, [("c", None, 0, 0, False), ("x", None, 0, 1, False),
-                                           ("x", None, 1, 0, True), ("Q", None, 1, 1, False)],
-                       []))
-        if self.lk:
-            blocks.append(("history", dm + nz, [("T", None, 0, 0, False),
-                                                ("G", None, 0, dm, True),
-                                                ("G", None, dm, 0, False),
-                                                ("W", None, dm, dm, False)], []))
-            blocks.append(("lk_cap", nz, [("capW", None, 0, 0, False)], []))
-        n = nz
-        for j in range(L):
-            if self.lk:
-                i1, i2, i3, i4, i5 = n, 2 * n, 3 * n, 3 * n + r, 3 * n + r + m
-                pl = [("Q", None, 0, 0, False), ("Phi", j, 0, i2, True),
-                      ("QW", None, 0, i3, False), ("YR", None, 0, i4, False),
-                      ("Q", None, 0, i5, False), ("W", None, i1, i1, False),
-                      ("AdW", j, i1, i2, True), ("Phi", j, i2, 0, False),
-                      ("AdW", j, i2, i1, False), ("Q", None, i2, i2, False),
-                      ("QW", None, i3, 0, True), ("YR", None, i4, 0, True),
-                      ("Q", None, i5, 0, False), ("Wd", None, i5, i5, False)]
-                blocks.append((f"vertex {j}", 4 * n + r + m, pl, [(i3, r + m)]))
-            else:
-                pl = [("Q", None, 0, 0, False), ("Phi", j, 0, n, True),
-                      ("QW", None, 0, 2 * n, False), ("YR", None, 0, 2 * n + r, False),
-                      ("Phi", j, n, 0, False), ("Q", None, n, n, False),
-                      ("QW", None, 2 * n, 0, True), ("YR", None, 2 * n + r, 0, True)]
-                blocks.append((f"vertex {j}", 2 * n + r + m, pl, [(2 * n, r + m)]))
-        if mb:
-            blocks.append(("input", mb + nz, [("X", None, 0, 0, False), ("DY", None, 0, mb, False),
-                                              ("DY", None, mb, 0, True),
-                                              ("Q", None, mb, mb, False)], []))
-        for j in range(L if pb else 0):
-            pl = [("Z", None, 0, 0, False), ("CP", j, 0, pb, False), ("CP", j, pb, 0, True),
-                  ("Q", None, pb, pb, False)]
-            if self.lk:
-                pl += [("CAdW", j, 0, pb + nz, False), ("CAdW", j, pb + nz, 0, True),
-                       ("W", None, pb + nz, pb + nz, False)]
-            blocks.append((f"output {j}", pb + (2 * nz if self.lk else nz), pl, []))
-        if self.nested:
-            blocks.append(("nested", nz, [("Qd", None, 0, 0, False)], []))
-        self.n_check = len(blocks)
-        blocks.append(("Q", nz, [("Q", None, 0, 0, False)], []))
-        if self.lk:
-            blocks.append(("W", nz, [("W", None, 0, 0, False)], []))
-        if self.nested:
-            blocks.append(("Q_prev", nz, [("Qp", None, 0, 0, False)], []))
-        self.names = [b[0] for b in blocks]
-        index = {name: i for i, name in enumerate(self.names)}
-        self.i_Q = index["Q"]
-        self.i_W = index.get("W", -1)
-        self.i_cap = index.get("lk_cap", -1)
-        self.i_nested = index.get("nested", -1)
-        self.i_Qp = index.get("Q_prev", -1)
-        sizes = [b[1] for b in blocks]
-        self.N, self.k = len(blocks), max(sizes)
-        k = self.k
-        dst: list[np.ndarray] = []
-        src: list[np.ndarray] = []
-        for bi, (_, _, placements, diag_runs) in enumerate(blocks):
-            for ing, j, r0, c0, transposed in placements:
-                shp = shapes[ing]
-                rows, cols = shp[-2], shp[-1]
-                base = offset[ing] + (j * rows * cols if j is not None else 0)
-                I, J = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
-                src.append((base + I * cols + J).ravel())
-                dr, dc = (r0 + J, c0 + I) if transposed else (r0 + I, c0 + J)
-                dst.append((bi * k * k + dr * k + dc).ravel())
-            for start, count in diag_runs:
-                d = np.arange(start, start + count)
-                dst.append(bi * k * k + d * k + d)
-                src.append(np.full(count, offset["g"]))
-        # a block smaller than k is padded on the diagonal with its own (0, 0) entry: a
-        # Rayleigh quotient, so it lies between the block's smallest and largest eigenvalue
-        # and leaves both unchanged (an entry that is not placed is 0, equally so)
-        corner = {int(d): int(c) for d, c in zip(np.concatenate(dst), np.concatenate(src),
-                                                 strict=True)}
-        for bi, ki in enumerate(sizes):
-            c = corner.get(bi * k * k)
-            if ki < k and c is not None:
-                d = np.arange(ki, k)
-                dst.append(bi * k * k + d * k + d)
-                src.append(np.full(k - ki, c))
-        self.dst = np.concatenate(dst).astype(np.intp)
-        self.src = np.concatenate(src).astype(np.intp)
-        # the congruence of `_scaled_min_eigs`: per checked block, its diagonal sub-blocks
-        # (start, size, factor): "LQ" L_Q^-1, "LW" L_W^-1, "LWd" sqrt(dbar) L_W^-1 (for
-        # W / dbar), "g" gamma^-1/2; the others (the corner 1, T, X~, Z~: scale 1 by their
-        # normalisation) keep the identity
-        factor = {"Q": "LQ", "W": "LW", "Wd": "LWd", "capW": "LQ", "Qd": "LQ"}
-        self.congruence: list[list[tuple[int, int, str]]] = []
-        self.sizes = sizes
-        for _, _, placements, diag_runs in blocks[:self.n_check]:
-            parts: dict[int, tuple[int, str]] = {}
-            for ing, _j, r0, c0, transposed in placements:
-                if r0 == c0 and not transposed and shapes[ing][-1] == shapes[ing][-2]:
-                    parts[r0] = (shapes[ing][-1], factor.get(ing, "I"))
-            for start, count in diag_runs:
-                parts[start] = (count, "g")
-            self.congruence.append([(r0, size, f) for r0, (size, f) in sorted(parts.items())])
-
 
 _ONE = np.ones(1)
 
 
-def _fill(p: _Plan, sol: LMISolution, data: LMIData) -> np.ndarray:
-    """The (N, k, k) stack of every block of `_block_groups` (same entries), padded."""
+def _fill(p: CertifyPlan, sol: LMISolution, data: LMIData) -> np.ndarray:
+    """The (N, k, k) stack of every block of `textbook_blocks.lmi_blocks` (same entries), padded."""
     Q, Y = sol.Q, sol.Y
     Phi = p.A @ Q + p.B @ Y  # (L, nz, nz)
     g = np.array([float(sol.gamma)])
@@ -490,7 +118,7 @@ def _fill(p: _Plan, sol: LMISolution, data: LMIData) -> np.ndarray:
     return S
 
 
-def _scales(p: _Plan, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+def _scales(p: CertifyPlan, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Each row's reference scale: its norm max(-lo, hi) = max |eigenvalue|, except for a
     difference of two terms (the sum of the terms' norms) and Q (1: absolute)."""
     sc = np.maximum(-lo, hi)
@@ -502,10 +130,10 @@ def _scales(p: _Plan, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return sc
 
 
-def _relative_min_eigs(p: _Plan, S: np.ndarray) -> np.ndarray:
+def _relative_min_eigs(p: CertifyPlan, S: np.ndarray) -> np.ndarray:
     """Relative smallest eigenvalue of every row (scale: the block's norm, or for a
-    difference of two terms the sum of their norms, as in `lmi_blocks`); -inf for a row
-    with a non-finite entry."""
+    difference of two terms the sum of their norms, as in `textbook_blocks.lmi_blocks`);
+    -inf for a row with a non-finite entry."""
     if np.isfinite(S.sum()):  # a NaN or an infinity anywhere makes the sum non-finite
         ev = np.linalg.eigvalsh(S)
         lo = ev[:, 0]
@@ -527,13 +155,13 @@ def _relative_min_eigs(p: _Plan, S: np.ndarray) -> np.ndarray:
 def _inv_chol(M: np.ndarray) -> np.ndarray | None:
     """L^-1 with M = L L' (None if M is not numerically positive definite)."""
     try:
-        L = np.linalg.cholesky(_sym(M))
+        L = np.linalg.cholesky(sym_part(M))
     except np.linalg.LinAlgError:
         return None
     return np.linalg.inv(L)
 
 
-def _scaled_min_eigs(p: _Plan, S: np.ndarray, sol: LMISolution) -> np.ndarray | None:
+def _scaled_min_eigs(p: CertifyPlan, S: np.ndarray, sol: LMISolution) -> np.ndarray | None:
     """Smallest eigenvalue of every checked block in the scale of the unknowns.
 
     Each block M is replaced by D M D' with D block-diagonal: L_Q^-1 on its Q-sized
@@ -569,7 +197,7 @@ def _scaled_min_eigs(p: _Plan, S: np.ndarray, sol: LMISolution) -> np.ndarray | 
             else:
                 blk[...] = f[kind]
     T = D @ S[:p.n_check] @ np.swapaxes(D, 1, 2)
-    for b, ki in enumerate(p.sizes[:p.n_check]):  # padding: a Rayleigh quotient (see _Plan)
+    for b, ki in enumerate(p.sizes[:p.n_check]):  # padding: a Rayleigh quotient (see CertifyPlan)
         if ki < k:
             d = np.arange(ki, k)
             T[b, d, d] = T[b, 0, 0]
@@ -595,10 +223,10 @@ def certify(struct: LMIStructure, sol: LMISolution, data: LMIData,
 
     radii: compute the closed-loop spectral radii (information, not part of the proof):
     True, False, or "rejected" (only when the check fails, to report the rejected gain).
-    The blocks are those of `lmi_blocks`, filled into one stack (`_Plan`). Two checks must
-    both pass: each block's smallest eigenvalue relative to its norm (>= -tol), and the
-    same block in the scale of the unknowns (`_scaled_min_eigs`, >= -scaled_tol), so that a
-    gamma-sized block cannot hide a violation in a Q-sized part.
+    The blocks are those of `textbook_blocks.lmi_blocks`, filled into one stack
+    (`CertifyPlan`). Two checks must both pass: each block's smallest eigenvalue relative to
+    its norm (>= -tol), and the same block in the scale of the unknowns (`_scaled_min_eigs`,
+    >= -scaled_tol), so that a gamma-sized block cannot hide a violation in a Q-sized part.
     """
     if not math.isfinite(sol.gamma):
         return Certificate(False, -np.inf, "values", -np.inf, False, np.inf, (),
@@ -650,5 +278,4 @@ def certify(struct: LMIStructure, sol: LMISolution, data: LMIData,
     return Certificate(ok, min_rel, worst, q_min, bounds_ok, viol, rho, reason, min_scaled)
 
 
-__all__ = ["SCALED_TOL", "Certificate", "LMIData", "LMISolution", "LMIStructure", "certify",
-           "closed_loop_radii", "lmi_blocks"]
+__all__ = ["SCALED_TOL", "Certificate", "certify", "closed_loop_radii", "sym_part"]

@@ -28,19 +28,17 @@ import numpy as np
 
 from hftpc_bench.backends.solvers import check_sdp_solver
 from hftpc_bench.controllers.base import ControlContext, ControlResult, register
-from hftpc_bench.controllers.hftpc.lmi_problem import settle_gc
-from hftpc_bench.controllers.hftpc.online import (
+from hftpc_bench.controllers.hftpc.lmi_problem import KothareProblem, settle_gc
+from hftpc_bench.controllers.hftpc.polytope import build_vertex_set, lmi_state, resolve_method
+from hftpc_bench.controllers.hftpc.solve_attempts import certified_solve, solver_attempts
+from hftpc_bench.controllers.hftpc.step_data import (
     AT_TARGET_NORM,
-    KothareProblem,
-    TargetCache,
-    certified_solve,
     deviation_bounds,
     initial_operating_point,
     lmi_structure,
     scaled_data,
-    solver_attempts,
 )
-from hftpc_bench.controllers.hftpc.polytope import build_vertex_set, lmi_state, resolve_method
+from hftpc_bench.controllers.hftpc.targets import TargetCache
 from hftpc_bench.errors import DesignError
 from hftpc_bench.model.records import Scenario
 

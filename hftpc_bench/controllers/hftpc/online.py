@@ -9,30 +9,26 @@ is checked in numpy (certificate.py) and an uncertified gain is never applied.
 
 One problem is built per vertex set with cvxpy Parameters (DPP) and re-solved each step
 (lmi_problem.py): with Clarabel directly from its prebuilt cone program (backend "direct", the
-default), or through cvxpy. It is solved in coordinates scaled by s = ||x|| so that it stays
+default), or through cvxpy; the attempts and the certificate of one solve are in
+solve_attempts.py. It is solved in coordinates scaled by s = ||x|| so that it stays
 conditioned near the target (the LMIs are homogeneous: F is unchanged and gamma = s^2
-gamma_scaled), and inside lmi_problem also per state component and in gamma.
+gamma_scaled; step_data.py), and inside lmi_problem also per state component and in gamma.
+The tracking target of a step is cached in targets.py.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from typing import Any
 
 import numpy as np
 
 from hftpc_bench.backends.solvers import check_sdp_solver
 from hftpc_bench.controllers.base import ControlContext, ControlResult, register
-from hftpc_bench.controllers.common import BlendKeeper, current_mode, tracking_target
-from hftpc_bench.controllers.hftpc.certificate import Certificate, LMIData, LMIStructure, certify
-from hftpc_bench.controllers.hftpc.lmi_problem import (
-    SOLVER_TIME_LIMIT_KEY,
-    KothareProblem,
-    SolveOutcome,
-    settle_gc,
-)
+from hftpc_bench.controllers.hftpc.lmi_problem import KothareProblem, settle_gc
+from hftpc_bench.controllers.hftpc.lmi_records import LMIData, LMIStructure, SolveOutcome
 from hftpc_bench.controllers.hftpc.polytope import (
     VertexSet,
     build_vertex_set,
@@ -40,338 +36,30 @@ from hftpc_bench.controllers.hftpc.polytope import (
     lmi_state,
     resolve_method,
 )
-from hftpc_bench.controllers.trajectory import TrajectoryMap, TrajectoryMaps, resolve_target
+from hftpc_bench.controllers.hftpc.solve_attempts import (
+    CertifiedSolve,
+    certified_solve,
+    solver_attempts,
+)
+from hftpc_bench.controllers.hftpc.step_data import (
+    AT_TARGET_NORM,
+    deviation_bounds,
+    initial_operating_point,
+    lmi_state_weight,
+    lmi_structure,
+    scaled_data,
+)
+from hftpc_bench.controllers.hftpc.targets import TargetCache, TrajectoryTargets
+from hftpc_bench.controllers.trajectory import resolve_target
 from hftpc_bench.errors import DesignError
-from hftpc_bench.model.records import ControllerModel, Mode, Scenario
-from hftpc_bench.model.references import reference_value
-from hftpc_bench.model.switching import ModeSelector
+from hftpc_bench.model.records import Mode, Scenario
 from hftpc_bench.model.systems import uncontrollable_modes, unobservable_modes
-
-AT_TARGET_NORM = 1e-9  # below this deviation norm the last gain is kept (nothing to solve)
-# Options tried in turn for one solver before the configured fallback solver. Clarabel first
-# without chordal decomposition (these small dense LMIs do not decompose; it only costs) and
-# without its Ruiz equilibration: a PSD cone can only be scaled as a whole, which undoes the
-# scaling lmi_problem applies inside the cones (measured on the pendulum's L-K problem: with
-# equilibration NumericalError after 11-13 iterations, without it solved in ~20). The data
-# are then updated in place from step to step. The duality gap is asked to 1e-7 (relative
-# and absolute; Clarabel's default 1e-8): gamma is then within 1e-7 of its optimum and the
-# pendulum's solves take 23 instead of 25 iterations (median, 25 captured steps); feasibility
-# keeps Clarabel's 1e-8. No iterative refinement of the KKT solves: same iteration counts,
-# gammas and certificates on every shipped problem, 15-45 % less time per solve (its
-# accuracy is what the numpy certificate checks). If that attempt fails, once more with
-# Clarabel's defaults (equilibration, refinement, chordal decomposition) from a fresh object.
-CLARABEL_FIRST = {"chordal_decomposition_enable": False, "equilibrate_enable": False,
-                  "tol_gap_rel": 1e-7, "tol_gap_abs": 1e-7,
-                  "iterative_refinement_enable": False}
-SOLVER_ATTEMPTS: dict[str, tuple[dict, ...]] = {"clarabel": (CLARABEL_FIRST, {})}
-
-
-# ----------------------------------------------------------------------------------------
-# weights and the parametrised problem
-# ----------------------------------------------------------------------------------------
-
-
-def weight_factor(M: np.ndarray, rel_tol: float = 1e-12) -> np.ndarray:
-    """A factor L (r x n) with L'L = M, zero rows dropped; for singular weights like C'C.
-
-    An all-zero weight gives one zero row, so the LMI keeps its shape.
-    """
-    M = 0.5 * (np.asarray(M, float) + np.asarray(M, float).T)
-    lam, V = np.linalg.eigh(M)
-    keep = lam > rel_tol * max(float(lam.max(initial=0.0)), 0.0)
-    if not np.any(keep):
-        return np.zeros((1, M.shape[0]))
-    return (np.sqrt(lam[keep])[:, None] * V[:, keep].T)
-
-
-def lmi_state_weight(model: ControllerModel, vset: VertexSet) -> np.ndarray:
-    """Factor of the state weight on the LMI's state (Q0 on x, zero on delayed copies)."""
-    Wh = weight_factor(model.Q0)
-    if vset.method == "augmented":
-        Wh = np.hstack([Wh, np.zeros((Wh.shape[0], vset.nz - Wh.shape[1]))])
-    return Wh
-
-
-def lmi_structure(model: ControllerModel, vset: VertexSet, nested: bool = False) -> LMIStructure:
-    b = model.bounds
-    u_rows = tuple(int(i) for i in np.flatnonzero(np.isfinite(b.u_min) | np.isfinite(b.u_max)))
-    y_rows = tuple(int(i) for i in np.flatnonzero(np.isfinite(b.y_min) | np.isfinite(b.y_max)))
-    if vset.method == "lk" and y_rows and vset.d_min == 0:
-        raise DesignError("output bounds with the Lyapunov-Krasovskii delay method need "
-                          "d_min >= 1 (the delayed state must be one of the stored past "
-                          "states); use delay_method 'augmented'")
-    return LMIStructure(vset, lmi_state_weight(model, vset), weight_factor(model.R0), u_rows,
-                        y_rows, nested)
-
-
-def solver_attempts(solver: str, fallback: str | None = None,
-                    extra: dict[str, dict] | None = None) -> list[tuple[str, dict, bool, bool]]:
-    """(solver, options, warm start, is the fallback) in the order they are tried."""
-    names = [solver] + ([fallback] if fallback and fallback != solver else [])
-    out = []
-    for k, name in enumerate(names):
-        for i, opts in enumerate(SOLVER_ATTEMPTS.get(name, ({},))):
-            out.append((name, {**opts, **(extra or {}).get(name, {})}, i == 0, k > 0))
-    return out
-
-
-@dataclass
-class CertifiedSolve:
-    """The result of `certified_solve`: the outcome used, its certificate, and how."""
-
-    outcome: SolveOutcome
-    cert: Certificate | None
-    accepted: bool  # a certified solve that may be applied
-    fell_back: bool  # it came from the fallback solver
-    tried: list[str]  # "solver:status" of every attempt
-    certify_s: float = 0.0  # time spent in the numpy certificate (all attempts)
-
-    @property
-    def inaccurate(self) -> bool:
-        """Accepted although the solver said "optimal_inaccurate" (the certificate holds)."""
-        return self.accepted and self.outcome.status != "optimal"
-
-
-def acceptable(out: SolveOutcome, cert: Certificate | None, accept_inaccurate: bool) -> bool:
-    """Status "optimal" (or, if allowed, "optimal_inaccurate") AND the certificate holds."""
-    ok_status = out.status == "optimal" or (accept_inaccurate and
-                                            out.status == "optimal_inaccurate")
-    return bool(ok_status and out.solution is not None and cert is not None and cert.certified)
-
-
-def certified_solve(prob: KothareProblem, data: LMIData,
-                    attempts: list[tuple[str, dict, bool, bool]], tol: float,
-                    time_limit_s: float | None = None, accept_inaccurate: bool = False,
-                    backend: str = "auto") -> CertifiedSolve:
-    """Try each attempt until one is acceptable (solver status AND numpy certificate).
-
-    The outcome's times and iterations add up every attempt. Without an acceptable solve,
-    the first attempt's outcome is returned (the configured solver's own answer).
-    `time_limit_s` is the budget of the whole step: each attempt gets what is left of it,
-    and none is started once it is spent (a real-time step has one deadline, not one per
-    attempt).
-    """
-    first: tuple[SolveOutcome, Certificate | None] | None = None
-    spent = [0.0, 0.0, 0]
-    tried: list[str] = []
-    chosen, fell_back = None, False
-    t_start = time.perf_counter()
-    certify_s = 0.0
-    for name, opts, warm, is_fallback in attempts:
-        budget = None
-        if time_limit_s is not None:
-            budget = time_limit_s - (time.perf_counter() - t_start)
-            if budget <= 0 and first is not None:
-                tried.append(f"{name}:skipped_no_time_left")
-                break
-            budget = max(budget, 1e-4)
-        out = prob.solve(data, name, budget, opts, warm_start=warm, backend=backend)
-        t_cert = time.perf_counter()
-        cert = certify(prob.struct, out.solution, data, tol, radii="rejected") \
-            if out.solution else None
-        certify_s += time.perf_counter() - t_cert
-        spent[0] += out.solve_time_s
-        spent[1] += out.wall_s
-        spent[2] += max(out.iterations, 0)
-        tried.append(f"{name}:{out.status}")
-        if first is None:
-            first = (out, cert)
-        if acceptable(out, cert, accept_inaccurate):
-            chosen, fell_back = (out, cert), is_fallback
-            break
-    out, cert = chosen or first  # type: ignore[misc]
-    out.solve_time_s, out.wall_s, out.iterations = spent[0], spent[1], spent[2]
-    return CertifiedSolve(out, cert, chosen is not None, fell_back, tried, certify_s)
-
-
-# ----------------------------------------------------------------------------------------
-# data of one step (scaling, deviation coordinates)
-# ----------------------------------------------------------------------------------------
-
-
-def lk_weights(d_min: int, d_max: int) -> np.ndarray:
-    """n_j = 1 + max(0, d_max - max(j, d_min)), j = 1..d_max: how often x(k-j) enters V."""
-    return np.array([1 + max(0, d_max - max(j, d_min)) for j in range(1, d_max + 1)], float)
-
-
-def scaled_data(struct: LMIStructure, dev_hist: np.ndarray, v_max: np.ndarray,
-                w_max: np.ndarray, Q_prev: np.ndarray | None = None
-                ) -> tuple[LMIData, float]:
-    """The problem data at a deviation history (rows x(k), x(k-1), ...), scaled by its norm.
-
-    Returns (data, s). v_max / w_max: bounds of the bounded inputs / outputs (deviation).
-    """
-    vs = struct.vset
-    hist = np.asarray(dev_hist, float)
-    x = lmi_state(vs, hist)
-    if vs.method == "lk":
-        nj = lk_weights(vs.d_min, vs.d_max)
-        G = (hist[1:vs.d_max + 1] * np.sqrt(nj)[:, None]).T  # (n, d_max)
-        s = float(np.linalg.norm(np.concatenate([x, G.ravel()])))
-    else:
-        G = None
-        s = math.sqrt(float(x.dot(x)))  # = np.linalg.norm(x), without its dispatch
-    sd = max(s, 1e-300)
-    u_inv = sd / np.asarray(v_max, float)
-    y_inv = sd / np.asarray(w_max, float)
-    data = LMIData(x / sd, u_inv, y_inv, None if G is None else G / sd,
-                   None if Q_prev is None else Q_prev / sd ** 2)
-    return data, s
-
-
-def initial_operating_point(scenario: Scenario) -> tuple[np.ndarray, Mode, np.ndarray,
-                                                         np.ndarray, np.ndarray]:
-    """(mode weights, mode, reference, x_ss, u_ss) at t = 0 from the observer's x_hat(0)."""
-    model = scenario.model
-    x0 = np.asarray(scenario.x0_hat, float)
-    sel = ModeSelector(model.switching, len(model.modes))
-    weights = sel.weights(0.0, x0, model.modes[0].C @ x0)
-    mode = current_mode(model, weights)
-    r0 = np.array([reference_value(rs, 0.0, scenario.model.switching)
-                   for rs in scenario.references], float)
-    x_ss, u_ss = tracking_target(model, mode, r0, None)
-    return weights, mode, r0, x_ss, u_ss
-
-
-def deviation_bounds(model: ControllerModel, struct: LMIStructure, mode: Mode, center_u: np.ndarray,
-                     x_ss: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Symmetric bounds of the bounded inputs / outputs around the operating point."""
-    b = model.bounds
-    ur, yr = struct.u_index, struct.y_index
-    cu = center_u[ur]
-    v = np.minimum(b.u_max[ur] - cu, cu - b.u_min[ur])
-    if not yr.size:
-        return v, np.zeros(0)
-    y_ss = mode.C[yr] @ x_ss
-    w = np.minimum(b.y_max[yr] - y_ss, y_ss - b.y_min[yr])
-    return v, w
-
-
-class TargetCache:
-    """tracking_target(mode, r) without a least-squares solve per step.
-
-    The target is affine in r for a given mode, so for the model's own modes (switched
-    systems) it is probed once and checked at a random point; a map that is not affine is
-    evaluated every step. Also caches pinv(B) of each mode for the fault compensation.
-
-    T-S models: `mode_for(weights)` blends the rules, and keeps that blend while no
-    membership has moved by more than `reblend_tolerance` since it was made (0: a new blend
-    every step), as qp-mpc keeps its blended prediction; the target of the kept blend at the
-    last reference, and its pinv(B), are reused with it.
-    """
-
-    def __init__(self, model: ControllerModel, reblend_tolerance: float = 0.0) -> None:
-        self.model = model
-        self._maps: dict[int, tuple | bool] = {}
-        self._pinv: dict[int, np.ndarray] = {}
-        self._index = {id(md): i for i, md in enumerate(model.modes)}
-        self._keeper = BlendKeeper(model, reblend_tolerance)
-        self._blend: Mode | None = None  # the kept blend the two caches below belong to
-        self._blend_target: tuple[bytes, tuple[np.ndarray, np.ndarray]] | None = None
-        self._blend_pinv: np.ndarray | None = None
-
-    @property
-    def reblend_tolerance(self) -> float:
-        return self._keeper.tolerance
-
-    @property
-    def blends(self) -> int:
-        """Blended models made (for describe)."""
-        return self._keeper.blends
-
-    def mode_for(self, weights: np.ndarray) -> Mode:
-        """current_mode(model, weights), with the blend kept within the tolerance."""
-        mode, _ = self._keeper.mode_for(weights)
-        if mode is not self._blend and self._key(mode) is None:  # a new blend
-            self._blend = mode
-            self._blend_target = self._blend_pinv = None
-        return mode
-
-    def _key(self, mode: Mode) -> int | None:
-        i = self._index.get(id(mode))  # identity, not equality: a blend is never cached
-        return i if i is not None and self.model.modes[i] is mode else None
-
-    def __call__(self, mode: Mode, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        key = self._key(mode)
-        if key is None:
-            if mode is not self._blend:
-                return tracking_target(self.model, mode, r, None)
-            rb = np.asarray(r, float).tobytes()
-            got = self._blend_target
-            if got is None or got[0] != rb:
-                got = self._blend_target = (rb, tracking_target(self.model, mode, r, None))
-            x_ss, u_ss = got[1]
-            return x_ss.copy(), u_ss.copy()
-        aff = self._maps.get(key)
-        if aff is None:
-            q = len(self.model.tracked)
-            x0, u0 = tracking_target(self.model, mode, np.zeros(q), None)
-            cols = [tracking_target(self.model, mode, np.eye(q)[j], None) for j in range(q)]
-            Lx = np.column_stack([c[0] - x0 for c in cols]) if q else np.zeros((len(x0), 0))
-            Lu = np.column_stack([c[1] - u0 for c in cols]) if q else np.zeros((len(u0), 0))
-            rt = np.random.default_rng(7).standard_normal(q)
-            xt, ut = tracking_target(self.model, mode, rt, None)
-            ok = np.allclose(x0 + Lx @ rt, xt, rtol=1e-9, atol=1e-12) and np.allclose(
-                u0 + Lu @ rt, ut, rtol=1e-9, atol=1e-12)
-            aff = self._maps[key] = (x0, Lx, u0, Lu) if ok else False
-        if aff is False:
-            return tracking_target(self.model, mode, r, None)
-        x0, Lx, u0, Lu = aff
-        return x0 + Lx @ r, u0 + Lu @ r
-
-    def pinv_B(self, mode: Mode) -> np.ndarray:
-        key = self._key(mode)
-        if key is None:
-            if mode is not self._blend:
-                return np.linalg.pinv(mode.B)
-            if self._blend_pinv is None:
-                self._blend_pinv = np.linalg.pinv(mode.B)
-            return self._blend_pinv
-        if key not in self._pinv:
-            self._pinv[key] = np.linalg.pinv(mode.B)
-        return self._pinv[key]
-
-
-class TrajectoryTargets:
-    """(x_r(0), u_r(0)) of the fault-free reference trajectory (trajectory.py) of a mode for
-    a preview: the map's x(0), u(0) rows are kept once per (mode, preview length,
-    trajectory.TrajectoryMaps) and a step is one small product. Fault-free because hftpc
-    adds u_comp = -B^+ E f_hat itself (counted once)."""
-
-    MAX_MAPS = 16  # T-S blends come and go: keep the cache small
-
-    def __init__(self, model: ControllerModel) -> None:
-        self.model = model
-        self._maps = TrajectoryMaps(model, with_fault=False, max_maps=self.MAX_MAPS,
-                                    prepare=self._rows)
-
-    @staticmethod
-    def _rows(tm: TrajectoryMap, mode: Mode) -> tuple[np.ndarray, np.ndarray]:
-        K, _, k0 = tm.rows(z_stages=(0,), u_stages=(0,))
-        keep = np.r_[0:mode.n, tm.nz:tm.nz + mode.m]  # x(0) and u(0)
-        return np.ascontiguousarray(K[keep]), k0[keep]
-
-    @property
-    def built(self) -> int:
-        return self._maps.built
-
-    def __call__(self, mode: Mode, preview: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        K, k0 = self._maps.get(mode, preview.shape[0])
-        v = K @ preview.ravel()
-        v += k0
-        n = mode.n
-        return v[:n], v[n:]
 
 
 def _fmt_eig(lam: complex) -> str:
     if abs(lam.imag) < 1e-9:
         return str(round(lam.real, 4))
     return f"{lam.real:.4g}{lam.imag:+.4g}j"
-
-
-# ----------------------------------------------------------------------------------------
-# the controller
-# ----------------------------------------------------------------------------------------
 
 
 class HFTPC:
@@ -764,10 +452,5 @@ def build(scenario: Scenario) -> HFTPC:
     return HFTPC(scenario)
 
 
-__all__ = ["CLARABEL_FIRST", "HFTPC", "SOLVER_ATTEMPTS", "SOLVER_TIME_LIMIT_KEY",
-           "CertifiedSolve",
-           "KothareProblem", "SolveOutcome", "TargetCache", "TrajectoryTargets", "acceptable",
-           "build",
-           "certified_solve", "deviation_bounds", "initial_operating_point", "lk_weights",
-           "lmi_state_weight", "lmi_structure", "scaled_data", "solver_attempts",
-           "weight_factor"]
+
+__all__ = ["HFTPC", "build"]

@@ -211,24 +211,9 @@ def build_vertex_set(model: ControllerModel, modes: Sequence[int] | None = None,
                      delay_keep=keep)
 
 
-def healthy_set(model: ControllerModel, modes: Sequence[int] | None = None,
-                method: str = "augmented", reduce_delay: bool = False) -> VertexSet:
-    """Parametric corners of `modes` x delay realizations (the pre-fault set, Omega_1)."""
-    return build_vertex_set(model, modes, faulty=False, method=method,
-                            reduce_delay=reduce_delay)
-
-
-def faulty_set(model: ControllerModel, modes: Sequence[int] | None = None,
-               method: str = "augmented", reduce_delay: bool = False) -> VertexSet:
-    """The healthy set times the LOE corners (the post-detection set, Omega_1 u Omega_2)."""
-    return build_vertex_set(model, modes, faulty=True, method=method,
-                            reduce_delay=reduce_delay)
-
-
 def has_fault_corners(model: ControllerModel) -> bool:
     return bool(np.any(np.asarray(model.loe_max) > 0))
 
 
 __all__ = ["VertexSet", "build_vertex_set", "delay_augment_reduced", "delayed_components",
-           "faulty_set", "has_fault_corners", "healthy_set", "lmi_state", "loe_corners",
-           "resolve_method"]
+           "has_fault_corners", "lmi_state", "loe_corners", "resolve_method"]

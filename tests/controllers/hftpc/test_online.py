@@ -1,48 +1,25 @@
-"""HFTPC (online LMI min-max MPC): Kothare 1996 numbers, LQR limit, delays, certificate,
-fault-triggered vertex sets and the design-time feasibility check."""
+"""HFTPC (online LMI min-max MPC): Kothare 1996 numbers, LQR limit, delays, the
+uncertified gain, fault-triggered vertex sets and the design-time feasibility check."""
 
 from __future__ import annotations
 
 import dataclasses
-import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_are
 
-from hftpc_bench.controllers.base import ControlContext
-from hftpc_bench.controllers.hftpc.certificate import LMIData, certify
-from hftpc_bench.controllers.hftpc.online import HFTPC, KothareProblem, build, weight_factor
+from hftpc_bench.controllers.hftpc.lmi_problem import KothareProblem
+from hftpc_bench.controllers.hftpc.lmi_records import SolveOutcome
+from hftpc_bench.controllers.hftpc.online import HFTPC, build
 from hftpc_bench.errors import DesignError
 from hftpc_bench.spec.scenario import load_scenario, load_scenario_text
 
-ROOT = Path(__file__).resolve().parents[1]
-VALIDATION = ROOT / "scenarios" / "validation"
-
-
-@pytest.fixture(autouse=True)
-def _quiet_cvxpy():
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-        yield
-
-
-def ctx(x, k: int = 0, *, hist=None, weights=(1.0,), fault: bool = False, fa=None, m: int = 1,
-        p: int = 2, r: float = 0.0) -> ControlContext:
-    x = np.asarray(x, float)
-    return ControlContext(
-        k=k, t=0.1 * k, x_hat=x, x_hist=x[None] if hist is None else np.asarray(hist, float),
-        fa_hat=np.zeros(m) if fa is None else np.asarray(fa, float), fs_hat=np.zeros(p),
-        mode_weights=np.asarray(weights, float), reference=np.array([r]),
-        reference_preview=np.array([[r]]), fault_detected=fault, u_prev=np.zeros(m))
+from .lmi_cases import ROOT, SERVO_LIKE, VALIDATION, ctx
 
 
 def angular(alpha: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array([[1.0, 0.1], [0.0, 1.0 - 0.1 * alpha]]), np.array([[0.0], [0.0787]])
-
-
-# ----------------------------------------------------------------------------- Kothare 1996
 
 
 def test_kothare_example1_robust_unconstrained_reference_numbers() -> None:
@@ -125,14 +102,6 @@ def test_single_vertex_unconstrained_equals_lqr() -> None:
     assert np.array(res.info["F"]) == pytest.approx(K.ravel(), rel=1e-3)
 
 
-def test_singular_weight_factor_drops_zero_rows() -> None:
-    L = weight_factor(np.array([[1.0, 0.0], [0.0, 0.0]]))
-    assert L.shape == (1, 2) and np.allclose(L.T @ L, [[1.0, 0.0], [0.0, 0.0]])
-    M = np.array([[2.0, 1.0], [1.0, 2.0]])
-    L = weight_factor(M)
-    assert L.shape == (2, 2) and np.allclose(L.T @ L, M)
-
-
 def test_target_deviation_and_at_target() -> None:
     text = LQR_CASE.replace("C: [[1.0, 0.0], [0.0, 1.0]]", "C: [[1.0, 0.0]]")
     text = text.replace("design: measured_state", "design: kalman")
@@ -147,8 +116,6 @@ def test_target_deviation_and_at_target() -> None:
     F = np.array(res.info["F"]).reshape(1, 2)
     assert res.u == pytest.approx(u_ss + F @ (np.array([0.5, 0.0]) - x_ss))
 
-
-# ----------------------------------------------------------------------------- delays
 
 DELAYED = """
 name: delayed_small
@@ -191,8 +158,6 @@ def test_delayed_plant_is_stabilized_with_certified_gains(method: str) -> None:
         xs.append(A @ xs[-1] + Ad @ xs[-1 - d] + B * res.u[0])
     assert np.linalg.norm(xs[-1]) < 0.05
 
-
-# ----------------------------------------------------------------------------- certificate
 
 PENDULUM_POLYTOPE = """
 name: pendulum_polytope
@@ -286,21 +251,6 @@ def test_corrupted_solution_and_solver_exception_are_caught(monkeypatch) -> None
     assert res.u == pytest.approx(F0 @ x)
 
 
-def test_certificate_checks_every_block() -> None:
-    ctrl = build(load_scenario(VALIDATION / "kothare1996_constrained.yaml"))
-    prob = ctrl.problem(False, None)
-    data = LMIData(np.array([1.0, 0.0]), u_inv=np.array([0.5]))
-    out = prob.solve(data, "clarabel")
-    good = certify(prob.struct, out.solution, data)
-    assert good.certified and good.bounds_ok and good.q_min_eig > 0
-    assert len(good.spectral_radius) == 2 and good.spectral_radius_max < 1
-    bad = dataclasses.replace(out.solution, X=out.solution.X * 1.5)
-    worse = certify(prob.struct, bad, data)
-    assert not worse.certified and not worse.bounds_ok
-
-
-# ----------------------------------------------------------------------------- faults
-
 FAULTY_ANGULAR = """
 name: angular_loe
 Ts: 0.1
@@ -341,35 +291,6 @@ def test_fault_detection_switches_the_vertex_set_and_compensates() -> None:
     comp = ctrl.step(ctx(x, 3, fault=True, fa=[0.2]))
     assert comp.info["u_comp"] == pytest.approx([-0.2])
     assert comp.u - again.u == pytest.approx([-0.2], abs=1e-4)
-
-
-# ----------------------------------------------------------------------------- design check
-
-SERVO_LIKE = """
-name: servo_like
-Ts: 0.1
-steps: 20
-model:
-  modes:
-    - name: servo1
-      A: [[1.120, 0.213, -0.335], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]
-      B: [[1.0], [0.0], [0.0]]
-      C: [[0.0541, 0.1150, 0.0001]]
-    - name: servo2
-      A: [[-0.5, -0.053, 0.1], [0.8, 0.1, 0.0], [0.0, 0.0, 1.0]]
-      B: [[1.0], [0.0], [0.0]]
-      C: [[0.0541, 0.1150, 0.0001]]
-  weights: {Q0: 1.0, R0: 0.5}
-  bounds: {u_max: [5.0]}
-  switching:
-    kind: regions
-    regions: [{mode: 0, index: 0, op: ">=", value: 0.0}]
-    default_mode: 1
-reference: {kind: constant, value: 0.0}
-initial: {x0: [1.0, -0.5, 0.5], x0_hat: [1.0, -0.5, 0.5]}
-observer: {design: kalman, estimate: none}
-controllers: {run: [hftpc], hftpc: {per_mode_remedy: REMEDY}}
-"""
 
 
 @pytest.mark.slow
@@ -419,109 +340,6 @@ def test_inaccurate_status_is_failed_unless_certified_inaccurate_is_accepted(mon
         assert res.certified is accept and res.failed is (not accept)
 
 
-def test_time_limit_is_passed_as_the_solvers_own_option(monkeypatch) -> None:
-    import cvxpy as cp
-
-    seen: list[dict] = []
-    real = cp.Problem.solve
-
-    def spy(self, *a, **kw):
-        seen.append(kw)
-        return real(self, *a, **kw)
-
-    monkeypatch.setattr(cp.Problem, "solve", spy)
-    sc = load_scenario(VALIDATION / "kothare1996_angular.yaml")
-    for solver, key in (("clarabel", "time_limit"), ("scs", "time_limit_secs")):
-        sc2 = dataclasses.replace(sc, hftpc=dataclasses.replace(
-            sc.hftpc, sdp_solver=solver, time_limit_s=0.5))
-        seen.clear()
-        HFTPC(sc2, design=False).step(ctx([0.05, 0.0]))
-        assert seen and 0.45 < seen[0][key] <= 0.5 and seen[0]["solver"] == solver.upper()
-
-
-def test_time_limit_is_one_budget_for_the_step(monkeypatch) -> None:
-    """The fallback attempt gets what the first left of the budget, none once it is spent."""
-    from hftpc_bench.controllers.hftpc import online as lm
-    from hftpc_bench.controllers.hftpc.lmi_problem import SolveOutcome
-
-    clock = [0.0]
-    monkeypatch.setattr(lm.time, "perf_counter", lambda: clock[0])
-    limits: list[float] = []
-
-    class Slow:
-        struct = None
-
-        def solve(self, data, name, limit, opts, warm_start=True, backend="auto"):
-            limits.append(limit)
-            clock[0] += 0.3  # every attempt spends 0.3 s and fails
-            return SolveOutcome(name, "user_limit", None, 0.3, 5, float("nan"), 0.0, 0.3)
-
-    attempts = [("clarabel", {}, True, False), ("scs", {}, True, True)]
-    res = lm.certified_solve(Slow(), None, attempts, 1e-6, time_limit_s=0.5)
-    assert limits == pytest.approx([0.5, 0.2]) and not res.accepted
-    assert res.outcome.solve_time_s == pytest.approx(0.6)
-    limits.clear()
-    res = lm.certified_solve(Slow(), None, attempts, 1e-6, time_limit_s=0.25)
-    assert limits == pytest.approx([0.25])
-    assert res.tried == ["clarabel:user_limit", "scs:skipped_no_time_left"]
-    limits.clear()
-    lm.certified_solve(Slow(), None, attempts, 1e-6, time_limit_s=None)
-    assert limits == [None, None]  # no limit: every attempt runs
-
-
-def _clarabel_objects(ctrl: HFTPC) -> list:
-    return [obj for p in ctrl._problems.values() if p._direct is not None
-            for obj, _, _ in p._direct._solvers.values()]
-
-
-def test_time_limit_keeps_one_solver_object_over_the_steps() -> None:
-    """The step's budget (a new float every step) is not part of the solver object's key.
-
-    It was: every step then built and kept a new Clarabel object (its KKT system; ~0.4 GB
-    per step on an n = 8, L = 8 state-delay problem of the random set) and paid its setup.
-    """
-    sc = load_scenario(VALIDATION / "kothare1996_angular.yaml")
-    sc = dataclasses.replace(sc, hftpc=dataclasses.replace(sc.hftpc, time_limit_s=30.0))
-    ctrl = build(sc)
-    x = np.array([0.05, 0.0])
-    res = ctrl.step(ctx(x))
-    assert res.status == "optimal"
-    first = _clarabel_objects(ctrl)
-    assert len(first) == 1
-    for k in range(1, 12):
-        x = 0.9 * x + np.array([0.0, 0.002 * k])
-        res = ctrl.step(ctx(x, k))
-        assert res.status == "optimal"
-    kept = _clarabel_objects(ctrl)
-    assert len(kept) == 1 and kept[0] is first[0]  # updated in place, never rebuilt
-    # the kept object runs with this step's budget (what is left of 30 s), plus the time
-    # that built it (Clarabel counts that against every solve's limit), not the first one's
-    prob = next(iter(ctrl._problems.values()))
-    _, in_effect, build_s = next(iter(prob._direct._solvers.values()))
-    assert kept[0].get_settings().time_limit == in_effect
-    assert 29.0 < in_effect - build_s <= 30.0
-    ctrl.settings = dataclasses.replace(ctrl.settings, time_limit_s=None)
-    assert ctrl.step(ctx(0.5 * x, 12)).status == "optimal"
-    assert _clarabel_objects(ctrl)[0].get_settings().time_limit == float("inf")
-
-
-def test_solver_objects_per_problem_are_bounded() -> None:
-    from hftpc_bench.controllers.hftpc.lmi_problem import MAX_SOLVER_OBJECTS
-    from hftpc_bench.controllers.hftpc.online import CLARABEL_FIRST, scaled_data
-
-    sc = load_scenario(VALIDATION / "kothare1996_angular.yaml")
-    ctrl = build(sc)
-    prob = ctrl.problem(False, None)
-    data = ctrl._design_history(prob.struct)
-    direct = prob.direct()
-    lmi, _ = scaled_data(prob.struct, data[0], data[1], data[2])
-    for i in range(MAX_SOLVER_OBJECTS + 3):  # distinct option sets: one object each
-        # (options that allow data updates: only those objects are kept)
-        direct.solve(lmi, {**CLARABEL_FIRST, "max_iter": 50 + i, "time_limit": 10.0 + i})
-        assert len(direct._solvers) <= MAX_SOLVER_OBJECTS
-    assert len(direct._solvers) == MAX_SOLVER_OBJECTS
-
-
 def test_a_solve_past_the_budget_is_recorded_as_an_overrun(monkeypatch) -> None:
     """A solver call cannot be interrupted: its overrun of time_limit_s is data."""
     real_solve = KothareProblem.solve
@@ -547,8 +365,6 @@ def test_a_design_solve_out_of_time_is_not_called_infeasible() -> None:
     sc = load_scenario(VALIDATION / "kothare1996_angular.yaml")
     sc = dataclasses.replace(sc, hftpc=dataclasses.replace(sc.hftpc, time_limit_s=30.0))
     ctrl = HFTPC(sc, design=False)
-    from hftpc_bench.controllers.hftpc.lmi_problem import SolveOutcome
-
     out = SolveOutcome("clarabel", "user_limit", None, 34.0, 1, float("nan"), 2.0, 34.5)
     words = ctrl.out_of_time_words(out)
     assert ctrl.out_of_time(out) and "32 s per iteration" in words and "no step can" in words
@@ -556,110 +372,6 @@ def test_a_design_solve_out_of_time_is_not_called_infeasible() -> None:
     assert ctrl.out_of_time(fast) and "no step can" not in ctrl.out_of_time_words(fast)
     limit = SolveOutcome("clarabel", "user_limit", None, 1.0, 200, float("nan"), 0.0, 1.0)
     assert not ctrl.out_of_time(limit)  # stopped at its iteration limit, with time left
-
-
-# ----------------------------------------------------------------------------- solving paths
-
-PENDULUM = ROOT / "scenarios" / "fuzzy_pendulum.yaml"
-
-
-def _pendulum_step_data(method: str = "lk"):
-    """The pendulum's faulty vertex set and its data at x(0) (what step 0 would solve)."""
-    from hftpc_bench.controllers.hftpc.online import deviation_bounds, lmi_structure, scaled_data
-    from hftpc_bench.controllers.hftpc.polytope import build_vertex_set
-
-    sc = load_scenario(PENDULUM)
-    sc = dataclasses.replace(sc, hftpc=dataclasses.replace(sc.hftpc, delay_method=method))
-    ctrl = HFTPC(sc, design=False)
-    vs = build_vertex_set(ctrl.model, None, faulty=True, method=ctrl.method, reduce_delay=True)
-    struct = lmi_structure(ctrl.model, vs)
-    x0 = np.asarray(sc.x0_hat, float)
-    hist = np.tile(x0, (ctrl.model.delay.d_max + 1, 1))
-    v, w = deviation_bounds(ctrl.model, struct, ctrl.model.modes[0], np.zeros(1), np.zeros(4))
-    data, s = scaled_data(struct, hist, v, w)
-    return struct, data, s
-
-
-@pytest.mark.slow
-def test_direct_and_cvxpy_backends_agree() -> None:
-    """The direct Clarabel path solves the very cone program cvxpy builds: same gamma and F."""
-    from hftpc_bench.controllers.hftpc.online import CLARABEL_FIRST
-
-    sc = load_scenario(VALIDATION / "kothare1996_angular.yaml")
-    x = [0.05, 0.0]
-    res = {}
-    for backend in ("direct", "cvxpy"):
-        sc2 = dataclasses.replace(sc, hftpc=dataclasses.replace(sc.hftpc, backend=backend))
-        ctrl = build(sc2)
-        assert ctrl.describe()["backend"] == backend
-        r = ctrl.step(ctx(x))
-        assert r.status == "optimal" and r.certified
-        res[backend] = r
-    assert res["direct"].gamma == pytest.approx(res["cvxpy"].gamma, rel=1e-5)
-    assert np.array(res["direct"].info["F"]) == pytest.approx(res["cvxpy"].info["F"], rel=1e-5)
-    # one pendulum step (faulty L-K set at x(0)), the same problem object through both paths
-    struct, data, _ = _pendulum_step_data("lk")
-    prob = KothareProblem(struct)
-    outs = {}
-    for b in ("direct", "cvxpy"):
-        prob.gamma_hint = 170.0  # about what the design solve leaves behind in a run
-        outs[b] = prob.solve(data, "clarabel", options=CLARABEL_FIRST, backend=b)
-    for out in outs.values():
-        assert out.status == "optimal" and certify(struct, out.solution, data).certified
-    d, c = outs["direct"].solution, outs["cvxpy"].solution
-    assert d.gamma == pytest.approx(c.gamma, rel=1e-5)
-    assert d.F == pytest.approx(c.F, rel=1e-5)
-    assert outs["direct"].backend == "direct" and outs["cvxpy"].backend == "cvxpy"
-
-
-@pytest.mark.slow
-def test_direct_data_equal_cvxpy_problem_data_at_any_parameters() -> None:
-    import cvxpy as cp
-    import scipy.sparse as spa
-
-    struct, data, _ = _pendulum_step_data("lk")
-    prob = KothareProblem(struct)
-    direct = prob.direct()
-    rng = np.random.default_rng(0)
-    for _ in range(3):
-        d = LMIData(rng.normal(size=4), rng.uniform(0.01, 1, 1), rng.uniform(0.01, 1, 1),
-                    rng.normal(size=(4, 3)))
-        prob.gamma_hint = float(rng.uniform(0.1, 100))
-        A, b = direct.apply(d)
-        prob.set_data(d)
-        ref = prob.problem.get_problem_data(cp.CLARABEL)[0]
-        assert abs(A - spa.csc_matrix(ref["A"])).max() <= 1e-12 * abs(ref["A"]).max()
-        assert np.abs(b - ref["b"]).max() <= 1e-12 * max(1.0, np.abs(ref["b"]).max())
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("method", ["lk", "augmented"])
-def test_split_form_and_scaling_give_the_textbook_optimum(method: str) -> None:
-    """The split LMIs (shared cost block + order-2nz vertex blocks) and the internal scaling
-    are exact reformulations: the textbook problem's gamma, and a certified gain."""
-    from hftpc_bench.controllers.hftpc.online import CLARABEL_FIRST
-
-    struct, data, s = _pendulum_step_data(method)
-    gammas = {}
-    for form, scaling in (("kothare", "none"), ("split", "none"), ("split", "dare")):
-        prob = KothareProblem(struct, form=form, scaling=scaling)
-        prob.gamma_hint = 10.0
-        out = prob.solve(data, "clarabel", options=CLARABEL_FIRST)
-        for _ in range(2):  # once more with its own hint, as steps do
-            if out.solution is not None:
-                out = prob.solve(data, "clarabel", options=CLARABEL_FIRST)
-        assert out.solution is not None, (form, scaling, out.status)
-        assert certify(struct, out.solution, data).certified, (form, scaling)
-        gammas[(form, scaling)] = out.solution.gamma * s ** 2
-    ref = gammas[("kothare", "none")]
-    for key, g in gammas.items():
-        assert g == pytest.approx(ref, rel=1e-4), key
-    # smaller cones: the split vertex cones have order 2 nz (L-K: also the delayed term)
-    import cvxpy as cp
-
-    dims = {f: KothareProblem(struct, form=f).problem.get_problem_data(cp.CLARABEL)[0]["dims"]
-            for f in ("kothare", "split")}
-    assert max(dims["split"].psd) < max(dims["kothare"].psd)
 
 
 def test_solver_time_is_this_solves_own_and_within_the_step() -> None:
@@ -678,49 +390,8 @@ def test_solver_time_is_this_solves_own_and_within_the_step() -> None:
             x = 0.8 * x
 
 
-def test_state_scaling_falls_back_to_ones_when_the_dare_has_no_solution() -> None:
-    from hftpc_bench.controllers.hftpc.lmi_problem import state_scaling
-    from hftpc_bench.controllers.hftpc.online import lmi_structure
-    from hftpc_bench.controllers.hftpc.polytope import build_vertex_set
-
-    ctrl = HFTPC(load_scenario_text(SERVO_LIKE.replace("REMEDY", "true")), design=False)
-    bad = build_vertex_set(ctrl.model, (1,))  # servo2: eigenvalue 1 uncontrollable
-    assert np.allclose(state_scaling(lmi_structure(ctrl.model, bad)), 1.0)
-    good = build_vertex_set(ctrl.model, (0,))
-    d = state_scaling(lmi_structure(ctrl.model, good))
-    assert d.shape == (3,) and np.all(d > 0) and np.isclose(np.prod(d), 1.0)
-
-
 @pytest.mark.slow
 def test_shipped_pendulum_and_arm_use_lyapunov_krasovskii() -> None:
     for name in ("fuzzy_pendulum", "hybrid_arm", "hybrid_arm_1hz", "hybrid_arm_case_b"):
         sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
         assert sc.hftpc.delay_method == "lk" and sc.hftpc.accept_certified_inaccurate
-
-
-@pytest.mark.slow
-def test_target_cache_keeps_the_blend_within_the_tolerance() -> None:
-    from hftpc_bench.controllers.common import current_mode, tracking_target
-    from hftpc_bench.controllers.hftpc.online import TargetCache
-
-    model = load_scenario(PENDULUM).model
-    r = np.array([0.0])
-    exact = TargetCache(model, 0.0)
-    kept = TargetCache(model, 1e-2)
-    ws = [np.array([0.30, 0.70]), np.array([0.305, 0.695]), np.array([0.309, 0.691]),
-          np.array([0.32, 0.68]), np.array([1.0, 0.0])]
-    modes = [kept.mode_for(w) for w in ws]
-    assert modes[1] is modes[0] and modes[2] is modes[0]  # moved <= 0.01 from the blend
-    assert modes[3] is not modes[0] and modes[4] is model.modes[0]  # a rule is the rule
-    assert kept.blends == 2
-    for w, md in zip(ws, modes, strict=True):
-        e = exact.mode_for(w)
-        ref = current_mode(model, w)
-        assert np.array_equal(e.A, ref.A) and np.array_equal(e.B, ref.B)  # 0: exact blend
-        x_ss, u_ss = kept(md, r)
-        xr, ur = tracking_target(model, md, r, None)
-        assert np.array_equal(x_ss, xr) and np.array_equal(u_ss, ur)
-        assert np.array_equal(kept.pinv_B(md), np.linalg.pinv(md.B))
-    assert exact.blends == 4
-    sc = load_scenario(PENDULUM)
-    assert sc.hftpc.reblend_tolerance == sc.offline.reblend_tolerance == 1e-2

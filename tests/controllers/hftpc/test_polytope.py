@@ -9,8 +9,6 @@ from hftpc_bench.controllers.hftpc.polytope import (
     build_vertex_set,
     delay_augment_reduced,
     delayed_components,
-    faulty_set,
-    healthy_set,
     lmi_state,
     loe_corners,
 )
@@ -51,6 +49,16 @@ reference: {kind: constant, value: 0.0}
 delay: {kind: constant, value: DMIN}
 observer: {design: kalman, estimate: none}
 """
+
+
+def healthy_set(model, **kw):
+    """The pre-fault set (Omega_1): the parametric corners x delay realizations."""
+    return build_vertex_set(model, faulty=False, **kw)
+
+
+def faulty_set(model, **kw):
+    """The post-detection set (Omega_1 u Omega_2): the healthy set x the LOE corners."""
+    return build_vertex_set(model, faulty=True, **kw)
 
 
 def _model(d_min: int = 1, d_max: int = 3, text: str = TWO_MODES):

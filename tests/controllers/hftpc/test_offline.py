@@ -13,8 +13,9 @@ from hftpc_bench.controllers.hftpc import offline as lmi_offline
 from hftpc_bench.controllers.hftpc.offline import HFTPCOffline, build, cache_path
 from hftpc_bench.spec.scenario import load_scenario
 
-CONSTRAINED = Path(__file__).resolve().parents[1] / "scenarios" / "validation" / \
-    "kothare1996_constrained.yaml"
+from .lmi_cases import VALIDATION
+
+CONSTRAINED = VALIDATION / "kothare1996_constrained.yaml"
 
 
 def ctx(x, k: int = 0) -> ControlContext:

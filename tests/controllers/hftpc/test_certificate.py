@@ -7,10 +7,16 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hftpc_bench.controllers.hftpc.certificate import LMIData, LMISolution, certify, lmi_blocks
-from hftpc_bench.controllers.hftpc.online import CLARABEL_FIRST, KothareProblem
+from hftpc_bench.controllers.hftpc.certificate import certify
+from hftpc_bench.controllers.hftpc.lmi_problem import KothareProblem
+from hftpc_bench.controllers.hftpc.lmi_records import LMIData, LMISolution
+from hftpc_bench.controllers.hftpc.online import build
+from hftpc_bench.controllers.hftpc.solve_attempts import CLARABEL_FIRST
+from hftpc_bench.controllers.hftpc.step_data import lmi_structure, scaled_data
+from hftpc_bench.controllers.hftpc.textbook_blocks import lmi_blocks
+from hftpc_bench.spec.scenario import load_scenario
 
-from .test_lmi_minmax import VALIDATION, _pendulum_step_data
+from .lmi_cases import VALIDATION, pendulum_step_data
 
 
 def reference_check(struct, sol: LMISolution, data: LMIData) -> tuple[float, str, float]:
@@ -37,14 +43,9 @@ def _perturbed(sol: LMISolution, rng: np.random.Generator, size: float) -> LMISo
 
 
 def _cases():
-    from hftpc_bench.controllers.hftpc.online import build
-    from hftpc_bench.spec.scenario import load_scenario
-
     for method in ("lk", "augmented"):  # input and output bounds, 4 vertices
-        struct, data, _ = _pendulum_step_data(method)
+        struct, data, _ = pendulum_step_data(method)
         yield method, struct, data
-    from hftpc_bench.controllers.hftpc.online import lmi_structure
-
     ctrl = build(load_scenario(VALIDATION / "kothare1996_constrained.yaml"))
     struct = ctrl.problem(False, None).struct
     data = LMIData(np.array([1.0, 0.0]), u_inv=np.array([0.5]))
@@ -77,8 +78,21 @@ def test_stacked_check_equals_the_block_by_block_reference(case) -> None:
     assert seen == {True, False}  # both outcomes exercised
 
 
+def test_certificate_checks_every_block() -> None:
+    ctrl = build(load_scenario(VALIDATION / "kothare1996_constrained.yaml"))
+    prob = ctrl.problem(False, None)
+    data = LMIData(np.array([1.0, 0.0]), u_inv=np.array([0.5]))
+    out = prob.solve(data, "clarabel")
+    good = certify(prob.struct, out.solution, data)
+    assert good.certified and good.bounds_ok and good.q_min_eig > 0
+    assert len(good.spectral_radius) == 2 and good.spectral_radius_max < 1
+    bad = dataclasses.replace(out.solution, X=out.solution.X * 1.5)
+    worse = certify(prob.struct, bad, data)
+    assert not worse.certified and not worse.bounds_ok
+
+
 def test_non_finite_and_missing_values_are_not_certified() -> None:
-    struct, data, _ = _pendulum_step_data("lk")
+    struct, data, _ = pendulum_step_data("lk")
     prob = KothareProblem(struct)
     prob.gamma_hint = 170.0
     sol = prob.solve(data, "clarabel", options=CLARABEL_FIRST).solution
@@ -151,9 +165,6 @@ def test_scaled_check_equals_the_block_by_block_congruence(case) -> None:
 
 
 def _cuzzola_problem():
-    from hftpc_bench.controllers.hftpc.online import build, scaled_data
-    from hftpc_bench.spec.scenario import load_scenario
-
     ctrl = build(load_scenario(CUZZOLA))
     struct = ctrl.problem(False, None).struct
     hist, v, w = ctrl._design_history(struct)
@@ -161,27 +172,30 @@ def _cuzzola_problem():
     return ctrl, struct, data, s
 
 
-def test_cuzzola_cold_inaccurate_point_is_rejected_in_the_scale_of_q(monkeypatch) -> None:
-    """The design's cold solve (gamma ~275.4) passes a check relative to each block's norm
-    (the gamma-sized vertex blocks) but violates the Q-sized part: rejected."""
-    import hftpc_bench.controllers.hftpc.online as LM
+def test_cuzzola_cold_inaccurate_point_is_rejected_in_the_scale_of_q() -> None:
+    """A point that passes the check relative to each block's norm (the gamma-sized vertex
+    blocks) but violates a Q-sized part of them: rejected in the scale of Q and gamma.
 
-    seen = []
-    real = LM.certify
-
-    def spy(struct, sol, data, *a, **k):
-        seen.append((struct, sol, data))
-        return real(struct, sol, data, *a, **k)
-
-    monkeypatch.setattr(LM, "certify", spy)
-    _, _, _, s = _cuzzola_problem()
-    struct, sol, data = seen[0]  # the first solve of the design
-    assert sol.gamma * s ** 2 < 279.3  # the infeasible point below the boundary
-    cert = certify(struct, sol, data)
+    The design's cold solve (gamma ~275.4) was such a point on the CPU it was measured on;
+    the exact inaccurate point Clarabel returns differs from CPU to CPU, so the point is
+    built here: the certified solve on the boundary with the gain Y shrunk by 2 %. The
+    closed loop A_j Q + B_j Y of a vertex then leaves the invariant ellipsoid by ~1e-2 in
+    Q's scale, which is ~4e-7 of the block's norm (~gamma)."""
+    ctrl, struct, data, s = _cuzzola_problem()  # the design leaves gamma's scale as the hint
+    res = ctrl.solve_certified(ctrl.problem(False, None), data)
+    assert res.accepted
+    sol = res.outcome.solution
+    assert sol.gamma * s ** 2 == pytest.approx(GAMMA_BOUNDARY, rel=5e-3)  # on the boundary
+    assert certify(struct, sol, data).certified
+    bad = dataclasses.replace(sol, Y=0.98 * sol.Y)
+    cert = certify(struct, bad, data)
     assert not cert.certified
-    assert cert.min_eig_rel > -1e-6  # what the norm-relative figure alone let through
+    assert cert.min_eig_rel > -1e-6  # what the norm-relative figure alone lets through
+    assert cert.bounds_ok and cert.q_min_eig > 0  # nothing else is wrong with it
     assert cert.min_eig_scaled < -1e-3 and cert.worst_block.startswith("vertex")
     assert "in the scale of Q and gamma" in cert.reason
+    # without the scaled check the point would pass
+    assert certify(struct, bad, data, scaled_tol=np.inf).certified
 
 
 def test_cuzzola_point_outside_the_ellipsoid_is_rejected() -> None:
@@ -201,9 +215,6 @@ def test_violation_relative_to_q_is_rejected_at_1e_9() -> None:
     """x'Q^-1 x = 1 + 4e-9 on a strictly feasible point otherwise (Kothare ex. 1, where Q's
     scale is ~1e-3 of the initial block's norm): in Q's scale its eigenvalue is -2e-9,
     rejected at tolerance 1e-9; the norm-relative figure alone reads ~1e-12 and passes."""
-    from hftpc_bench.controllers.hftpc.online import build
-    from hftpc_bench.spec.scenario import load_scenario
-
     ctrl = build(load_scenario(VALIDATION / "kothare1996_angular.yaml"))
     struct = ctrl.problem(False, None).struct
     data = LMIData(np.array([1.0, 0.0]))
