@@ -408,8 +408,14 @@ class KothareProblem:
         return "direct" if (backend in ("auto", "direct") and solver == "clarabel") else "cvxpy"
 
     def direct(self) -> ClarabelDirect:
+        """The direct route's Clarabel data, built on first use."""
         if self._direct is None:
             self._direct = ClarabelDirect(self)
+        return self._direct
+
+    @property
+    def direct_built(self) -> ClarabelDirect | None:
+        """The direct route's Clarabel data if a solve has built them, else None."""
         return self._direct
 
     def solve(self, data: LMIData, solver: str, time_limit_s: float | None = None,

@@ -135,7 +135,9 @@ class HFTPC:
 
     # -- design time -------------------------------------------------------------------
 
-    def _design_history(self, struct: LMIStructure) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def design_history(self, struct: LMIStructure) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(history, input bounds, output bounds) of the design solve: at x_hat(0), or at a
+        unit state when x_hat(0) is at the target."""
         _, mode, _, x_ss, u_ss = initial_operating_point(self.scenario)
         dev = np.asarray(self.scenario.x0_hat, float) - x_ss
         self._design_at_x0 = bool(np.linalg.norm(dev) >= AT_TARGET_NORM)
@@ -148,7 +150,7 @@ class HFTPC:
     def _design_solve(self, faulty: bool, modes: tuple[int, ...] | None
                       ) -> tuple[bool, str, float]:
         prob = self.problem(faulty, modes)
-        hist, v, w = self._design_history(prob.struct)
+        hist, v, w = self.design_history(prob.struct)
         if (v <= 0).any() or (w <= 0).any():
             return False, "the target at t = 0 leaves no room inside the bounds", float("nan")
         data, s = scaled_data(prob.struct, hist, v, w)

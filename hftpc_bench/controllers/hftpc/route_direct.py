@@ -158,6 +158,11 @@ class ClarabelDirect:
         self._solvers: dict[tuple, tuple[Any, float | None, float]] = {}
         self._check_against_cvxpy(data)
 
+    @property
+    def kept_solvers(self) -> list[tuple[Any, float | None, float]]:
+        """(Clarabel solver object, its time limit in effect, its build time), oldest first."""
+        return list(self._solvers.values())
+
     def _cones(self, dims) -> list:
         cl = self._clarabel
         if dims.soc or dims.exp or dims.p3d or getattr(dims, "pnd", None):

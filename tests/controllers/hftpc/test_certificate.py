@@ -167,7 +167,7 @@ def test_scaled_check_equals_the_block_by_block_congruence(case) -> None:
 def _cuzzola_problem():
     ctrl = build(load_scenario(CUZZOLA))
     struct = ctrl.problem(False, None).struct
-    hist, v, w = ctrl._design_history(struct)
+    hist, v, w = ctrl.design_history(struct)
     data, s = scaled_data(struct, hist, v, w)
     return ctrl, struct, data, s
 

@@ -22,8 +22,8 @@ from .lmi_cases import VALIDATION, ctx, pendulum_step_data
 
 
 def _clarabel_objects(ctrl: HFTPC) -> list:
-    return [obj for p in ctrl._problems.values() if p._direct is not None
-            for obj, _, _ in p._direct._solvers.values()]
+    direct = ctrl.problem(False, None).direct_built  # the only vertex set of these tests
+    return [] if direct is None else [obj for obj, _, _ in direct.kept_solvers]
 
 
 def test_time_limit_keeps_one_solver_object_over_the_steps() -> None:
@@ -48,8 +48,7 @@ def test_time_limit_keeps_one_solver_object_over_the_steps() -> None:
     assert len(kept) == 1 and kept[0] is first[0]  # updated in place, never rebuilt
     # the kept object runs with this step's budget (what is left of 30 s), plus the time
     # that built it (Clarabel counts that against every solve's limit), not the first one's
-    prob = next(iter(ctrl._problems.values()))
-    _, in_effect, build_s = next(iter(prob._direct._solvers.values()))
+    _, in_effect, build_s = ctrl.problem(False, None).direct_built.kept_solvers[0]
     assert kept[0].get_settings().time_limit == in_effect
     assert 29.0 < in_effect - build_s <= 30.0
     ctrl.settings = dataclasses.replace(ctrl.settings, time_limit_s=None)
@@ -61,14 +60,14 @@ def test_solver_objects_per_problem_are_bounded() -> None:
     sc = load_scenario(VALIDATION / "kothare1996_angular.yaml")
     ctrl = build(sc)
     prob = ctrl.problem(False, None)
-    data = ctrl._design_history(prob.struct)
+    data = ctrl.design_history(prob.struct)
     direct = prob.direct()
     lmi, _ = scaled_data(prob.struct, data[0], data[1], data[2])
     for i in range(MAX_SOLVER_OBJECTS + 3):  # distinct option sets: one object each
         # (options that allow data updates: only those objects are kept)
         direct.solve(lmi, {**CLARABEL_FIRST, "max_iter": 50 + i, "time_limit": 10.0 + i})
-        assert len(direct._solvers) <= MAX_SOLVER_OBJECTS
-    assert len(direct._solvers) == MAX_SOLVER_OBJECTS
+        assert len(direct.kept_solvers) <= MAX_SOLVER_OBJECTS
+    assert len(direct.kept_solvers) == MAX_SOLVER_OBJECTS
 
 
 @pytest.mark.slow
