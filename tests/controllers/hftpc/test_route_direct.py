@@ -3,8 +3,6 @@ set over the steps (the time limit is not part of its key), and a bounded number
 
 from __future__ import annotations
 
-import dataclasses
-
 import cvxpy as cp
 import numpy as np
 import pytest
@@ -52,7 +50,7 @@ def test_time_limit_keeps_one_solver_object_over_the_steps() -> None:
     _, in_effect, build_s = ctrl.problem(False, None).direct_built.kept_solvers[0]
     assert kept[0].get_settings().time_limit == in_effect
     assert 29.0 < in_effect - build_s <= 30.0
-    ctrl.settings = dataclasses.replace(ctrl.settings, time_limit_s=None)
+    ctrl.settings = ctrl.settings.model_copy(update={"time_limit_s": None})
     assert ctrl.step(ctx(0.5 * x, 12)).status == "optimal"
     assert _clarabel_objects(ctrl)[0].get_settings().time_limit == float("inf")
 
