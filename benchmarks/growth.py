@@ -180,7 +180,7 @@ def plot_growth(growth: dict, out: Path) -> list[str]:
     import matplotlib.pyplot as plt
     from matplotlib.ticker import NullLocator
 
-    from hftpc_bench.reporting.plots import log_ticks
+    from hftpc_bench.reporting.canvas import log_ticks
 
     files = []
     for var, label in (("n", "state dimension n"), ("L", "number of vertices L"),

@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from hftpc_bench.reporting.report import render_page
+from hftpc_bench.reporting.html import render_page
 from hftpc_bench.spec.scenario import load_scenario
 from hftpc_bench.storage.run_dir import write_atomic
 from hftpc_bench.studies.run import run_scenario

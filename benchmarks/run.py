@@ -591,7 +591,7 @@ def plot_scenarios(bench: dict, traces: dict, out: Path) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from hftpc_bench.reporting.plots import log_ticks
+    from hftpc_bench.reporting.canvas import log_ticks
 
     files = []
     for name, tr in traces.items():
@@ -649,7 +649,8 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
     from hftpc_bench.backends.solvers import installed_qp_solvers
-    from hftpc_bench.storage.run_dir import environment, utc_now
+    from hftpc_bench.storage.environment import environment
+    from hftpc_bench.storage.run_dir import utc_now
 
     have = set(installed_qp_solvers())
     backends = [b for b in (QUICK_BACKENDS if args.quick else QP_BACKENDS) if b in have]

@@ -92,7 +92,7 @@ class Result:
     @property
     def table(self) -> list[tuple[str, dict[str, str]]]:
         """The comparison rows: (row name, {controller: cell}), as table.md prints them."""
-        from hftpc_bench.reporting.report import row_label, table_rows
+        from hftpc_bench.reporting.table import row_label, table_rows
 
         meta = self.summary.get("meta") or {}
         names = list(self.controllers)
@@ -101,7 +101,7 @@ class Result:
 
     def table_markdown(self) -> str:
         """table.md's text (table, findings, definitions)."""
-        from hftpc_bench.reporting.report import table_markdown
+        from hftpc_bench.reporting.table import table_markdown
 
         return table_markdown(self.summary, self.summary.get("meta") or {})
 

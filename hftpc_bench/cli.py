@@ -123,7 +123,7 @@ def _summary_table(outcome) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from hftpc_bench.reporting.report import row_label, table_rows
+    from hftpc_bench.reporting.table import row_label, table_rows
 
     summary = outcome.summary
     meta = summary.get("meta") or {}
@@ -147,7 +147,7 @@ def _summary_table(outcome) -> None:
 
 def _json_document(outcome) -> dict:
     """What `run --json` prints: the table rows as printed, and the full summary."""
-    from hftpc_bench.reporting.report import row_label, table_rows
+    from hftpc_bench.reporting.table import row_label, table_rows
 
     summary = outcome.summary
     meta = summary.get("meta") or {}
@@ -291,7 +291,7 @@ def report(run_dir: Path = typer.Argument(..., help="A run directory"),
            no_plots: bool = typer.Option(False, "--no-plots")) -> None:
     """Rebuild table.md, figures/ and report.html from a run directory's stored data
     (or a sweep directory's aggregate report from its finished tasks)."""
-    from hftpc_bench.reporting.report import rebuild
+    from hftpc_bench.reporting.rebuild import rebuild
 
     try:
         if (run_dir / "plan.json").is_file():  # a sweep directory

@@ -14,8 +14,8 @@ from typer.testing import CliRunner
 
 from hftpc_bench.cli import app
 from hftpc_bench.evaluation import metrics as M
-from hftpc_bench.reporting import report
 from hftpc_bench.reporting.compare import compare_runs
+from hftpc_bench.reporting.table import table_markdown
 
 ROOT = Path(__file__).resolve().parents[1]
 VALIDATION = ROOT / "scenarios" / "validation"
@@ -176,7 +176,7 @@ def test_speed_sentence_uses_solver_steps_not_all_steps() -> None:
             "counts": {"timed": 99, "solver_called": n_solved, "solved": n_solved,
                        "at_target": 99 - n_solved, "failed": 0}}}
     summary = {"controllers": {"hftpc": ctrl(0.036, 1.35, 26), "qp-mpc": ctrl(0.04, 0.04, 99)}}
-    md = report.table_markdown(summary, {})
+    md = table_markdown(summary, {})
     assert "Per solved step, qp-mpc is faster" in md
     assert "hftpc: 26 of 99 timed steps" in md
     assert "26 / 26 / 73 / 0 (of 99)" in md

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hftpc_bench.reporting.report import fmt_value
+from hftpc_bench.reporting.cells import fmt_value
 from hftpc_bench.storage.run_dir import read_json_object
 
 ROWS = (

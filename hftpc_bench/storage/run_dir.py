@@ -5,18 +5,12 @@ from __future__ import annotations
 import json
 import os
 import platform
-import subprocess
-import sys
 import tempfile
 from datetime import datetime, timezone
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 from hftpc_bench.errors import InputError
-
-VERSIONED = ("numpy", "scipy", "cvxpy", "qpsolvers", "clarabel", "scs", "daqp", "quadprog",
-             "osqp", "piqp", "proxsuite", "highspy", "pandas", "pyarrow", "matplotlib")
 
 
 def _umask() -> int:
@@ -103,6 +97,16 @@ def read_json_object(path: Path | str, *keys: str) -> dict:
         if not isinstance(obj.get(key), dict):
             raise InputError(f"key '{key}' must be a JSON object", file=str(path))
     return obj
+
+
+def read_run_json(path: Path, *, required: bool) -> Any:
+    """A JSON file of a run directory: a missing required file is an input error naming the
+    directory, a missing optional one (a run's manifest.json) is None."""
+    if not path.exists():
+        if required:
+            raise InputError(f"{path.name} not found in the run directory", file=str(path.parent))
+        return None
+    return read_json(path)
 
 
 def read_parquet(path: Path | str):
@@ -259,64 +263,6 @@ def new_run_dir(base: Path | str, scenario_name: str, *, out: Path | str | None 
         lock.release()
         raise
     return run_dir, lock
-
-
-def _git_commit() -> str | None:
-    here = Path(__file__).resolve().parent
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
-                             text=True, timeout=5)
-        if out.returncode == 0:
-            dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                                   cwd=here, capture_output=True, text=True, timeout=5)
-            return out.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return None
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def blas_info() -> dict:
-    try:
-        from threadpoolctl import threadpool_info
-
-        libs = [{"api": i.get("internal_api"), "threads": i.get("num_threads"),
-                 "version": i.get("version")} for i in threadpool_info()
-                if i.get("user_api") == "blas"]
-        return {"libraries": libs}
-    except Exception:  # noqa: BLE001 - informational only
-        return {"libraries": []}
-
-
-def environment() -> dict:
-    """Machine and versions, recorded with every result (as pytest-benchmark does)."""
-    from hftpc_bench import __version__
-
-    versions = {}
-    for pkg in VERSIONED:
-        try:
-            versions[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            versions[pkg] = None
-    return {
-        "hftpc_bench_version": __version__,
-        "git_commit": _git_commit(),
-        "python": sys.version.split()[0],
-        "platform": platform.platform(),
-        "cpu_model": _cpu_model(),
-        "cpu_count": os.cpu_count(),
-        "blas": blas_info(),
-        "versions": versions,
-    }
 
 
 def utc_now() -> str:

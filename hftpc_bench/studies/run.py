@@ -23,8 +23,8 @@ from hftpc_bench.evaluation.metrics import json_safe, summarize_controller
 from hftpc_bench.loop.closed_loop import ControllerRun, StopFlag, rows_frame, simulate_controller
 from hftpc_bench.model.records import Scenario
 from hftpc_bench.model.references import setpoint_steps
+from hftpc_bench.storage.environment import environment
 from hftpc_bench.storage.run_dir import (
-    environment,
     new_run_dir,
     refuse_symlink,
     utc_now,
@@ -418,7 +418,7 @@ def _write_results(sc: Scenario, run_dir: Path, runs: list[ControllerRun], statu
     errors: list[str] = []
     summary = build_summary(sc, runs, status, errors)
     write_json(run_dir / "summary.json", json_safe(summary))
-    from hftpc_bench.reporting.report import write_report
+    from hftpc_bench.reporting.rebuild import write_report
 
     _guarded(errors, "report", write_report, run_dir, summary, df, plots=plots)
     return RunOutcome(run_dir, summary, runs, "incomplete" if errors else status, errors)

@@ -283,7 +283,8 @@ def run_suite(ts: TestSet, *, controllers: list[str] | None = None, workers: int
     """Run every (problem, controller) task, then write report.json, report.md, figures."""
     from hftpc_bench.loop.closed_loop import StopFlag
     from hftpc_bench.model.records import CONTROLLER_NAMES
-    from hftpc_bench.storage.run_dir import environment, utc_now, write_json
+    from hftpc_bench.storage.environment import environment
+    from hftpc_bench.storage.run_dir import utc_now, write_json
     from hftpc_bench.studies.run import stop_on_signals
     from hftpc_bench.studies.sweep.driver import THREAD_ENV, _restore_env
 
@@ -412,9 +413,9 @@ def build_report(ts: TestSet, rows: list[dict]) -> dict:
 
 def performance_profiles(report: dict, fig_dir: Path) -> list[Path]:
     """Dolan-More profiles of the step-time and cost ratios, one figure each."""
-    from hftpc_bench.reporting.plots import _headless
+    from hftpc_bench.reporting.canvas import select_headless_backend
 
-    _headless()
+    select_headless_backend()
     import matplotlib.pyplot as plt
 
     fig_dir.mkdir(parents=True, exist_ok=True)
@@ -447,7 +448,7 @@ def performance_profiles(report: dict, fig_dir: Path) -> list[Path]:
 
 
 def _f(x: Any, digits: int = 3) -> str:
-    from hftpc_bench.reporting.report import fmt_value
+    from hftpc_bench.reporting.cells import fmt_value
 
     return fmt_value(x, digits) if x is not None else "—"
 

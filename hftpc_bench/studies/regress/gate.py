@@ -42,8 +42,9 @@ import numpy as np
 
 from hftpc_bench.errors import HftpcError, InputError, NoBaselineError, RunFailedError
 from hftpc_bench.evaluation.metrics import json_safe, timing_stats
-from hftpc_bench.reporting.report import fmt_value
-from hftpc_bench.storage.run_dir import environment, read_json, utc_now, write_atomic
+from hftpc_bench.reporting.cells import fmt_value
+from hftpc_bench.storage.environment import environment
+from hftpc_bench.storage.run_dir import read_json, utc_now, write_atomic
 from hftpc_bench.studies.regress import timing_gate as tg
 
 SCHEMA = "hftpc-bench/regress-baseline"

@@ -62,7 +62,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from hftpc_bench.errors import InputError, RunFailedError
-from hftpc_bench.reporting.report import fmt_value
+from hftpc_bench.reporting.cells import fmt_value
 from hftpc_bench.spec.yaml_source import SourceDoc, format_path
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
@@ -946,7 +946,8 @@ def _run_sweep_in(sweep: Sweep, out_dir: Path, prev: dict | None, *, workers: in
                   argv: list[str] | None, figures: bool) -> SweepOutcome:
     """run_sweep's work, with the directory's lock held."""
     from hftpc_bench.loop.closed_loop import StopFlag
-    from hftpc_bench.storage.run_dir import environment, utc_now, write_json
+    from hftpc_bench.storage.environment import environment
+    from hftpc_bench.storage.run_dir import utc_now, write_json
     from hftpc_bench.studies.run import stop_on_signals
 
     parts = out_dir / "parts"

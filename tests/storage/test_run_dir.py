@@ -1,9 +1,10 @@
-"""Result files get the mode a plain open() would give them (readable per the umask)."""
+"""Run-directory files: written atomically, with the mode a plain open() would give them."""
 
 from __future__ import annotations
 
 import os
 import stat
+from pathlib import Path
 
 import pandas as pd
 
@@ -12,6 +13,14 @@ from hftpc_bench.storage.run_dir import write_atomic, write_json, write_parquet
 
 def _mode(p) -> int:
     return stat.S_IMODE(os.stat(p).st_mode)
+
+
+def test_write_atomic(tmp_path: Path) -> None:
+    p = write_atomic(tmp_path / "sub" / "a.txt", "héllo")
+    assert p.read_bytes() == "héllo".encode()
+    write_atomic(p, b"\x00\x01")
+    assert p.read_bytes() == b"\x00\x01"
+    assert sorted(x.name for x in p.parent.iterdir()) == ["a.txt"]
 
 
 def test_atomic_files_follow_the_umask(tmp_path):

@@ -1,10 +1,9 @@
-"""Figures: which are drawn, their labels and ticks (checked on the matplotlib objects)."""
+"""Figures: which are drawn and what is on their axes (checked on the matplotlib objects)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-import pytest
 
 from hftpc_bench.reporting import plots
 
@@ -34,31 +33,10 @@ def test_one_mode_gets_no_mode_figure_two_modes_do(tmp_path):
     assert "mode.png" in {p.name for p in two} and all(p.stat().st_size > 1000 for p in two)
 
 
-def test_labels_come_from_the_scenario():
-    assert plots._label(META, "inputs", 0, "u") == "torque (N m)"
-    assert plots._label(META, "states", 1, "x") == "x_1"  # no name given
-    assert plots._unit(META) == "rad"
-
-
-@pytest.mark.parametrize("lo, hi", [(0.05, 30.0), (1.0, 4.0)])
-def test_log_ticks_are_plain_numbers(lo, hi):
-    fig, axes = plots._new_figure(1, 1)
-    ax = axes[0, 0]
-    ax.plot([0, 1], [lo, hi])
-    ax.set_yscale("log")
-    plots.log_ticks(ax)
-    fig.canvas.draw()
-    labels = [t.get_text() for t in ax.get_yticklabels() if t.get_text()]
-    assert labels and all("times" not in s and "^" not in s for s in labels)
-    assert all(float(s) > 0 for s in labels)
-    if hi == 4.0:
-        assert "2" in labels  # 1-2-5 within a decade
-
-
 def _fault_axes(monkeypatch, df) -> list:
     """The axes plot_faults draws (captured instead of saved)."""
     seen = {}
-    monkeypatch.setattr(plots, "_save", lambda fig, path: seen.setdefault("fig", fig))
+    monkeypatch.setattr(plots, "save_png", lambda fig, path: seen.setdefault("fig", fig))
     plots.plot_faults(df, META, "unused.png")
     return [ax for ax in seen["fig"].axes if ax.get_lines()]
 

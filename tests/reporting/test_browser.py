@@ -13,7 +13,7 @@ import pytest
 from hftpc_bench.spec.scenario import load_scenario
 from hftpc_bench.studies.run import run_scenario
 
-from .conftest import SCENARIOS
+from ..conftest import SCENARIOS
 
 pytestmark = pytest.mark.slow
 

@@ -1,0 +1,470 @@
+"""The Table 4.4-shaped comparison of a run (table.md), and its rows for the terminal.
+
+The table is a pure, deterministic function of (summary, meta) as summary.json stores them
+(a dict read from JSON: NaN and None read alike), so `rebuild` reproduces what the run wrote.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+from hftpc_bench.errors import InputError
+from hftpc_bench.evaluation.metrics import METRIC_DEFINITIONS
+from hftpc_bench.evaluation.tracking import TRACKING_DEFINITIONS
+from hftpc_bench.reporting.cells import (
+    DASH,
+    NA,
+    as_float,
+    count,
+    fixed,
+    general,
+    interval,
+    is_finite,
+    value_at,
+)
+
+_DEFINITIONS = {**METRIC_DEFINITIONS, **TRACKING_DEFINITIONS}
+
+__all__ = [
+    "TABLE_ROWS",
+    "TRACKING_ROWS",
+    "summary_controllers",
+    "table_markdown",
+    "table_rows",
+    "row_label",
+]
+
+
+DISSERTATION_COLUMNS = (
+    ("MPC approach", "Dissertation: MPC (QP)"),
+    ("HFTPC", "Dissertation: HFTPC"),
+)
+
+#: The five rows of the dissertation's Table 4.4, in its order and wording (unit "rad").
+TABLE_ROWS = (
+    "Chattering interval of position (rad)",
+    "Convergence time (s)",
+    "Chattering interval, faulty case (rad)",
+    "Convergence time, faulty case (s)",
+    "Error dynamics (rad)",
+)
+
+TIMING_ROWS = (
+    "Solve time median (ms), solver steps",
+    "Solve time p99 (ms), solver steps",
+    "Step time median (ms), solver steps",
+    "Step time p99 (ms), solver steps",
+    "Deadline misses (step > Ts)",
+    "Failed steps",
+    "Uncertified steps",
+    "IAE",
+    "Chattering index (input TV / s)",
+    "Max constraint violation",
+    "Fault detection delay (s)",
+    "False alarm at (s)",
+    "Fault estimation RMS",
+)
+
+#: rows that separate two good trackers, placed after the Table 4.4 row they refine
+#: (tracking_metrics.py): the error's interval next to the output's, and per fault onset
+TRACKING_ROWS = (
+    "Error interval after convergence (rad)",
+    "Error interval after convergence, faulty case (rad)",
+    "Peak |e| after each fault onset (rad)",
+    "Recovery into ε after each fault onset (s)",
+    "Recovery into ε/4 after each fault onset (s)",
+)
+
+RATIO_ROW = "Per-step time ratio hftpc / qp-mpc (solver steps)"
+STABILITY_ROW = "Closed loop: verdict (growth per step, last half)"
+RHO_ROW = "Spectral radius of the true closed loop"
+COUNTS_ROW = "Timed steps: solver called / solved / at target / failed (of n)"
+ALL_STEPS_ROW = "Step time median (ms), all timed steps"
+STATUS_ROW = "Run status (steps run / total)"
+
+# the definitions printed under the table, in this order
+_DEFINITION_KEYS = (
+    "error",
+    "band",
+    "convergence_time_s",
+    "convergence_time_faulty_s",
+    "chattering_interval",
+    "chattering_interval_faulty",
+    "output_interval",
+    "fault_onsets",
+    "setpoint_steps",
+    "error_range",
+    "iae",
+    "chattering_index",
+    "timing",
+    "step_sets",
+    "overhead_ratio",
+    "deadline_misses",
+    "failed_steps",
+    "uncertified_steps",
+    "detection_delay_s",
+    "false_alarm_time_s",
+    "stability",
+    "status_groups",
+)
+
+
+# --------------------------------------------------------------------------- cells
+
+
+def _count_if_ran(c: Mapping, key: str) -> str:
+    """A step count, or "—" for a controller that ran no step (its design failed): zero
+    failed steps out of zero would read as a clean run."""
+    return count(c.get(key)) if as_float(c.get("steps_run")) != 0 else DASH
+
+
+def _has_fault_phases(c: Mapping) -> bool:
+    per_phase = value_at(c, "metrics", "convergence_time_faulty_per_phase_s")
+    return isinstance(per_phase, (list, tuple)) and len(per_phase) > 0
+
+
+def _faulty_convergence(c: Mapping) -> str:
+    """Per-phase convergence times as 'lo ~ hi' (the dissertation's shape), or one value."""
+    per_phase = value_at(c, "metrics", "convergence_time_faulty_per_phase_s")
+    if not isinstance(per_phase, (list, tuple)) or not per_phase:
+        return NA
+    missing = sum(1 for p in per_phase if not is_finite(p))
+    if missing:
+        return f"{DASH} ({missing} of {len(per_phase)} phases not converged)"
+    vals = [as_float(p) for p in per_phase]
+    lo, hi = min(vals), max(vals)
+    return fixed(hi) if fixed(lo) == fixed(hi) else f"{fixed(lo)} ~ {fixed(hi)}"
+
+
+def _faulty_interval(c: Mapping, key: str = "chattering_interval_faulty") -> str:
+    if not _has_fault_phases(c):
+        return NA
+    return interval(value_at(c, "metrics", key))
+
+
+def _position_interval(c: Mapping) -> str:
+    """Table 4.4's "chattering interval of position": the output's range after convergence
+    (summaries written before it was recorded show the error's interval, as they did)."""
+    m = value_at(c, "metrics") or {}
+    return interval(m.get("output_interval", m.get("chattering_interval")))
+
+
+def _position_interval_faulty(c: Mapping) -> str:
+    m = value_at(c, "metrics") or {}
+    key = "output_interval_faulty" if "output_interval_faulty" in m else \
+        "chattering_interval_faulty"
+    return _faulty_interval(c, key)
+
+
+def _per_onset(c: Mapping, key: str) -> str:
+    """One value per fault onset after the start, in onset order, joined by " / "."""
+    rows = value_at(c, "metrics", "fault_onsets")
+    if not isinstance(rows, (list, tuple)) or not rows:
+        return NA
+    return " / ".join(fixed(r.get(key) if isinstance(r, Mapping) else None) for r in rows)
+
+
+def _onsets_shown(ctrls: Mapping[str, Mapping]) -> str:
+    for c in ctrls.values():
+        rows = value_at(c, "metrics", "fault_onsets")
+        if isinstance(rows, (list, tuple)) and rows:
+            return ", ".join(fixed(r.get("onset_s")) for r in rows if isinstance(r, Mapping))
+    return ""
+
+
+def _status(c: Mapping) -> str:
+    # the loop's own ending (interrupted, timeout, design_failed, ...) when it says more
+    status = c.get("status", DASH)
+    run_status = c.get("run_status")
+    if run_status and run_status not in ("ok", status):
+        status = f"{status}, {run_status}"
+    return f"{status} ({count(c.get('steps_run'))} / {count(c.get('steps_total'))})"
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+def _row(cells: list[str]) -> str:
+    return "| " + " | ".join(_cell(c) for c in cells) + " |"
+
+
+def summary_controllers(summary: Mapping) -> dict[str, Mapping]:
+    ctrls = summary.get("controllers") or {}
+    if not isinstance(ctrls, Mapping):
+        raise InputError("summary 'controllers' must map controller names to their results")
+    return {str(k): (v if isinstance(v, Mapping) else {}) for k, v in ctrls.items()}
+
+
+def _median_step(c: Mapping) -> float:
+    """The headline step time: median over the solver steps (metrics.step_set_timing)."""
+    return as_float(value_at(c, "timing", "step_ms", "median"))
+
+
+def _with_n(c: Mapping, *keys: str) -> str:
+    """A timing statistic with the number of samples it is over, e.g. '1.234 (n=25)'."""
+    v = fixed(value_at(c, *keys))
+    n = value_at(c, *keys[:-1], "n")
+    return v if v == DASH or n is None else f"{v} (n={count(n)})"
+
+
+def _step_counts(c: Mapping) -> str:
+    k = value_at(c, "timing", "counts")
+    if not isinstance(k, Mapping):
+        return DASH
+    return (f"{count(k.get('solver_called'))} / {count(k.get('solved'))} / "
+            f"{count(k.get('at_target'))} / {count(k.get('failed'))} "
+            f"(of {count(k.get('timed'))})")
+
+
+def _stability(c: Mapping) -> str:
+    st = c.get("stability")
+    if not isinstance(st, Mapping) or not st.get("verdict"):
+        return DASH
+    g = as_float(st.get("growth_rate"))
+    return f"{st['verdict']} ({g:.5f})" if math.isfinite(g) else str(st["verdict"])
+
+
+def _growing_sentence(name: str, c: Mapping) -> str:
+    st = c.get("stability") or {}
+    rho = as_float(st.get("spectral_radius"))
+    rho_txt = (f"; the spectral radius of the true closed loop at its gain is {rho:.5f}"
+               if math.isfinite(rho) else "")
+    return (f"Unstable: the closed loop of {name} is growing, by "
+            f"{as_float(st.get('growth_rate')):.5f} per step over the last "
+            f"{count(st.get('window_steps'))} steps{rho_txt}.")
+
+
+def _solver_steps_text(c: Mapping) -> str:
+    k = value_at(c, "timing", "counts") or {}
+    return f"{count(k.get('solver_called'))} of {count(k.get('timed'))} timed steps"
+
+
+def _pair(names: list[str]) -> tuple[str, str] | None:
+    """The two controllers the sentences compare: hftpc vs qp-mpc, else the first two."""
+    if "hftpc" in names and "qp-mpc" in names:
+        return "hftpc", "qp-mpc"
+    if len(names) >= 2:
+        return names[0], names[1]
+    return None
+
+
+def _speed_sentence(ctrls: Mapping[str, Mapping], a: str, b: str) -> str:
+    ta, tb = _median_step(ctrls[a]), _median_step(ctrls[b])
+    if not (math.isfinite(ta) and math.isfinite(tb)) or ta <= 0 or tb <= 0:
+        return f"Per-step time of {a} and {b} cannot be compared (timing missing)."
+    ratio = ta / tb
+    over = (f"over the steps that called a solver ({a}: {_solver_steps_text(ctrls[a])}; "
+            f"{b}: {_solver_steps_text(ctrls[b])})")
+    if ta == tb:
+        return (f"Per solved step, {a} and {b} are equally fast (median step time "
+                f"{fixed(ta)} ms {over}).")
+    fast, slow = (a, b) if ta < tb else (b, a)
+    tf, tsl = min(ta, tb), max(ta, tb)
+    return (
+        f"Per solved step, {fast} is faster: median controller step time {fixed(tf)} ms "
+        f"against {fixed(tsl)} ms for {slow}, {tsl / tf:.3g} times faster "
+        f"(ratio {a} / {b} = {ratio:.3g}; {over})."
+    )
+
+
+def _convergence_sentence(ctrls: Mapping[str, Mapping], a: str, b: str, key: str, what: str) -> str:
+    ca = as_float(value_at(ctrls[a], "metrics", key))
+    cb = as_float(value_at(ctrls[b], "metrics", key))
+    fa, fb = math.isfinite(ca), math.isfinite(cb)
+    if fa and fb:
+        if fixed(ca) == fixed(cb):
+            return f"{what}: {a} and {b} converge equally fast ({fixed(ca)} s)."
+        fast, slow = (a, b) if ca < cb else (b, a)
+        return (
+            f"{what}: {fast} converges faster ({fixed(min(ca, cb))} s against "
+            f"{fixed(max(ca, cb))} s for {slow})."
+        )
+    if fa or fb:
+        ok, bad = (a, b) if fa else (b, a)
+        return (
+            f"{what}: {ok} converges ({fixed(ca if fa else cb)} s); {bad} does not settle "
+            "in the band."
+        )
+    return f"{what}: neither {a} nor {b} settles in the band."
+
+
+# --------------------------------------------------------------------------- table.md
+
+
+def table_rows(summary: Mapping, meta: Mapping) -> list[tuple[str, list[str]]]:
+    """The rows of the comparison table: (canonical row name, one cell per controller in the
+    order of ``summary["controllers"]``), the cells as table.md prints them. The one model
+    of the table, for table.md, the terminal summary and `run --json`."""
+    meta = meta or {}
+    ctrls = summary_controllers(summary)
+    names = list(ctrls)
+
+    def per(fn: Any) -> list[str]:
+        return [fn(ctrls[n]) for n in names]
+
+    rows: list[tuple[str, list[str]]] = [
+        (TABLE_ROWS[0], per(_position_interval)),
+        (TRACKING_ROWS[0], per(lambda c: interval(value_at(c, "metrics", "chattering_interval")))),
+        (TABLE_ROWS[1], per(lambda c: fixed(value_at(c, "metrics", "convergence_time_s")))),
+        (TABLE_ROWS[2], per(_position_interval_faulty)),
+        (TRACKING_ROWS[1], per(_faulty_interval)),
+        (TABLE_ROWS[3], per(_faulty_convergence)),
+        (TRACKING_ROWS[2], per(lambda c: _per_onset(c, "peak_abs_error"))),
+        (TRACKING_ROWS[3], per(lambda c: _per_onset(c, "recovery_s"))),
+        (TRACKING_ROWS[4], per(lambda c: _per_onset(c, "recovery_tight_s"))),
+        (TABLE_ROWS[4], per(lambda c: interval(value_at(c, "metrics", "error_range")))),
+        (TIMING_ROWS[0], per(lambda c: _with_n(c, "timing", "solve_ms", "median"))),
+        (TIMING_ROWS[1], per(lambda c: _with_n(c, "timing", "solve_ms", "p99"))),
+        (TIMING_ROWS[2], per(lambda c: _with_n(c, "timing", "step_ms", "median"))),
+        (TIMING_ROWS[3], per(lambda c: _with_n(c, "timing", "step_ms", "p99"))),
+        (ALL_STEPS_ROW, per(lambda c: _with_n(c, "timing", "step_ms_all_steps", "median"))),
+        (COUNTS_ROW, per(_step_counts)),
+        (TIMING_ROWS[4], per(lambda c: count(value_at(c, "timing", "deadline_misses")))),
+        (TIMING_ROWS[5], per(lambda c: _count_if_ran(c, "failed_steps"))),
+        (TIMING_ROWS[6], per(lambda c: _count_if_ran(c, "uncertified_steps"))),
+        (TIMING_ROWS[7], per(lambda c: general(value_at(c, "metrics", "iae")))),
+        (TIMING_ROWS[8], per(lambda c: general(value_at(c, "metrics", "chattering_index")))),
+        (TIMING_ROWS[9], per(lambda c: general(value_at(c, "metrics", "max_violation")))),
+        (TIMING_ROWS[10], per(lambda c: fixed(value_at(c, "metrics", "detection_delay_s")))),
+        (TIMING_ROWS[11], per(lambda c: fixed(value_at(c, "metrics", "false_alarm_time_s")))),
+        (TIMING_ROWS[12], per(lambda c: general(value_at(c, "metrics", "fault_estimation_rms")))),
+        (STABILITY_ROW, per(_stability)),
+        (RHO_ROW, per(lambda c: general(value_at(c, "stability", "spectral_radius"), 6))),
+    ]
+    if "hftpc" in ctrls and "qp-mpc" in ctrls:
+        th, tq = _median_step(ctrls["hftpc"]), _median_step(ctrls["qp-mpc"])
+        ratio = f"{th / tq:.3g}" if math.isfinite(th) and math.isfinite(tq) and tq > 0 else DASH
+        rows.append(
+            (
+                RATIO_ROW,
+                [
+                    ratio if n == "hftpc" else ("1 (reference)" if n == "qp-mpc" else "")
+                    for n in names
+                ],
+            )
+        )
+    rows.append((STATUS_ROW, per(_status)))
+    return rows
+
+
+def row_label(canonical: str, meta: Mapping) -> str:
+    """A row's printed name: "(rad)" becomes the scenario's output unit."""
+    return canonical.replace("(rad)", f"({(meta or {}).get('output_unit', 'rad')})")
+
+
+def table_markdown(summary: Mapping, meta: Mapping) -> str:
+    """The comparison table in the shape of the dissertation's Table 4.4, plus timing rows.
+
+    One column per controller, in the order of ``summary["controllers"]``; with
+    ``meta["dissertation_table"]`` two more columns carry the dissertation's own figures.
+    Below the table: the band used, the metric definitions, and plain sentences saying which
+    controller is faster per step and which converges faster, whichever way it goes.
+    Deterministic: the same (summary, meta) gives the same bytes; NaN and None print as "—".
+    """
+    meta = meta or {}
+    ctrls = summary_controllers(summary)
+    names = list(ctrls)
+    unit = str(meta.get("output_unit", "rad"))
+    diss = meta.get("dissertation_table") or None
+    if diss is not None and not isinstance(diss, Mapping):
+        raise InputError("meta 'dissertation_table' must map row names to column values")
+    rows = table_rows(summary, meta)
+
+    header = ["Comparison results"] + names
+    if diss is not None:
+        header += [label + " ¹" for _, label in DISSERTATION_COLUMNS]
+
+    title = summary.get("scenario") or meta.get("scenario") or "run"
+    lines = [f"# Comparison: {title}", ""]
+    lines.append(_row(header))
+    lines.append("|" + "|".join(["---"] + [":---:"] * (len(header) - 1)) + "|")
+    for canonical, cells in rows:
+        label = row_label(canonical, meta)
+        out = [label] + cells
+        if diss is not None:
+            ref = diss.get(canonical) or diss.get(label) or {}
+            out += [
+                str(ref.get(key, "")) if isinstance(ref, Mapping) else ""
+                for key, _ in DISSERTATION_COLUMNS
+            ]
+        lines.append(_row(out))
+    lines.append("")
+    if diss is not None:
+        lines.append(
+            "¹ The dissertation's own figures (Table 4.4, robot arm) for a plant whose "
+            "parameters are lost; they are shown for shape, agreement digit for digit is not "
+            "expected."
+        )
+        lines.append("")
+    lines.append(
+        f"{DASH}: not converged (or undefined). {NA}: does not apply (no fault after the start "
+        "of the run)."
+    )
+    onsets = _onsets_shown(ctrls)
+    if onsets:
+        lines.append(f"Per-onset rows: fault onsets at {onsets} s, in that order.")
+    steps = meta.get("setpoint_steps")
+    if isinstance(steps, (list, tuple)):
+        lead = general(meta.get("anticipation_s"))
+        lines.append(
+            f"Set-point steps of the reference's specification: {len(steps)}"
+            + (f" (a phase ending at one is judged up to {lead} s before it)" if steps else "")
+            + "."
+        )
+    lines.append("")
+
+    # band
+    bands = [(n, as_float(value_at(ctrls[n], "metrics", "band"))) for n in names]
+    shown = {general(b) for _, b in bands}
+    if len(shown) == 1 and bands:
+        lines.append(f"Convergence band ε = {general(bands[0][1])} {unit}.")
+    elif bands:
+        lines.append(
+            "Convergence band ε: " + ", ".join(f"{n} {general(b)} {unit}" for n, b in bands) + "."
+        )
+    ba, br = meta.get("band_abs"), meta.get("band_rel")
+    if ba is not None or br is not None:
+        lines.append(f"(ε_abs = {general(ba)} {unit}, ε_rel = {general(br)} of the amplitude.)")
+    lines.append("")
+
+    # plain sentences, whichever way they go
+    lines.append("## Findings")
+    lines.append("")
+    pair = _pair(names)
+    if pair is None:
+        lines.append("Only one controller ran; there is nothing to compare.")
+    else:
+        a, b = pair
+        lines.append(_speed_sentence(ctrls, a, b))
+        lines.append("")
+        lines.append(_convergence_sentence(ctrls, a, b, "convergence_time_s", "Initial phase"))
+        if _has_fault_phases(ctrls[a]) or _has_fault_phases(ctrls[b]):
+            lines.append("")
+            lines.append(
+                _convergence_sentence(
+                    ctrls, a, b, "convergence_time_faulty_s", "After the faults (worst phase)"
+                )
+            )
+    for n in names:
+        if value_at(ctrls[n], "stability", "verdict") == "growing":
+            lines.append("")
+            lines.append(_growing_sentence(n, ctrls[n]))
+    bad = [n for n in names if ctrls[n].get("status") not in ("ok", "growing", None)]
+    for n in bad:
+        lines.append("")
+        lines.append(
+            f"Note: the run of {n} ended with status '{ctrls[n].get('status')}'; its figures "
+            "cover the steps it ran."
+        )
+    lines.append("")
+
+    # definitions
+    lines.append("## Metric definitions")
+    lines.append("")
+    for key in _DEFINITION_KEYS:
+        lines.append(f"- **{key}**: {_DEFINITIONS[key]}")
+    lines.append("")
+    return "\n".join(lines)
