@@ -192,27 +192,31 @@ def test_wall_time_partition_is_consistent(name):
     run = simulate_controller(sc, name)
     assert run.steps_run == 20
     parts = (run.design_s, run.observer_s, run.plant_s, run.controller_s)
-    assert all(p >= 0 for p in parts) and run.design_s > 0 and run.controller_s > 0
-    assert sum(parts) <= run.wall_s
-    assert run.harness_s == pytest.approx(run.wall_s - sum(parts))
+    assert all(p > 0 for p in parts) and run.flush_s == 0.0  # no flush callback given
+    # the parts are disjoint pieces of the wall time: what is left (the harness: contexts,
+    # recording) is positive before harness_s clips it at 0, so the clip hides nothing
+    rest = run.wall_s - run.design_s - run.controller_s - run.observer_s - run.plant_s
+    assert rest > 0 and run.harness_s == rest
     # plant_s includes sensing and the mode weights, so it is above the plant steps alone
     assert run.plant_s >= np.nansum(run.columns["plant_ms"]) / 1e3
     assert run.controller_s == pytest.approx(np.nansum(run.columns["step_ms"]) / 1e3)
     w = wall_partition(run)
-    for key in ("total_s", "design_s", "controller_s", "observer_s", "plant_s", "harness_s",
-                "harness_ms_per_step", "harness_share", "harness_share_of_total",
-                "observer_share"):
-        assert w[key] >= 0, key
-    assert w["harness_share"] <= 1 and w["observer_share"] <= 1
-    assert w["harness_share_of_total"] <= w["harness_share"]
+    loop = run.wall_s - run.design_s
+    assert (w["total_s"], w["design_s"], w["harness_s"]) == (run.wall_s, run.design_s, rest)
+    assert w["harness_ms_per_step"] == pytest.approx(1e3 * rest / 20)
+    assert w["harness_share"] == pytest.approx(rest / loop) and 0 < w["harness_share"] < 1
+    assert w["observer_share"] == pytest.approx(run.observer_s / loop) and w["observer_share"] < 1
+    assert w["harness_share_of_total"] == pytest.approx(rest / run.wall_s)
+    assert w["harness_share_of_total"] < w["harness_share"]
 
 
 def test_design_failure_reports_design_time():
     sc = load_scenario(SCENARIOS / "servo_network.yaml")  # mode 2 not stabilizable
     run = simulate_controller(sc, "hftpc-offline")
-    if run.status != "design_failed":
-        pytest.skip("the offline design succeeded here")
-    assert run.steps_run == 0 and 0 < run.design_s <= run.wall_s
+    assert run.status == "design_failed", (run.status, run.message)
+    assert "hftpc-offline" in run.message and "no certified solution" in run.message
+    assert run.steps_run == 0 and len(run.frame()) == 0
+    assert 0 < run.design_s <= run.wall_s
 
 
 def test_throttled_progress_keeps_the_count():

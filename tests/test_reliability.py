@@ -477,7 +477,24 @@ def test_per_step_time_limit_through_the_solver_option(tmp_path, controller, set
 
 
 def test_run_level_wall_clock_limit(tmp_path, monkeypatch):
-    monkeypatch.setenv("HFTPC_BENCH_TEST_SLEEP", "qp-mpc=0.02")  # a solver that hangs
+    """--max-wall stops the loop at the first step past the limit, keeping the steps run.
+
+    The loop reads a clock that advances 1 ms per reading, whatever the machine's load (on
+    the real clock a busy machine spent the 0.3 s in the design, before step 0)."""
+    from hftpc_bench.loop import closed_loop
+
+    class SteppingClock:
+        def __init__(self) -> None:
+            self.now = 0.0
+
+        def perf_counter(self) -> float:
+            self.now += 1e-3
+            return self.now
+
+        def __getattr__(self, name: str):
+            return getattr(time, name)
+
+    monkeypatch.setattr(closed_loop, "time", SteppingClock())
     path = _write(tmp_path, runtime_yaml(steps=400, controllers="  run: [qp-mpc]"))
     res = _cli("run", path, "--out", tmp_path / "run", "--no-plots", "--quiet",
                "--max-wall", "0.3")
