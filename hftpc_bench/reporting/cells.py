@@ -14,9 +14,6 @@ DASH = "—"  # not converged / undefined
 NA = "n/a"  # does not apply (e.g. faulty-case rows of a run without faults)
 
 
-# --------------------------------------------------------------------------- formatting
-
-
 def fmt_value(v: Any, digits: int = 4) -> str:
     """A table cell: "—" for a missing value, floats to `digits` significant digits."""
     if v is None:
@@ -70,6 +67,8 @@ def interval(pair: Any) -> str:
 
 
 def value_at(d: Any, *keys: str) -> Any:
+    """d[k1][k2]..., or None where a key is missing or a level is no mapping (summaries
+    written before a key existed lack it)."""
     for k in keys:
         if not isinstance(d, Mapping):
             return None
