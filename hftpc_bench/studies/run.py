@@ -23,8 +23,8 @@ from hftpc_bench.evaluation.summary import ControllerSummary, summarize_controll
 from hftpc_bench.loop.closed_loop import ControllerRun, StopFlag, rows_frame, simulate_controller
 from hftpc_bench.model.records import Scenario
 from hftpc_bench.model.references import setpoint_steps
+from hftpc_bench.storage.environment import environment
 from hftpc_bench.storage.run_dir import (
-    environment,
     new_run_dir,
     refuse_symlink,
     utc_now,
@@ -404,7 +404,7 @@ def _write_results(sc: Scenario, run_dir: Path, runs: list[ControllerRun], statu
     typed = build_run_summary(sc, runs, status, errors)
     summary = typed.to_dict()
     write_json(run_dir / "summary.json", summary)
-    from hftpc_bench.reporting.report import write_report
+    from hftpc_bench.reporting.rebuild import write_report
 
     _guarded(errors, "report", write_report, run_dir, summary, df, plots=plots)
     return RunOutcome(run_dir, summary, runs, "incomplete" if errors else status, errors, typed)

@@ -268,7 +268,8 @@ def run_suite(ts: TestSet, *, controllers: list[str] | None = None, workers: int
     """Run every (problem, controller) task, then write report.json, report.md, figures."""
     from hftpc_bench.controllers.registry import entry
     from hftpc_bench.loop.closed_loop import StopFlag
-    from hftpc_bench.storage.run_dir import environment, utc_now, write_atomic, write_json
+    from hftpc_bench.storage.environment import environment
+    from hftpc_bench.storage.run_dir import utc_now, write_atomic, write_json
     from hftpc_bench.studies.run import stop_on_signals
     from hftpc_bench.studies.sweep.worker import THREAD_ENV, restore_env
 
@@ -393,7 +394,7 @@ def build_report(ts: TestSet, rows: list[dict]) -> dict:
 
 def performance_profiles(report: dict, fig_dir: Path) -> list[Path]:
     """Dolan-More profiles of the step-time and cost ratios, one figure each."""
-    from hftpc_bench.reporting.plots import select_headless_backend
+    from hftpc_bench.reporting.canvas import select_headless_backend
 
     select_headless_backend()
     import matplotlib.pyplot as plt
@@ -428,7 +429,7 @@ def performance_profiles(report: dict, fig_dir: Path) -> list[Path]:
 
 
 def _f(x: Any) -> str:
-    from hftpc_bench.reporting.report import fmt_value
+    from hftpc_bench.reporting.cells import fmt_value
 
     return fmt_value(x, 3) if x is not None else "—"
 

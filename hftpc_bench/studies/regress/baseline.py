@@ -16,7 +16,8 @@ import numpy as np
 
 from hftpc_bench.errors import InputError, NoBaselineError
 from hftpc_bench.evaluation.metrics import json_safe, timing_stats
-from hftpc_bench.storage.run_dir import environment, read_json, utc_now, write_atomic
+from hftpc_bench.storage.environment import environment
+from hftpc_bench.storage.run_dir import read_json, utc_now, write_atomic
 from hftpc_bench.studies.regress import timing_gate as tg
 from hftpc_bench.studies.regress.benchmark_set import CONTROLLERS
 from hftpc_bench.studies.regress.measure import CALIB_DESCRIPTION, Calibration

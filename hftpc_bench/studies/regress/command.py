@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from hftpc_bench.errors import InputError, NoBaselineError, RunFailedError
-from hftpc_bench.storage.run_dir import environment
+from hftpc_bench.storage.environment import environment
 from hftpc_bench.studies.regress import timing_gate as tg
 from hftpc_bench.studies.regress.baseline import (
     DEFAULT_BASELINE,

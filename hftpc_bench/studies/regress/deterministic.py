@@ -13,7 +13,7 @@ import numpy as np
 
 from hftpc_bench.backends.qp import deterministic_iteration_backends
 from hftpc_bench.backends.sdp import SDP_DETERMINISTIC_ITERATIONS
-from hftpc_bench.reporting.report import fmt_value
+from hftpc_bench.reporting.cells import fmt_value
 
 #: tolerances of the deterministic gates (stored in the baseline, printed with the results)
 TRAJ_RTOL = 1e-6

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hftpc_bench.evaluation.timing import step_time_ratio
-from hftpc_bench.reporting.report import fmt_value
+from hftpc_bench.reporting.cells import fmt_value
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import pandas as pd

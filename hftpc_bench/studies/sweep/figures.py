@@ -37,7 +37,7 @@ def axis_figures(tasks: pd.DataFrame, plan: dict, fig_dir: Path) -> list[Path]:
     scatter per controller."""
     import io
 
-    from hftpc_bench.reporting.plots import select_headless_backend
+    from hftpc_bench.reporting.canvas import select_headless_backend
     from hftpc_bench.storage.run_dir import write_atomic
 
     select_headless_backend()
