@@ -7,8 +7,9 @@ controller reports the solver's own time inside the result.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -57,11 +58,44 @@ class ControlResult:
     gain: np.ndarray | None = field(default=None, kw_only=True)  # the applied feedback F
 
 
+@dataclass(frozen=True)
+class ControllerInfo:
+    """What the harness reads from a controller, typed: the manifest's `solvers_used` and
+    `validate`'s design notes. `route` is how a solver was reached (hftpc: "direct" or
+    "cvxpy"), never a solver's name, so the two cannot be confused again."""
+
+    solver: str  # the numerical solver that ran: clarabel, daqp, ... (or "none")
+    route: str | None = None
+    fallback_solver: str | None = None
+    fallback_steps: int = 0  # steps that used the fallback solver
+    design_notes: tuple[str, ...] = ()
+
+    @property
+    def solvers_used(self) -> str:
+        """The manifest's entry: the solver, plus the fallback when a step used it."""
+        if self.fallback_solver and self.fallback_steps > 0:
+            return f"{self.solver}+{self.fallback_solver}"
+        return self.solver
+
+
 class Controller(Protocol):
+    """The interface the closed loop drives (docs/extending.md)."""
+
     name: str
 
-    def step(self, ctx: ControlContext) -> ControlResult: ...
+    def step(self, ctx: ControlContext) -> ControlResult:
+        """One decision from the estimates at step k."""
+        ...
 
-    def describe(self) -> dict:
-        """Settings and design-time facts for the manifest."""
+    def reset(self) -> None:
+        """Forget the previous run's step state, so an instance can run again from k = 0
+        (the closed loop calls it before the first step)."""
+        ...
+
+    def info(self) -> ControllerInfo:
+        """The typed facts the harness reads."""
+        ...
+
+    def describe(self) -> Mapping[str, Any]:
+        """Settings and design-time facts for summary.json's `design` entry (free form)."""
         ...

@@ -18,5 +18,5 @@ def design_notes(sc: Scenario) -> list[str]:
         except DesignError as exc:
             notes.append(f"{name}: design infeasible: {exc}")
             continue
-        notes.extend(f"{name}: {msg}" for msg in ctrl.describe().get("design_notes", []))
+        notes.extend(f"{name}: {msg}" for msg in ctrl.info().design_notes)
     return notes

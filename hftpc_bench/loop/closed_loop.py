@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hftpc_bench.controllers import ControlContext
-from hftpc_bench.controllers.base import Controller
+from hftpc_bench.controllers.base import Controller, ControllerInfo
 from hftpc_bench.controllers.registry import make_controller, preview_steps
 from hftpc_bench.errors import DesignError, HftpcError
 from hftpc_bench.estimation.observer import AugmentedFaultObserver, FaultDetector
@@ -59,6 +59,7 @@ class ControllerRun:
     steps_run: int
     status: str  # ok | diverged | failed | interrupted | timeout | design_failed
     describe: dict = field(default_factory=dict)
+    info: ControllerInfo | None = None  # None: the design failed (no controller)
     events: list[dict] = field(default_factory=list)
     message: str = ""
     wall_s: float = 0.0
@@ -163,19 +164,21 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
     try:
         if controller is None:
             controller = make_controller(name, sc)
+        else:  # an instance may have run before: start it from its designed state
+            controller.reset()
         observer = AugmentedFaultObserver(model, sc.observer, np.asarray(sc.x0_hat))
     except DesignError as exc:
         t_end = perf()
-        return ControllerRun(name, _empty_log(sc), 0, "design_failed", {}, [], str(exc),
+        return ControllerRun(name, _empty_log(sc), 0, "design_failed", {}, None, [], str(exc),
                              wall_s=t_end - t_start, design_s=t_end - t_design)
     except HftpcError:
         raise  # an unknown name or an invalid setting: the caller's input error
     except Exception as exc:  # noqa: BLE001 - a numerical failure at design time is a result
         t_end = perf()
-        return ControllerRun(name, _empty_log(sc), 0, "design_failed", {}, [],
+        return ControllerRun(name, _empty_log(sc), 0, "design_failed", {}, None, [],
                              f"design raised {type(exc).__name__}: {exc}",
                              wall_s=t_end - t_start, design_s=t_end - t_design)
-    describe = controller.describe() if hasattr(controller, "describe") else {}
+    describe = dict(controller.describe())
     design_s = perf() - t_design
     t_plant = perf()
     plant = make_plant(sc, plant_rng)
@@ -335,9 +338,9 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
     if status == "ok" and steps_run and log.failed.all():
         status = "failed"
         message = "no step had a usable solution"
-    if hasattr(controller, "describe"):  # again: the counters of the run (rebuilds, ...)
-        describe = controller.describe()
-    return ControllerRun(name, log, steps_run, status, describe, events, message,
+    describe = dict(controller.describe())  # again: the counters of the run (rebuilds, ...)
+    return ControllerRun(name, log, steps_run, status, describe, controller.info(), events,
+                         message,
                          perf() - t_start, ctrl_total, plant_total, design_s, obs_total,
                          flush_total)
 

@@ -348,12 +348,7 @@ def _solver_of(run: ControllerRun) -> str | None:
     """The solver a controller ran (manifest `solvers_used`): hftpc's and hftpc-offline's SDP
     solver (plus the fallback solver when a step used it), qp-mpc's QP backend. hftpc's
     `backend` is its route to the solver ("direct", "cvxpy"), not a solver."""
-    d = run.describe or {}
-    if d.get("sdp_solver"):
-        fb = d.get("fallback_solver")
-        used_fb = bool(fb) and int((d.get("counts") or {}).get("fallback") or 0) > 0
-        return f"{d['sdp_solver']}+{fb}" if used_fb else str(d["sdp_solver"])
-    return d.get("solver") or d.get("backend")
+    return None if run.info is None else run.info.solvers_used
 
 
 def _flusher(run_dir: Path, name: str) -> Callable[[int, int, StepLog], None]:

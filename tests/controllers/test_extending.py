@@ -80,6 +80,7 @@ def test_the_documented_controller_runs_through_the_cli(tmp_path, plugins) -> No
     assert summary["qp-mpc"]["steps_run"] == 40
     manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
     assert manifest["settings"]["lqr"] == {"input_weight": 2.0}
+    assert manifest["solvers_used"] == {"lqr": "none", "qp-mpc": "daqp"}  # from info()
 
 
 def test_the_documented_plant_runs_through_the_cli(tmp_path, plugins) -> None:

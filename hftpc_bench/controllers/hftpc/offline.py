@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from hftpc_bench.backends.sdp import check_sdp_solver
-from hftpc_bench.controllers.base import ControlContext, ControlResult
+from hftpc_bench.controllers.base import ControlContext, ControllerInfo, ControlResult
 from hftpc_bench.controllers.hftpc.lmi_problem import KothareProblem, settle_gc
 from hftpc_bench.controllers.hftpc.polytope import build_vertex_set, lmi_state, resolve_method
 from hftpc_bench.controllers.hftpc.settings import OfflineSettings
@@ -274,6 +274,13 @@ class HFTPCOffline:
             inside = True
         return ControlResult(u, status, lookup_s, steps, bool(self.certified and inside),
                              float(self.gamma[max(i, 0)]), not inside, "healthy", info, gain=F)
+
+    def reset(self) -> None:
+        """The table is the design; only the blended-model cache carries over steps."""
+        self._targets = TargetCache(self.model, self.settings.reblend_tolerance)
+
+    def info(self) -> ControllerInfo:
+        return ControllerInfo(solver=self.solver, route="table")
 
     def describe(self) -> dict:
         holds = (self.cond14 > 0) if self.cond14.size else np.zeros((0, self.vset.size), bool)

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from hftpc_bench.backends.sdp import check_sdp_solver
-from hftpc_bench.controllers.base import ControlContext, ControlResult
+from hftpc_bench.controllers.base import ControlContext, ControllerInfo, ControlResult
 from hftpc_bench.controllers.hftpc.lmi_problem import KothareProblem, settle_gc
 from hftpc_bench.controllers.hftpc.lmi_records import LMIData, LMIStructure, SolveOutcome
 from hftpc_bench.controllers.hftpc.polytope import (
@@ -104,7 +104,34 @@ class HFTPC:
         if design:
             self.design_check()
             settle_gc()
+        # what reset() returns the problems to: those the design built, with its warm starts
+        self._designed = {key: (p.gamma_hint, p.last_scaled_gamma, p.n_solves)
+                          for key, p in self._problems.items()}
         self.design_s = time.perf_counter() - t0  # construction: problems, design solves
+
+    def reset(self) -> None:
+        """Back to the state right after the design: no gain, the healthy set, no counts, no
+        reference history; problems built by steps are dropped and the design's own get
+        their warm start (gamma hint) back."""
+        self._F = None
+        self._last_faulty = False
+        self.counts = dict.fromkeys(self.counts, 0)
+        self.max_over_budget_s = 0.0
+        self._ref_past = []
+        self._targets = TargetCache(self.model, self.settings.reblend_tolerance)
+        self._trajectory = TrajectoryTargets(self.model) if self.target == "trajectory" else None
+        for key in [k for k in self._problems if k not in self._designed]:
+            del self._problems[key]
+        for key, (hint, last, n) in self._designed.items():
+            p = self._problems[key]
+            p.gamma_hint, p.last_scaled_gamma, p.n_solves = hint, last, n
+
+    def info(self) -> ControllerInfo:
+        return ControllerInfo(solver=self.solver,
+                              route=KothareProblem.backend_for(self.solver, self.settings.backend),
+                              fallback_solver=self.fallback,
+                              fallback_steps=int(self.counts["fallback"]),
+                              design_notes=tuple(self.design_notes))
 
     # -- vertex sets and problems ------------------------------------------------------
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from hftpc_bench.backends.qp import check_qp_solver, qp_backend
 from hftpc_bench.backends.qp_solve import FEAS_TOL, QPOutcome, solve_qp
-from hftpc_bench.controllers.base import ControlContext, ControlResult
+from hftpc_bench.controllers.base import ControlContext, ControllerInfo, ControlResult
 from hftpc_bench.controllers.common import BlendKeeper
 from hftpc_bench.controllers.qp_mpc.condensing import Prediction, prediction_matrices
 from hftpc_bench.controllers.qp_mpc.problem import plan_cost, step_vectors
@@ -191,8 +191,10 @@ class QPMPC:
                              error=out.error, solver_status=out.backend_status)
 
     def reset(self) -> None:
-        """Forget the previous plan and the last blended prediction (a new run)."""
+        """Forget the previous plan, the last blended prediction and the run's counters (a
+        new run)."""
         self._plan = _PlanState()
+        self._blended_dare_failures = self._blended_steps = self._blended_rebuilds = 0
         self._blend = None
         self._keeper.reset()
 
@@ -210,6 +212,9 @@ class QPMPC:
         if self._cond is None:
             self._cond = {pr.mode_name: float(np.linalg.cond(pr.H)) for pr in self._preds}
         return self._cond
+
+    def info(self) -> ControllerInfo:
+        return ControllerInfo(solver=self.backend, route="qpsolvers")
 
     def describe(self) -> dict:
         s = self.settings

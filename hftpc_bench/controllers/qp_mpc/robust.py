@@ -39,7 +39,7 @@ import scipy.sparse as spa
 
 from hftpc_bench.backends.qp import check_qp_solver, qp_backend
 from hftpc_bench.backends.qp_solve import FEAS_TOL, QPOutcome, solve_qp
-from hftpc_bench.controllers.base import ControlContext, ControlResult
+from hftpc_bench.controllers.base import ControlContext, ControllerInfo, ControlResult
 from hftpc_bench.controllers.common import BlendKeeper, tracking_target
 from hftpc_bench.controllers.qp_mpc.condensing import stage_rows, terminal_weight
 from hftpc_bench.controllers.qp_mpc.settings import RobustQPSettings
@@ -384,6 +384,9 @@ class RobustQPMPC:
     def reset(self) -> None:
         self._plan, self._age, self._theta = None, 0, None
         self._keeper.reset()
+
+    def info(self) -> ControllerInfo:
+        return ControllerInfo(solver=self.backend, route="qpsolvers")
 
     def describe(self) -> dict:
         s = self.settings
