@@ -10,8 +10,10 @@ See docs/extending.md.
 from __future__ import annotations
 
 import hashlib
+import importlib
 import importlib.util
 import os
+import pkgutil
 import sys
 from pathlib import Path
 
@@ -21,6 +23,28 @@ PLUGINS_ENV = "HFTPC_BENCH_PLUGINS"
 
 _loaded: set[str] = set()
 _registrations = {"count": 0}
+
+
+def discover_builtins(state: dict, folder: Path, prefix: str, entry_point_group: str) -> None:
+    """Import every module below a registry's package folder (named `prefix` + module) and
+    load the installed entry points of `entry_point_group`, once: each registers itself.
+
+    `state` holds the registry's "builtins" (done) and "discovering" (in progress: a module
+    that registers while being imported must not start the discovery again) flags. The
+    folder is walked without importing its package, so no import cycle arises."""
+    if state["builtins"] or state["discovering"]:
+        return
+    state["discovering"] = True
+    try:
+        for info in pkgutil.walk_packages([str(folder)], prefix):
+            importlib.import_module(info.name)
+        from importlib.metadata import entry_points
+
+        for ep in entry_points(group=entry_point_group):
+            ep.load()
+    finally:
+        state["discovering"] = False
+    state["builtins"] = True
 
 
 def note_registration() -> None:

@@ -10,8 +10,6 @@ docs/extending.md shows a complete controller in one file.
 
 from __future__ import annotations
 
-import importlib
-import pkgutil
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -71,21 +69,8 @@ def register(name: str, *, settings: type[ControllerSettings], aliases: tuple[st
 
 def _ensure_builtins() -> None:
     """Import the package's modules and the entry points once (each registers itself)."""
-    if _state["builtins"] or _state["discovering"]:
-        return
-    _state["discovering"] = True
-    try:
-        # this package's folder, read without importing the package (no import cycle)
-        here = str(Path(__file__).resolve().parent)
-        for info in pkgutil.walk_packages([here], "hftpc_bench.controllers."):
-            importlib.import_module(info.name)
-        from importlib.metadata import entry_points
-
-        for ep in entry_points(group=ENTRY_POINT_GROUP):
-            ep.load()
-    finally:
-        _state["discovering"] = False
-    _state["builtins"] = True
+    plugins.discover_builtins(_state, Path(__file__).resolve().parent,
+                              "hftpc_bench.controllers.", ENTRY_POINT_GROUP)
 
 
 def _ensure_loaded() -> None:

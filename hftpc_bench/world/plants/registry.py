@@ -9,8 +9,6 @@ the plugin files of HFTPC_BENCH_PLUGINS (plugins.py). docs/extending.md shows a 
 
 from __future__ import annotations
 
-import importlib
-import pkgutil
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -64,21 +62,9 @@ def register(kind: str, *, factory: PlantFactory, defaults: Mapping[str, float] 
 
 
 def _ensure_builtins() -> None:
-    if _state["builtins"] or _state["discovering"]:
-        return
-    _state["discovering"] = True
-    try:
-        # this package's folder, read without importing the package (no import cycle)
-        here = str(Path(__file__).resolve().parent)
-        for info in pkgutil.walk_packages([here], "hftpc_bench.world.plants."):
-            importlib.import_module(info.name)
-        from importlib.metadata import entry_points
-
-        for ep in entry_points(group=ENTRY_POINT_GROUP):
-            ep.load()
-    finally:
-        _state["discovering"] = False
-    _state["builtins"] = True
+    """Import the package's modules and the entry points once (each registers itself)."""
+    plugins.discover_builtins(_state, Path(__file__).resolve().parent,
+                              "hftpc_bench.world.plants.", ENTRY_POINT_GROUP)
 
 
 def entries() -> dict[str, PlantEntry]:
