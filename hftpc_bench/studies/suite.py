@@ -38,13 +38,15 @@ from hftpc_bench.spec.testsets import TestSet
 VIOLATION_TOL = 1e-6  # of max(1, |bound|): what counts as a constraint violation
 
 
-def _known_values(sc, frame, summary: dict) -> dict[str, Any]:
-    """The measurable quantities known answers refer to (None where they do not apply)."""
+def _known_values(sc, log, summary: dict) -> dict[str, Any]:
+    """The measurable quantities known answers refer to (None where they do not apply), from
+    the step log of the run."""
     out: dict[str, Any] = dict.fromkeys(("gamma0", "F0", "norm_F0", "radius_F0"))
-    if len(frame):
-        g = frame["gamma"].iloc[0]
+    recorded = len(log.k) > 0
+    if recorded:
+        g = log.gamma[0]
         out["gamma0"] = None if g is None or not math.isfinite(float(g)) else float(g)
-        gain = frame["gain"].iloc[0]
+        gain = log.gain[0]
         if gain is not None:
             F = np.asarray(gain, float).reshape(sc.model.m, -1)
             out["F0"] = F.ravel().tolist()
@@ -59,18 +61,17 @@ def _known_values(sc, frame, summary: dict) -> dict[str, Any]:
                 out["radius_F0"] = float(np.abs(np.linalg.eigvals(A + B @ F)).max())
     met = summary.get("metrics") or {}
     out["settling_time"] = met.get("convergence_time_s")
-    ucols = [c for c in frame.columns if c.startswith("u_") and c[2:].isdigit()]
-    out["max_abs_u"] = float(np.abs(frame[ucols].to_numpy(float)).max()) if len(frame) else None
+    out["max_abs_u"] = float(np.abs(np.asarray(log.u, float)).max()) if recorded else None
     return out
 
 
-def _closed_loop_cost(sc, frame) -> tuple[float, str]:
+def _closed_loop_cost(sc, log) -> tuple[float, str]:
+    """sum x'Q0x + u'R0u over the recorded steps of a regulation problem (the literature's
+    cost); ISE where the reference is not zero."""
     regulation = all(r.kind == "constant" and r.value == 0.0 for r in sc.references)
-    xcols = [f"x_{i}" for i in range(sc.model.n)]
-    ucols = [f"u_{i}" for i in range(sc.model.m)]
-    if not regulation or not len(frame) or not set(xcols + ucols) <= set(frame.columns):
+    if not regulation or not len(log.k):
         return float("nan"), "ise"
-    X, U = frame[xcols].to_numpy(float), frame[ucols].to_numpy(float)
+    X, U = np.asarray(log.x, float), np.asarray(log.u, float)
     Q, R = np.asarray(sc.model.Q0), np.asarray(sc.model.R0)
     return float(np.einsum("ki,ij,kj->", X, Q, X) + np.einsum("ki,ij,kj->", U, R, U)), "xQx+uRu"
 
@@ -138,9 +139,8 @@ def suite_task(spec: dict) -> dict:
             warnings.simplefilter("ignore")
             run = simulate_controller(sc, spec["controller"], max_wall_s=spec.get("max_wall_s"))
             summary = summarize_run(sc, run, scenario_meta(sc, [spec["controller"]]), sc.steps)
-        frame = run.frame()
         why = _reasons(summary, sc)
-        cost, cost_kind = _closed_loop_cost(sc, frame)
+        cost, cost_kind = _closed_loop_cost(sc, run.log)
         if cost_kind == "ise":
             cost = (summary.get("metrics") or {}).get("ise")
         timing = summary.get("timing") or {}
@@ -155,7 +155,7 @@ def suite_task(spec: dict) -> dict:
             "failed_steps": int(summary.get("failed_steps") or 0),
             "uncertified_steps": int(summary.get("uncertified_steps") or 0),
             "settling_time_s": (summary.get("metrics") or {}).get("convergence_time_s"),
-            "known_values": _known_values(sc, frame, summary),
+            "known_values": _known_values(sc, run.log, summary),
             "error": ""})
     except Exception as exc:  # noqa: BLE001 - a failing task is a result
         row.update({"run_status": "error", "success": False,
