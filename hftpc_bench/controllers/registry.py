@@ -103,7 +103,8 @@ def unknown_message(name: str) -> str:
     names = controller_names()
     close = difflib.get_close_matches(name, names, n=1, cutoff=0.6)
     hint = f" (did you mean '{close[0]}'?)" if close else ""
-    return f"unknown controller '{name}'{hint}; known: {', '.join(names)}"
+    return (f"unknown controller '{name}'{hint}; known: {', '.join(names)} (a controller of "
+            "a plugin file needs --plugin FILE.py; docs/extending.md)")
 
 
 def default_settings() -> dict[str, ControllerSettings]:

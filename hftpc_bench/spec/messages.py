@@ -80,7 +80,11 @@ def pydantic_error(doc: SourceDoc, exc: ValidationError) -> ScenarioError:
             words = list(dict.fromkeys(_branch_word(c[2]) for _, c in group))
             return doc.error("expected " + " or ".join(words) + _got(err.get("input")), path)
     msg = str(err["msg"])
-    if err["type"] == "extra_forbidden":
+    if err["type"] == "extra_forbidden" and len(path) == 2 and path[0] == "controllers":
+        from hftpc_bench.controllers.registry import unknown_message
+
+        msg = unknown_message(str(path[-1])) + "; the section also takes 'run'"
+    elif err["type"] == "extra_forbidden":
         msg = f"unknown key '{path[-1]}'" + _did_you_mean(path)
     elif err["type"] == "missing":
         msg = f"missing required key '{path[-1]}'"

@@ -125,3 +125,10 @@ def test_a_broken_plugin_exits_2_naming_the_file(tmp_path, body, words) -> None:
     assert "broken.py" in res.stderr and words in res.stderr, res.stderr
     missing = cli(tmp_path, "run", scenario(tmp_path), "--plugin", tmp_path / "none.py")
     assert missing.returncode == 2 and "plugin file not found" in missing.stderr
+
+
+def test_a_plugin_controller_without_its_plugin_says_how_to_load_it(tmp_path) -> None:
+    res = cli(tmp_path, "validate", scenario(tmp_path))
+    assert res.returncode == 2
+    assert "key 'controllers.lqr': unknown controller 'lqr'" in res.stderr + res.stdout
+    assert "needs --plugin FILE.py" in res.stderr + res.stdout

@@ -42,6 +42,12 @@ class _Recording:
         self.results.append(res)
         return res
 
+    def reset(self) -> None:
+        self.real.reset()
+
+    def info(self):
+        return self.real.info()
+
     def describe(self) -> dict:
         return self.real.describe()
 

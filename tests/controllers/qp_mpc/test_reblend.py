@@ -99,9 +99,9 @@ def test_positive_tolerance_reuses_within_and_rebuilds_beyond_it() -> None:
     assert d["reblend_tolerance"] == 0.05 and "0.05" in d["model_update"]
     assert d["blended_rebuilds"] == 2  # the rule vertex uses r1's own constant prediction
     assert d["blended_steps"] == 5
-    ctl.reset()  # a new run forgets the last prediction
+    ctl.reset()  # a new run forgets the last prediction and starts its counters again
     assert not ctl.step(context(model, x, weights=[0.33, 0.67])).info["prediction_reused"]
-    assert ctl.describe()["blended_rebuilds"] == 3
+    assert ctl.describe()["blended_rebuilds"] == 1
 
 
 def test_switched_models_do_not_reuse() -> None:
