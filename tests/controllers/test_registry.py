@@ -85,3 +85,33 @@ def test_decoupled_settings_keep_their_old_defaults() -> None:
             == HFTPCSettings().accept_certified_inaccurate)
     text = MINIMAL + "controllers:\n  qp_mpc: {horizon: 5}\n"  # the underscore spelling
     assert load_scenario_text(text).settings_of("qp-mpc").horizon == 5
+
+
+def test_an_installed_entry_point_registers_its_controller(tmp_path) -> None:
+    """The `hftpc_bench.controllers` entry-point group is read at discovery (a fresh process,
+    its installed entry points replaced by one naming a module on sys.path)."""
+    import subprocess
+    import sys
+
+    (tmp_path / "ep_controller.py").write_text(
+        "from hftpc_bench.controllers.qp_mpc.controller import QPMPC\n"
+        "from hftpc_bench.controllers.qp_mpc.settings import QPMPCSettings\n"
+        "from hftpc_bench.controllers.registry import register\n\n"
+        "@register('ep-qp-mpc', settings=QPMPCSettings)\n"
+        "def build(scenario):\n"
+        "    return QPMPC(scenario, settings=scenario.settings_of('ep-qp-mpc'))\n")
+    code = (
+        "import importlib.metadata as md, sys\n"
+        f"sys.path.insert(0, {str(tmp_path)!r})\n"
+        "real = md.entry_points\n"
+        "def eps(**kw):\n"
+        "    if kw.get('group') == 'hftpc_bench.controllers':\n"
+        "        return [md.EntryPoint('ep', 'ep_controller', 'hftpc_bench.controllers')]\n"
+        "    return real(**kw)\n"
+        "md.entry_points = eps\n"
+        "from hftpc_bench.controllers.registry import controller_names\n"
+        "print(','.join(controller_names()))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "ep-qp-mpc" in out.stdout.strip().split(",")
