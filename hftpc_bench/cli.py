@@ -9,6 +9,7 @@ from pathlib import Path
 import typer
 
 from hftpc_bench.errors import HftpcError, InputError
+from hftpc_bench.reporting.console import StepProgress, json_document, print_summary_table
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Benchmark fault-tolerant predictive controllers (HFTPC vs QP-MPC).")
@@ -39,70 +40,6 @@ def _use_plugins(files: list[Path] | None) -> None:
         controller_names()  # discovery: the plugins' errors surface here, before any work
     except HftpcError as exc:
         _fail(exc)
-
-
-class _Progress:
-    """Progress on stderr: a rich bar on a terminal, a plain line every `every` seconds when
-    piped (CI, a log), nothing when quiet."""
-
-    def __init__(self, enabled: bool, *, every: float = 5.0) -> None:
-        self.enabled = enabled
-        self.tty = sys.stderr.isatty()
-        self.every = every
-
-    def __call__(self, name: str, total: int):
-        if not self.enabled:
-            return None
-        if not self.tty:
-            return _LineProgress(name, total, self.every)
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-            TimeRemainingColumn,
-        )
-
-        prog = Progress(TextColumn(f"[bold]{name}[/bold]"), BarColumn(), MofNCompleteColumn(),
-                        TimeElapsedColumn(), TimeRemainingColumn(), transient=False)
-        prog.start()
-        task = prog.add_task(name, total=total)
-
-        class Bar:
-            def advance(self, n: int = 1) -> None:
-                prog.advance(task, n)
-
-            def close(self) -> None:
-                prog.stop()
-
-        return Bar()
-
-
-class _LineProgress:
-    """One stderr line per `every` seconds ("hftpc: 120/250 steps, 12 s"), and one at the end."""
-
-    def __init__(self, name: str, total: int, every: float) -> None:
-        import time
-
-        self._clock = time.monotonic
-        self.name, self.total, self.every = name, total, every
-        self.done = 0
-        self.t0 = self._clock()
-        self.next = self.t0 + every
-
-    def _line(self) -> None:
-        typer.echo(f"{self.name}: {self.done}/{self.total} steps, "
-                   f"{self._clock() - self.t0:.0f} s", err=True)
-
-    def advance(self, n: int = 1) -> None:
-        self.done += n
-        if self._clock() >= self.next:
-            self.next = self._clock() + self.every
-            self._line()
-
-    def close(self) -> None:
-        self._line()
 
 
 def _flags_without_type() -> None:
@@ -138,48 +75,6 @@ def _version(value: bool) -> None:
 def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
                                        help="print the version and exit")) -> None:
     """Benchmark fault-tolerant predictive controllers (HFTPC vs QP-MPC)."""
-
-
-def _summary_table(outcome) -> None:
-    """The comparison rows (table.md's table without its definitions) as a rich table."""
-    from rich.console import Console
-    from rich.table import Table
-
-    from hftpc_bench.reporting.table import row_label, table_rows
-
-    summary = outcome.summary
-    meta = summary.get("meta") or {}
-    names = list(summary.get("controllers") or {})
-    tab = Table(title=f"{summary.get('scenario')}: {outcome.status}", title_justify="left")
-    tab.add_column("")
-    for n in names:
-        tab.add_column(n, justify="right")
-    for canonical, cells in table_rows(summary, meta):
-        if all(str(c).strip() in ("", "—") for c in cells):
-            continue  # a row with no figure for any controller says nothing here (table.md has it)
-        tab.add_row(row_label(canonical, meta), *cells)
-    ns = [f"{n} n = {((c.get('timing') or {}).get('step_ms') or {}).get('n', '—')}"
-          for n, c in (summary.get("controllers") or {}).items()]
-    tab.caption = ("times: over the solver steps, the timed steps (after the warm-up row) that "
-                   "called a solver (" + ", ".join(ns) + "); "
-                   "definitions in table.md")
-    tab.caption_justify = "left"
-    Console(width=max(100, Console().width)).print(tab)
-
-
-def _json_document(outcome) -> dict:
-    """What `run --json` prints: the table rows as printed, and the full summary."""
-    from hftpc_bench.reporting.table import row_label, table_rows
-
-    summary = outcome.summary
-    meta = summary.get("meta") or {}
-    names = list(summary.get("controllers") or {})
-    rows = [{"name": row_label(c, meta), "row": c, "values": dict(zip(names, cells,
-                                                                       strict=True))}
-            for c, cells in table_rows(summary, meta)]
-    return {"run_dir": str(outcome.run_dir), "status": outcome.status,
-            "scenario": summary.get("scenario"), "controllers": names, "table": rows,
-            "summary": summary}
 
 
 @app.command()
@@ -223,16 +118,16 @@ def run(
                                controllers=controller, steps=steps)
         outcome = run_scenario(sc, list(controller) if controller else None, out=out,
                                steps=steps, seed=seed, plots=not no_plots, force=force,
-                               progress_factory=_Progress(not quiet), max_wall_s=max_wall,
+                               progress_factory=StepProgress(not quiet), max_wall_s=max_wall,
                                argv=sys.argv)
     except HftpcError as exc:
         _fail(exc)
         return
     if as_json:
-        typer.echo(json.dumps(_json_document(outcome), indent=2, allow_nan=False))
+        typer.echo(json.dumps(json_document(outcome), indent=2, allow_nan=False))
     else:
         if not quiet:
-            _summary_table(outcome)
+            print_summary_table(outcome)
             typer.echo(f"definitions and figures: {outcome.run_dir / 'table.md'}, "
                        f"{outcome.run_dir / 'report.html'}")
         typer.echo(f"run directory: {outcome.run_dir}")
@@ -373,7 +268,7 @@ def sweep(
         sw = load_sweep(sweep_file, steps=steps)
         outcome = run_sweep(sw, workers=workers, scheduler=scheduler, out=out, resume=resume,
                             force=force,
-                            progress_factory=_Progress(not quiet),
+                            progress_factory=StepProgress(not quiet),
                             argv=sys.argv)
     except HftpcError as exc:
         _fail(exc)
@@ -418,7 +313,7 @@ def suite(
         ts = load_testset(testset)
         outcome = run_suite(ts, controllers=names or None, workers=workers, scheduler=scheduler,
                             out=out, max_wall_s=max_wall, figures=not no_plots,
-                            progress=_Progress(not quiet and sys.stderr.isatty()), argv=sys.argv)
+                            progress=StepProgress(not quiet and sys.stderr.isatty()), argv=sys.argv)
     except HftpcError as exc:
         _fail(exc)
         return

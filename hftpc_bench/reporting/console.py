@@ -1,0 +1,113 @@
+"""What a run prints on the terminal: progress on stderr while the closed loops run, the
+comparison table (table.md's rows) and the `run --json` document. The CLI calls these; the
+library never prints."""
+
+from __future__ import annotations
+
+import sys
+
+
+class StepProgress:
+    """Progress on stderr: a rich bar on a terminal, a plain line every `every` seconds when
+    piped (CI, a log), nothing when quiet."""
+
+    def __init__(self, enabled: bool, *, every: float = 5.0) -> None:
+        self.enabled = enabled
+        self.tty = sys.stderr.isatty()
+        self.every = every
+
+    def __call__(self, name: str, total: int):
+        if not self.enabled:
+            return None
+        if not self.tty:
+            return LineProgress(name, total, self.every)
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        prog = Progress(TextColumn(f"[bold]{name}[/bold]"), BarColumn(), MofNCompleteColumn(),
+                        TimeElapsedColumn(), TimeRemainingColumn(), transient=False)
+        prog.start()
+        task = prog.add_task(name, total=total)
+
+        class Bar:
+            def advance(self, n: int = 1) -> None:
+                prog.advance(task, n)
+
+            def close(self) -> None:
+                prog.stop()
+
+        return Bar()
+
+
+class LineProgress:
+    """One stderr line per `every` seconds ("hftpc: 120/250 steps, 12 s"), and one at the end."""
+
+    def __init__(self, name: str, total: int, every: float) -> None:
+        import time
+
+        self._clock = time.monotonic
+        self.name, self.total, self.every = name, total, every
+        self.done = 0
+        self.t0 = self._clock()
+        self.next = self.t0 + every
+
+    def _line(self) -> None:
+        print(f"{self.name}: {self.done}/{self.total} steps, {self._clock() - self.t0:.0f} s",
+              file=sys.stderr, flush=True)
+
+    def advance(self, n: int = 1) -> None:
+        self.done += n
+        if self._clock() >= self.next:
+            self.next = self._clock() + self.every
+            self._line()
+
+    def close(self) -> None:
+        self._line()
+
+
+def print_summary_table(outcome) -> None:
+    """The comparison rows (table.md's table without its definitions) as a rich table."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from hftpc_bench.reporting.table import row_label, table_rows
+
+    summary = outcome.summary
+    meta = summary.get("meta") or {}
+    names = list(summary.get("controllers") or {})
+    tab = Table(title=f"{summary.get('scenario')}: {outcome.status}", title_justify="left")
+    tab.add_column("")
+    for n in names:
+        tab.add_column(n, justify="right")
+    for canonical, cells in table_rows(summary, meta):
+        if all(str(c).strip() in ("", "—") for c in cells):
+            continue  # a row with no figure for any controller says nothing here (table.md has it)
+        tab.add_row(row_label(canonical, meta), *cells)
+    ns = [f"{n} n = {((c.get('timing') or {}).get('step_ms') or {}).get('n', '—')}"
+          for n, c in (summary.get("controllers") or {}).items()]
+    tab.caption = ("times: over the solver steps, the timed steps (after the warm-up row) that "
+                   "called a solver (" + ", ".join(ns) + "); "
+                   "definitions in table.md")
+    tab.caption_justify = "left"
+    Console(width=max(100, Console().width)).print(tab)
+
+
+def json_document(outcome) -> dict:
+    """What `run --json` prints: the table rows as printed, and the full summary."""
+    from hftpc_bench.reporting.table import row_label, table_rows
+
+    summary = outcome.summary
+    meta = summary.get("meta") or {}
+    names = list(summary.get("controllers") or {})
+    rows = [{"name": row_label(c, meta), "row": c, "values": dict(zip(names, cells,
+                                                                       strict=True))}
+            for c, cells in table_rows(summary, meta)]
+    return {"run_dir": str(outcome.run_dir), "status": outcome.status,
+            "scenario": summary.get("scenario"), "controllers": names, "table": rows,
+            "summary": summary}
