@@ -268,7 +268,7 @@ def sweep(
         sw = load_sweep(sweep_file, steps=steps)
         outcome = run_sweep(sw, workers=workers, scheduler=scheduler, out=out, resume=resume,
                             force=force,
-                            progress_factory=StepProgress(not quiet),
+                            progress_factory=StepProgress(not quiet, unit="tasks"),
                             argv=sys.argv)
     except HftpcError as exc:
         _fail(exc)

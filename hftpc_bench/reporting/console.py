@@ -11,16 +11,17 @@ class StepProgress:
     """Progress on stderr: a rich bar on a terminal, a plain line every `every` seconds when
     piped (CI, a log), nothing when quiet."""
 
-    def __init__(self, enabled: bool, *, every: float = 5.0) -> None:
+    def __init__(self, enabled: bool, *, every: float = 5.0, unit: str = "steps") -> None:
         self.enabled = enabled
         self.tty = sys.stderr.isatty()
         self.every = every
+        self.unit = unit  # what is counted: a run's steps, a sweep's tasks
 
     def __call__(self, name: str, total: int):
         if not self.enabled:
             return None
         if not self.tty:
-            return LineProgress(name, total, self.every)
+            return LineProgress(name, total, self.every, self.unit)
         from rich.progress import (
             BarColumn,
             MofNCompleteColumn,
@@ -48,18 +49,18 @@ class StepProgress:
 class LineProgress:
     """One stderr line per `every` seconds ("hftpc: 120/250 steps, 12 s"), and one at the end."""
 
-    def __init__(self, name: str, total: int, every: float) -> None:
+    def __init__(self, name: str, total: int, every: float, unit: str = "steps") -> None:
         import time
 
         self._clock = time.monotonic
-        self.name, self.total, self.every = name, total, every
+        self.name, self.total, self.every, self.unit = name, total, every, unit
         self.done = 0
         self.t0 = self._clock()
         self.next = self.t0 + every
 
     def _line(self) -> None:
-        print(f"{self.name}: {self.done}/{self.total} steps, {self._clock() - self.t0:.0f} s",
-              file=sys.stderr, flush=True)
+        print(f"{self.name}: {self.done}/{self.total} {self.unit}, "
+              f"{self._clock() - self.t0:.0f} s", file=sys.stderr, flush=True)
 
     def advance(self, n: int = 1) -> None:
         self.done += n
