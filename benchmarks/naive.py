@@ -30,7 +30,11 @@ import cvxpy as cp
 import numpy as np
 
 from hftpc_bench.controllers.hftpc.certificate import certify
-from hftpc_bench.controllers.hftpc.lmi_problem import KothareProblem, state_scaling
+from hftpc_bench.controllers.hftpc.lmi_problem import (
+    KothareProblem,
+    scaled_vertices,
+    state_scaling,
+)
 from hftpc_bench.controllers.hftpc.lmi_records import (
     LMIData,
     LMISolution,
@@ -59,10 +63,7 @@ def naive_solve(struct: LMIStructure, data: LMIData, gamma_hint: float = 1.0,
     nz, m = vs.nz, vs.m
     d = state_scaling(struct)
     # the model in the scaled coordinates x' = x / d
-    As = [a * d[None, :] / d[:, None] for a in vs.A]
-    Bs = [b / d[:, None] for b in vs.B]
-    Ads = [a * d[None, :] / d[:, None] for a in vs.Ad]
-    Cs = [c * d[None, :] for c in vs.C]
+    As, Bs, Ads, Cs = scaled_vertices(vs, d)
     Wh, Rh = struct.Wh * d[None, :], struct.Rh
     r = Wh.shape[0]
     z = np.zeros

@@ -100,6 +100,16 @@ def output_rows_unique(struct: LMIStructure) -> list[int]:
     return keep
 
 
+def scaled_vertices(vs: Any, d: np.ndarray) -> tuple[list, list, list, list]:
+    """The vertex matrices (A, B, Ad, C) in the scaled coordinates x' = x / d (the problem's
+    own and the naive baseline's, benchmarks/naive.py)."""
+    As = [a * d[None, :] / d[:, None] for a in vs.A]
+    Bs = [b / d[:, None] for b in vs.B]
+    Ads = [a * d[None, :] / d[:, None] for a in vs.Ad]
+    Cs = [c * d[None, :] for c in vs.C]
+    return As, Bs, Ads, Cs
+
+
 def state_scaling(struct: LMIStructure, clip: float = 1e3) -> np.ndarray:
     """Diagonal scaling d of the LMI state: x' = x / d with d_i = P_ii^-1/2 (normalised).
 
@@ -167,10 +177,7 @@ class KothareProblem:
         d = state_scaling(struct) if scaling == "dare" else np.ones(nz)
         self.d = d
         self._dd = np.outer(d, d)
-        Avs = [a * d[None, :] / d[:, None] for a in vs.A]
-        Bvs = [b / d[:, None] for b in vs.B]
-        Advs = [a * d[None, :] / d[:, None] for a in vs.Ad]
-        Cvs = [c * d[None, :] for c in vs.C]
+        Avs, Bvs, Advs, Cvs = scaled_vertices(vs, d)
         Wh, Rh = struct.Wh * d[None, :], struct.Rh
         r = Wh.shape[0]
         self._s = 1.0  # the norm the current data were divided by (param_values)
