@@ -22,7 +22,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
-from hftpc_bench.controllers.registry import entry
+from hftpc_bench.controllers.registry import check_name
 from hftpc_bench.errors import InputError
 from hftpc_bench.evaluation.summary import ControllerSummary as RunControllerSummary
 from hftpc_bench.evaluation.timing import TimingStats
@@ -150,7 +150,7 @@ def run(scenario: Scenario | str | Path, controllers: Sequence[str] | None = Non
         sc = replace(sc, seed=int(seed)) if seed is not None else sc
         return _result(sc, outcome.typed, outcome.runs, outcome.status, outcome.run_dir)
     for name in names:
-        entry(name, key="controllers")
+        check_name(sc, name, key="controllers")
     if steps is not None:
         if int(steps) < 1:
             raise InputError(f"steps must be >= 1; got {steps}", key="steps")

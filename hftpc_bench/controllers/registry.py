@@ -97,10 +97,11 @@ def entry(name: str, key: str = "controller") -> ControllerEntry:
     return known[name]
 
 
-def unknown_message(name: str) -> str:
+def unknown_message(name: str, labels: tuple[str, ...] | list[str] = ()) -> str:
+    """`labels`: the scenario's variant labels, known beside the registered names."""
     import difflib
 
-    names = controller_names()
+    names = controller_names() + [lb for lb in labels if lb not in _entries]
     close = difflib.get_close_matches(name, names, n=1, cutoff=0.6)
     hint = f" (did you mean '{close[0]}'?)" if close else ""
     return (f"unknown controller '{name}'{hint}; known: {', '.join(names)} (a controller of "
@@ -120,5 +121,46 @@ def preview_steps(sc: Scenario, name: str) -> int:
     return int(sc.settings_of(name).preview_steps())
 
 
+def scenario_names(sc: Scenario) -> list[str]:
+    """What `--controller` may name on scenario `sc`: the registered controllers and the
+    scenario's labelled variants (spec/variants.py)."""
+    return controller_names() + [label for label, _ in sc.variants]
+
+
+def check_name(sc: Scenario, name: str, key: str = "controller") -> None:
+    """UnknownNameError (naming `key`, with a did-you-mean) unless `name` is registered or
+    one of the scenario's variant labels."""
+    if name not in scenario_names(sc):
+        raise UnknownNameError(unknown_message(name, [lb for lb, _ in sc.variants]), key=key)
+
+
 def make_controller(name: str, scenario: Scenario) -> Controller:
-    return entry(name).factory(scenario)
+    """Controller `name`; a labelled variant is its base's factory given the variant's
+    Settings in the base's place (so a variant with its base's settings is that base)."""
+    base = scenario.base_of(name)
+    if base != name:
+        from dataclasses import replace
+
+        own = scenario.controller_settings.with_item(base, scenario.settings_of(name))
+        scenario = replace(scenario, controller_settings=own)
+    return entry(base).factory(scenario)
+
+
+def controller_designs(sc: Scenario, names: list[str]) -> dict[str, dict[str, str]]:
+    """{name: {base, fault_accommodation, settings}} of the run's controllers: `settings` is
+    a fingerprint of every other setting, so two variants with the same base and the same
+    fingerprint differ only in their fault accommodation (reporting/ablation.py)."""
+    import hashlib
+    import json
+
+    out = {}
+    for name in names:
+        if name not in sc.controller_settings:
+            continue
+        st = sc.settings_of(name)
+        rest = json.dumps(st.model_dump(exclude={"fault_accommodation"}), sort_keys=True,
+                          default=str)
+        out[name] = {"base": sc.base_of(name),
+                     "fault_accommodation": str(getattr(st, "fault_accommodation", "estimate")),
+                     "settings": hashlib.sha256(rest.encode()).hexdigest()[:12]}
+    return out

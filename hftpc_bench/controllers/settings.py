@@ -6,7 +6,7 @@ what the controller reads at run time, so a setting is defined once, next to its
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, FiniteFloat, field_validator
 
@@ -26,6 +26,11 @@ class ControllerSettings(BaseModel):
     step k the controller reads (the closed loop sizes its reference preview from it)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+    # what the controller is handed of the observer's fault estimate (closed_loop.py):
+    # "estimate" f_hat and the detector's flag; "none" f_hat = 0 and no detection (the
+    # dissertation's "MPC approach"; docs/methods.md "Fault accommodation")
+    fault_accommodation: Literal["estimate", "none"] = "estimate"
 
     def preview_steps(self) -> int:
         return 0

@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
 
+from hftpc_bench.evaluation.band_exit import band_lost
 from hftpc_bench.evaluation.json_values import json_safe
 from hftpc_bench.evaluation.performance import (
     band,
@@ -71,6 +72,7 @@ class TrackingMetrics:
     fault_onsets: list[dict[str, float]]  # tracking.fault_onset_table
     setpoint_steps_s: list[float]
     tight_band: float
+    band_lost: dict[str, Any] = field(default_factory=dict)  # band_exit.band_lost; {}: held
 
     def as_dict(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
@@ -321,6 +323,7 @@ def summarize_controller(
                                               steps_in, anticipation_s),
             setpoint_steps_s=steps_in,
             tight_band=eps * TIGHT_BAND_FACTOR,
+            band_lost=band_lost(t, e, eps, Ts, log.failed, log.certified),
         )
 
     failed = np.asarray(log.failed, dtype=bool)

@@ -190,6 +190,10 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
     watch_fa = est_kind == "actuator"
     detect = est_kind != "none"
     detector = FaultDetector(sc.observer.detection_threshold, sc.observer.detection_hold)
+    # fault_accommodation "none": this loop's observer and detector run as designed (the
+    # rows record them), the controller is handed f_hat = 0 and no detection
+    blind = accommodation_of(sc, name) == "none"
+    no_fa, no_fs = np.zeros(m), np.zeros(p)
     # the preview r(k..k+N): the N samples beyond k that this controller reads, and r(k)
     preview_len = preview_steps(sc, name) + 1
     refs = reference_table(sc.references, model.switching, sc.Ts, steps + preview_len)
@@ -254,8 +258,12 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
             was_detected = True
         j = steps - 1 - k
         hist[j] = x_hat
-        ctx = ControlContext(k, t, x_hat, hist[j:j + D].copy(), est.fa_hat, est.fs_hat, w_ctrl,
-                             refs[k], refs[k:k + preview_len], detected, u_prev)
+        if blind:
+            ctx = ControlContext(k, t, x_hat, hist[j:j + D].copy(), no_fa.copy(), no_fs.copy(),
+                                 w_ctrl, refs[k], refs[k:k + preview_len], False, u_prev)
+        else:
+            ctx = ControlContext(k, t, x_hat, hist[j:j + D].copy(), est.fa_hat, est.fs_hat,
+                                 w_ctrl, refs[k], refs[k:k + preview_len], detected, u_prev)
         t0, c0 = perf(), cpu()
         try:
             res = controller.step(ctx)
@@ -343,6 +351,14 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
                          message,
                          perf() - t_start, ctrl_total, plant_total, design_s, obs_total,
                          flush_total)
+
+
+def accommodation_of(sc: Scenario, name: str) -> str:
+    """Controller `name`'s `fault_accommodation` ("estimate" for a controller the scenario
+    has no settings of: an injected one)."""
+    if name not in sc.controller_settings:
+        return "estimate"
+    return str(getattr(sc.settings_of(name), "fault_accommodation", "estimate"))
 
 
 def _empty_log(sc: Scenario) -> StepLog:

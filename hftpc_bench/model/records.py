@@ -383,6 +383,13 @@ class Scenario:
     # every registered controller's Settings (controllers/registry.py), from the YAML's
     # `controllers.<name>` section or the Settings' defaults
     controller_settings: SettingsMap = field(default_factory=lambda: SettingsMap({}))
+    # labelled variants (label, base): `controllers.<label>: {base: <registered name>, ...}`,
+    # whose Settings are controller_settings[label] (spec/variants.py)
+    variants: tuple[tuple[str, str], ...] = ()
+
+    def base_of(self, name: str) -> str:
+        """The registered controller behind `name` (a variant's base, else `name`)."""
+        return dict(self.variants).get(name, name)
 
     def settings_of(self, name: str) -> Any:
         """The Settings of controller `name` (a frozen pydantic model of that controller)."""

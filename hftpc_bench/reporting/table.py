@@ -14,6 +14,7 @@ from hftpc_bench.errors import InputError
 from hftpc_bench.evaluation.metrics import METRIC_DEFINITIONS
 from hftpc_bench.evaluation.timing import step_time_ratio
 from hftpc_bench.evaluation.tracking import TRACKING_DEFINITIONS
+from hftpc_bench.reporting.ablation import ablation_findings, ablation_section
 from hftpc_bench.reporting.cells import (
     DASH,
     NA,
@@ -25,6 +26,7 @@ from hftpc_bench.reporting.cells import (
     is_finite,
     value_at,
 )
+from hftpc_bench.reporting.lost_loop import lost_loop_sentences
 
 _DEFINITIONS = {**METRIC_DEFINITIONS, **TRACKING_DEFINITIONS}
 
@@ -432,6 +434,8 @@ def table_markdown(summary: Mapping, meta: Mapping) -> str:
         lines.append(f"(ε_abs = {general(ba)} {unit}, ε_rel = {general(br)} of the amplitude.)")
     lines.append("")
 
+    lines += ablation_section(ctrls, meta, names)  # variants that differ only in that
+
     # plain sentences, whichever way they go
     lines.append("## Findings")
     lines.append("")
@@ -450,6 +454,10 @@ def table_markdown(summary: Mapping, meta: Mapping) -> str:
                     ctrls, a, b, "convergence_time_faulty_s", "After the faults (worst phase)"
                 )
             )
+    for sentence in lost_loop_sentences(ctrls, names, unit) + ablation_findings(
+            ctrls, meta, names):
+        lines.append("")
+        lines.append(sentence)
     for n in names:
         if value_at(ctrls[n], "stability", "verdict") == "growing":
             lines.append("")

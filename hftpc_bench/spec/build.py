@@ -44,6 +44,7 @@ from hftpc_bench.spec.build_world import (
 from hftpc_bench.spec.messages import pydantic_error
 from hftpc_bench.spec.schema import controller_sections, scenario_schema
 from hftpc_bench.spec.shipped import resolve_shipped
+from hftpc_bench.spec.variants import build_variants, split_variants
 from hftpc_bench.spec.yaml_source import SourceDoc
 
 
@@ -52,8 +53,9 @@ def scenario_from_doc(doc: SourceDoc) -> Scenario:
     if not isinstance(doc.data, dict):
         raise ScenarioError("a scenario must be a mapping of keys (name, Ts, model, ...)",
                             file=doc.file, line=1)
+    data, raw_variants = split_variants(doc)
     try:
-        sc = scenario_schema().model_validate(doc.data)
+        sc = scenario_schema().model_validate(data)
     except ValidationError as exc:
         raise pydantic_error(doc, exc) from None
     mi = sc.model
@@ -142,7 +144,9 @@ def scenario_from_doc(doc: SourceDoc) -> Scenario:
         raise doc.error(f"metrics.tracked_output indexes the tracked outputs (0..."
                         f"{len(model.tracked) - 1})", ("metrics", "tracked_output"))
     settings = controller_sections(sc.controllers)
-    check_controller_names(doc, sc, settings)
+    variants = build_variants(doc, raw_variants, settings)
+    settings.update({label: st for label, (_, st) in variants.items()})
+    check_controller_names(doc, sc, settings, tuple(variants))
     labels = labels_of(doc, sc.model, model)
     canonical = json.dumps(without_labels(doc.data), sort_keys=True, default=str).encode()
     h = hashlib.sha256(canonical).hexdigest()[:16]
@@ -171,6 +175,7 @@ def scenario_from_doc(doc: SourceDoc) -> Scenario:
                      "dissertation_table": sc.dissertation_table},
         labels=labels,
         controller_settings=SettingsMap(settings),
+        variants=tuple((label, base) for label, (base, _) in variants.items()),
     )
     from hftpc_bench.loop.guards import message, too_large
 

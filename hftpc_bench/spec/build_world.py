@@ -231,18 +231,20 @@ def references_of(doc, sc: ScenarioIn, tracked: tuple[int, ...], n_phases: int):
 SOLVER_FIELDS = ("qp_solver", "sdp_solver", "fallback_solver")  # checked where a Settings has one
 
 
-def check_controller_names(doc: SourceDoc, sc: ScenarioIn, settings: dict[str, Any]) -> None:
-    """`controllers.run` names registered controllers, once each; every solver named in a
-    controller's settings (`qp_solver`, `sdp_solver`, `fallback_solver`) is installed."""
+def check_controller_names(doc: SourceDoc, sc: ScenarioIn, settings: dict[str, Any],
+                           labels: tuple[str, ...] = ()) -> None:
+    """`controllers.run` names registered controllers or variant `labels`, once each; every
+    solver named in a controller's settings (`qp_solver`, `sdp_solver`, `fallback_solver`)
+    is installed."""
     from hftpc_bench.backends.qp import check_qp_solver
     from hftpc_bench.backends.sdp import check_sdp_solver
     from hftpc_bench.controllers.registry import controller_names, unknown_message
     from hftpc_bench.spec.messages import section_key
 
-    known = controller_names()
+    known = controller_names() + list(labels)
     for i, name in enumerate(sc.controllers.run):
         if name not in known:
-            raise doc.error(unknown_message(name), ("controllers", "run", i))
+            raise doc.error(unknown_message(name, labels), ("controllers", "run", i))
         if name in sc.controllers.run[:i]:
             raise doc.error(f"controller '{name}' is listed twice", ("controllers", "run", i))
     section = doc.data.get("controllers") if isinstance(doc.data, dict) else None
@@ -257,5 +259,6 @@ def check_controller_names(doc: SourceDoc, sc: ScenarioIn, settings: dict[str, A
             try:
                 checks[key](value)
             except InputError as exc:
-                path = ("controllers", section_key(section, name), key)
+                path = ("controllers", name if name in labels else section_key(section, name),
+                        key)
                 raise doc.error(exc.detail, path) from None

@@ -83,7 +83,9 @@ def pydantic_error(doc: SourceDoc, exc: ValidationError) -> ScenarioError:
     if err["type"] == "extra_forbidden" and len(path) == 2 and path[0] == "controllers":
         from hftpc_bench.controllers.registry import unknown_message
 
-        msg = unknown_message(str(path[-1])) + "; the section also takes 'run'"
+        msg = unknown_message(str(path[-1])) + ("; the section also takes 'run' and labelled "
+                                                "variants ('<label>: {base: <controller>, "
+                                                "...}')")
     elif err["type"] == "extra_forbidden":
         msg = f"unknown key '{path[-1]}'" + _did_you_mean(path)
     elif err["type"] == "missing":

@@ -30,10 +30,10 @@ def override_settings(sc: Scenario, *, qp_solver: str | None = None,
     """Command-line overrides, validated like the file's own values (UnknownNameError)."""
     from hftpc_bench.backends.qp import check_qp_solver
     from hftpc_bench.backends.sdp import check_sdp_solver
-    from hftpc_bench.controllers.registry import entry
+    from hftpc_bench.controllers.registry import check_name
 
     for name in controllers or ():
-        entry(name, key="--controller")
+        check_name(sc, name, key="--controller")
     if qp_solver is not None:
         try:
             name = check_qp_solver(qp_solver)

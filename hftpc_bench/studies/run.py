@@ -15,6 +15,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from hftpc_bench.controllers.registry import controller_designs
 from hftpc_bench.controllers.trajectory import resolve_target
 from hftpc_bench.errors import InputError, RunFailedError
 from hftpc_bench.evaluation.json_values import json_safe
@@ -78,6 +79,7 @@ def scenario_record(sc: Scenario, controllers: list[str]) -> ScenarioMeta:
         "labels": {
             "names": {k: sc.labels.names_of(k, size) for k, size in _sizes(sc).items()},
             "units": {k: sc.labels.units_of(k, size) for k, size in _sizes(sc).items()}},
+        "designs": controller_designs(sc, controllers),  # controllers/registry.py
     })
 
 
@@ -248,10 +250,10 @@ def run_scenario(sc: Scenario, controllers: list[str] | None = None, *,
         raise InputError(f"--max-wall must be > 0 seconds; got {max_wall_s}", key="--max-wall")
     if steps is not None and int(steps) < 1:
         raise InputError(f"--steps must be >= 1; got {steps}", key="--steps")
-    from hftpc_bench.controllers.registry import entry
+    from hftpc_bench.controllers.registry import check_name
 
     for name in names:  # before anything is written
-        entry(name, key="--controller")
+        check_name(sc, name, key="--controller")
     if len(set(names)) != len(names):
         twice = next(n for i, n in enumerate(names) if n in names[:i])
         raise InputError(f"controller '{twice}' is given twice", key="--controller")
@@ -284,6 +286,7 @@ def _run_locked(sc: Scenario, names: list[str], run_dir: Path, *, plots: bool,
         "scenario": sc.name, "scenario_file": sc.source_file,
         "scenario_hash": sc.content_hash, "seed": sc.seed, "steps": sc.steps,
         "controllers": names, "command_line": argv if argv is not None else sys.argv,
+        "variants": dict(sc.variants),  # label -> its registered base (spec/variants.py)
         "started": utc_now(), "finished": None, "status": "running", "pid": os.getpid(),
         "settings": json_safe({**{n: vars_of(s) for n, s in sc.controller_settings.items()},
                                "observer": vars_of(sc.observer)}),

@@ -8,7 +8,7 @@ compares it, the reports read it; README.md).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -43,6 +43,9 @@ class ScenarioMeta:
     anticipation_s: float | None  # the preview lead before a set-point step
     mode_names: list[str]
     labels: dict[str, dict[str, list[str]]]
+    # per controller of the run: its base, fault_accommodation and a fingerprint of its
+    # other settings (reporting/ablation.py pairs the variants that differ only in that)
+    designs: dict[str, dict[str, str]] = field(default_factory=dict)
 
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> ScenarioMeta:
