@@ -102,6 +102,7 @@ class Problem:
     known: tuple[Known, ...] = ()
     note: str = ""
     tags: dict = field(default_factory=dict)
+    variants: tuple[str, ...] = ()  # the labelled variants its scenario defines
 
 
 @dataclass(frozen=True)
@@ -154,9 +155,6 @@ def load_testset(name_or_path: str | Path) -> TestSet:
         err = exc.errors()[0]
         loc = tuple(x for x in err["loc"] if not (isinstance(x, str) and x[:1].isupper()))
         raise doc.error(str(err["msg"]).removeprefix("Value error, "), loc, InputError) from None
-    for i, name in enumerate(st.controllers):
-        if name not in controller_names():
-            raise doc.error(unknown_message(name), ("controllers", i), InputError)
     problems: list[Problem] = []
     for i, pr in enumerate(st.problems):
         fpath = (path.parent / pr.file).resolve()
@@ -164,12 +162,15 @@ def load_testset(name_or_path: str | Path) -> TestSet:
             raise doc.error(f"problem file '{pr.file}' not found (relative to {path.parent})",
                             ("problems", i, "file"), InputError)
         text = fpath.read_text(encoding="utf-8")
-        scenario_from_doc(SourceDoc(text, str(fpath)))  # invalid problems fail here
+        labels = tuple(lb for lb, _ in scenario_from_doc(SourceDoc(text, str(fpath))).variants)
         ctrls = tuple(pr.controllers or st.controllers)
-        for j, name in enumerate(ctrls):
-            if name not in controller_names():
-                raise doc.error(f"unknown controller '{name}'", ("problems", i, "controllers", j),
-                                InputError)
+        for j, name in enumerate(ctrls):  # registered, or a variant the problem defines
+            if name not in controller_names() + list(labels):
+                where = (("problems", i, "controllers", j) if pr.controllers else
+                         ("controllers", st.controllers.index(name)))
+                raise doc.error(unknown_message(name, labels) + (
+                    "" if pr.controllers else f" (problem {pr.id or fpath.stem})"), where,
+                    InputError)
         known = tuple(Known(k.quantity, k.controller, tuple(np.atleast_1d(k.value).tolist()),
                             float(k.rtol), float(k.atol), k.source, k.note) for k in pr.known)
         for j, k in enumerate(known):
@@ -177,8 +178,11 @@ def load_testset(name_or_path: str | Path) -> TestSet:
                 raise doc.error(f"known answer for '{k.controller}', which this problem does not "
                                 "run", ("problems", i, "known", j, "controller"), InputError)
         problems.append(Problem(pr.id or fpath.stem, text, str(fpath), pr.provenance, ctrls,
-                                known, pr.note))
+                                known, pr.note, variants=labels))
     if st.generate is not None:
+        for i, name in enumerate(st.controllers):  # generated problems define no variants
+            if name not in controller_names():
+                raise doc.error(unknown_message(name), ("controllers", i), InputError)
         problems.extend(generate_random_set(st.generate, tuple(st.controllers), str(path)))
     ids = [p.id for p in problems]
     dup = sorted({x for x in ids if ids.count(x) > 1})

@@ -273,8 +273,13 @@ def run_suite(ts: TestSet, *, controllers: list[str] | None = None, workers: int
     from hftpc_bench.studies.run import stop_on_signals
     from hftpc_bench.studies.sweep.worker import THREAD_ENV, restore_env
 
-    for c in controllers or ():
-        entry(c, key="--controllers")
+    for c in controllers or ():  # registered, or a variant every problem defines
+        lacking = [p.id for p in ts.problems if c not in p.variants]
+        if lacking and len(lacking) < len(ts.problems):
+            raise InputError(f"controller variant '{c}' is not defined in problem(s) "
+                             f"{', '.join(lacking)}", key="--controllers")
+        if lacking:
+            entry(c, key="--controllers")
     workers = int(workers) if workers is not None else (os.cpu_count() or 1)
     if workers < 1:
         raise InputError("--workers must be >= 1", key="--workers")

@@ -283,21 +283,22 @@ def load_sweep(path: str | Path, *, steps: int | None = None) -> Sweep:
         spec = SweepIn.model_validate(doc.data)
     except ValidationError as exc:
         raise _sweep_error(doc, exc) from None
-    for i, name in enumerate(spec.controllers):
-        if name not in controller_names():
-            raise doc.error(unknown_message(name), ("controllers", i), InputError)
-        if name in spec.controllers[:i]:
-            raise doc.error(f"controller '{name}' is listed twice", ("controllers", i),
-                            InputError)
     base_path = (Path(doc.file).parent / spec.base)
     if not base_path.is_file():
         raise doc.error(f"base scenario '{spec.base}' not found (looked for {base_path})",
                         ("base",), InputError)
     base = SourceDoc.from_path(base_path)
     try:
-        scenario_from_doc(base)
+        base_sc = scenario_from_doc(base)
     except InputError as exc:
         raise doc.error(f"the base scenario is invalid: {exc}", ("base",), InputError) from None
+    labels = [label for label, _ in base_sc.variants]  # the base scenario's variants
+    for i, name in enumerate(spec.controllers):
+        if name not in controller_names() + labels:
+            raise doc.error(unknown_message(name, labels), ("controllers", i), InputError)
+        if name in spec.controllers[:i]:
+            raise doc.error(f"controller '{name}' is listed twice", ("controllers", i),
+                            InputError)
 
     base_hash = _doc_hash(base.data)
     # set: fixed overrides of every point, applied to the base before the axes
