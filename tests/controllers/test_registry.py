@@ -115,3 +115,50 @@ def test_an_installed_entry_point_registers_its_controller(tmp_path) -> None:
                          timeout=120)
     assert out.returncode == 0, out.stderr
     assert "ep-qp-mpc" in out.stdout.strip().split(",")
+
+
+# ------------------------------------------------------------------ labelled variants
+
+_VARIANTS = MINIMAL + """\
+controllers:
+  run: [qp-mpc, short]
+  qp-mpc: {horizon: 9}
+  short: {base: qp-mpc, horizon: 4, fault_accommodation: none}
+"""
+
+
+def test_a_variant_is_built_by_its_bases_factory_with_its_own_settings() -> None:
+    from hftpc_bench.controllers.registry import controller_designs, make_controller
+
+    sc = load_scenario_text(_VARIANTS)
+    short, base = make_controller("short", sc), make_controller("qp-mpc", sc)
+    assert type(short) is type(base)
+    assert short.settings.horizon == 4 and base.settings.horizon == 9
+    assert preview_steps(sc, "short") == 4 and preview_steps(sc, "qp-mpc") == 9
+    designs = controller_designs(sc, ["qp-mpc", "short"])
+    assert designs["short"]["base"] == "qp-mpc"
+    assert designs["short"]["fault_accommodation"] == "none"
+    assert designs["short"]["settings"] != designs["qp-mpc"]["settings"]  # the horizon
+
+
+def test_the_command_line_names_labels_of_the_scenario() -> None:
+    from hftpc_bench.controllers.registry import check_name
+
+    sc = load_scenario_text(_VARIANTS)
+    check_name(sc, "short")
+    override_settings(sc, controllers=["short", "hftpc"])
+    with pytest.raises(UnknownNameError, match="did you mean 'short'"):
+        override_settings(sc, controllers=["shrot"])
+    with pytest.raises(UnknownNameError):
+        check_name(load_scenario_text(MINIMAL), "short")  # another scenario's label
+
+
+def test_overrides_reach_variants() -> None:
+    sc = override_settings(load_scenario_text(_VARIANTS), horizon=6)
+    assert sc.settings_of("short").horizon == 6 and sc.settings_of("qp-mpc").horizon == 6
+    assert sc.settings_of("short").fault_accommodation == "none"
+
+
+def test_every_controller_has_fault_accommodation() -> None:
+    for name, st in default_settings().items():
+        assert st.fault_accommodation == "estimate", name
