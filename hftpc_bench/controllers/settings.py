@@ -31,6 +31,9 @@ class ControllerSettings(BaseModel):
     # "estimate" f_hat and the detector's flag; "none" f_hat = 0 and no detection (the
     # dissertation's "MPC approach"; docs/methods.md "Fault accommodation")
     fault_accommodation: Literal["estimate", "none"] = "estimate"
+    # this controller's own observer: the keys of the scenario's `observer:` that differ
+    # (spec/build_observer.py validates them); None: the scenario's observer
+    observer: dict[str, Any] | None = None
 
     def preview_steps(self) -> int:
         return 0

@@ -166,7 +166,8 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
             controller = make_controller(name, sc)
         else:  # an instance may have run before: start it from its designed state
             controller.reset()
-        observer = AugmentedFaultObserver(model, sc.observer, np.asarray(sc.x0_hat))
+        obs = sc.observer_of(name)  # this loop's own observer and detector, of its design
+        observer = AugmentedFaultObserver(model, obs, np.asarray(sc.x0_hat))
     except DesignError as exc:
         t_end = perf()
         return ControllerRun(name, _empty_log(sc), 0, "design_failed", {}, None, [], str(exc),
@@ -186,10 +187,10 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
     injector = FaultInjector(sc.faults, m, p)
     plant_setup_s += perf() - t_plant
     selector = ModeSelector(model.switching, len(model.modes))
-    est_kind = sc.observer.estimate
+    est_kind = obs.estimate
     watch_fa = est_kind == "actuator"
     detect = est_kind != "none"
-    detector = FaultDetector(sc.observer.detection_threshold, sc.observer.detection_hold)
+    detector = FaultDetector(obs.detection_threshold, obs.detection_hold)
     # fault_accommodation "none": this loop's observer and detector run as designed (the
     # rows record them), the controller is handed f_hat = 0 and no detection
     blind = accommodation_of(sc, name) == "none"

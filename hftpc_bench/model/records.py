@@ -387,6 +387,13 @@ class Scenario:
     # whose Settings are controller_settings[label] (spec/variants.py)
     variants: tuple[tuple[str, str], ...] = ()
 
+    # a controller's own observer (its `observer:` setting), else `observer` (observer_of)
+    controller_observers: SettingsMap = field(default_factory=lambda: SettingsMap({}))
+
+    def observer_of(self, name: str) -> ObserverSettings:
+        """The observer design of controller `name`'s closed loop."""
+        return self.controller_observers.get(name, self.observer)
+
     def base_of(self, name: str) -> str:
         """The registered controller behind `name` (a variant's base, else `name`)."""
         return dict(self.variants).get(name, name)

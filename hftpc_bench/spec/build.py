@@ -19,7 +19,6 @@ from hftpc_bench.model.records import (
     DelayBounds,
     MetricSettings,
     NoiseSpec,
-    ObserverSettings,
     Scenario,
     SettingsMap,
     frozen_array,
@@ -41,7 +40,8 @@ from hftpc_bench.spec.build_world import (
     plant_of,
     references_of,
 )
-from hftpc_bench.spec.messages import pydantic_error
+from hftpc_bench.spec.build_observer import controller_observers, observer_settings
+from hftpc_bench.spec.messages import pydantic_error, section_key
 from hftpc_bench.spec.schema import controller_sections, scenario_schema
 from hftpc_bench.spec.shipped import resolve_shipped
 from hftpc_bench.spec.variants import build_variants, split_variants
@@ -111,35 +111,7 @@ def scenario_from_doc(doc: SourceDoc) -> Scenario:
                              "process_std")))
     if np.any(noise.measurement_std < 0) or np.any(noise.process_std < 0):
         raise doc.error("noise standard deviations must be >= 0", ("noise",))
-    ob = sc.observer
-    mcov = ob.measurement_cov
-    if isinstance(mcov, list) and len(mcov) != p:
-        raise doc.error(f"observer.measurement_cov has {len(mcov)} entries; the model has {p} "
-                        "outputs (or give one number for all)", ("observer", "measurement_cov"),
-                        DimensionError)
-    if np.any(np.asarray(mcov, float) <= 0):
-        raise doc.error("observer.measurement_cov must be > 0 (a variance per output)",
-                        ("observer", "measurement_cov"))
-    mcov = tuple(float(v) for v in mcov) if isinstance(mcov, list) else float(mcov)
-    if ob.design == "poles" and ob.poles:
-        n_aug = n + {"actuator": m, "sensor": p}.get(ob.estimate, 0)
-        if len(ob.poles) != n_aug:
-            raise doc.error(f"observer design 'poles' needs {n_aug} poles (the augmented state "
-                            f"with estimate '{ob.estimate}'), found {len(ob.poles)}",
-                            ("observer", "poles"), DimensionError)
-        worst = max(ob.poles.count(v) for v in ob.poles)
-        if worst > p:
-            raise doc.error(f"a pole repeated {worst} times cannot be placed with {p} "
-                            "output(s)", ("observer", "poles"))
-    if ob.design == "measured_state":
-        if ob.estimate != "none":
-            raise doc.error("observer design 'measured_state' estimates no faults; set "
-                            "observer.estimate: none", ("observer", "estimate"))
-        for i, md in enumerate(model.modes):
-            if np.linalg.matrix_rank(md.C) < n:
-                raise doc.error(f"observer design 'measured_state' needs the whole state "
-                                f"measured, but C has rank {np.linalg.matrix_rank(md.C)} < {n}",
-                                ("model", "modes", i, "C"))
+    observer = observer_settings(doc, sc.observer, model)
     if not 0 <= sc.metrics.tracked_output < len(model.tracked):
         raise doc.error(f"metrics.tracked_output indexes the tracked outputs (0..."
                         f"{len(model.tracked) - 1})", ("metrics", "tracked_output"))
@@ -147,6 +119,9 @@ def scenario_from_doc(doc: SourceDoc) -> Scenario:
     variants = build_variants(doc, raw_variants, settings)
     settings.update({label: st for label, (_, st) in variants.items()})
     check_controller_names(doc, sc, settings, tuple(variants))
+    section = doc.data["controllers"] if isinstance(doc.data.get("controllers"), dict) else {}
+    observers = controller_observers(doc, sc.observer, model, settings, {
+        name: name if name in variants else section_key(section, name) for name in settings})
     labels = labels_of(doc, sc.model, model)
     canonical = json.dumps(without_labels(doc.data), sort_keys=True, default=str).encode()
     h = hashlib.sha256(canonical).hexdigest()[:16]
@@ -166,9 +141,7 @@ def scenario_from_doc(doc: SourceDoc) -> Scenario:
         x0=frozen_array(x0),
         x0_hat=frozen_array(x0_hat),
         noise=noise,
-        observer=ObserverSettings(ob.design, ob.estimate, tuple(float(v) for v in ob.poles),
-                                  ob.process_cov_state, ob.process_cov_fault, mcov,
-                                  ob.decay_rate, ob.detection_threshold, ob.detection_hold),
+        observer=observer,
         metrics=MetricSettings(**sc.metrics.model_dump()),
         controllers=tuple(sc.controllers.run),
         annotations={"sources": dict(sc.sources),
@@ -176,6 +149,7 @@ def scenario_from_doc(doc: SourceDoc) -> Scenario:
         labels=labels,
         controller_settings=SettingsMap(settings),
         variants=tuple((label, base) for label, (base, _) in variants.items()),
+        controller_observers=SettingsMap(observers),
     )
     from hftpc_bench.loop.guards import message, too_large
 

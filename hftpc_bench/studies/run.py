@@ -290,6 +290,8 @@ def _run_locked(sc: Scenario, names: list[str], run_dir: Path, *, plots: bool,
         "started": utc_now(), "finished": None, "status": "running", "pid": os.getpid(),
         "settings": json_safe({**{n: vars_of(s) for n, s in sc.controller_settings.items()},
                                "observer": vars_of(sc.observer)}),
+        # the controllers with an observer of their own (`controllers.<name>.observer`)
+        "observers": json_safe({n: vars_of(o) for n, o in sc.controller_observers.items()}),
         # each controller's target as resolved from its `target` setting (auto: the
         # trajectory for smooth references; trajectory.resolve_target)
         "targets": {n: resolve_target(s.target, sc.references)

@@ -122,3 +122,17 @@ def test_each_loop_builds_its_own_observer_and_detector(sc, monkeypatch):
     assert len({id(o) for o in made["observer"]}) == 3
     assert len({id(d) for d in made["detector"]}) == 3
     _same_rows(alone, after)  # nothing of one loop's estimation leaks into the next
+
+
+def test_a_controller_with_an_observer_of_its_own(sc):
+    """`observer:` in a controller's settings changes its loop's observer only."""
+    text = FAULTY.replace("  plain: {base: qp-mpc, fault_accommodation: none}\n",
+                          "  plain: {base: qp-mpc, fault_accommodation: none, "
+                          "observer: {estimate: none}}\n")
+    own = load_scenario_text(text)
+    state_only = simulate_controller(own, "plain")
+    assert not state_only.log.fa_hat.any() and not state_only.log.fault_detected.any()
+    _same_rows(simulate_controller(sc, "qp-mpc"), simulate_controller(own, "qp-mpc"))
+    # the augmented observer of the other `plain` estimated the bias (an unattributed
+    # disturbance for it): the two `plain`s differ only in their observer
+    assert np.abs(simulate_controller(sc, "plain").log.fa_hat[-1, 0]) > 1.0

@@ -103,3 +103,28 @@ def test_the_shipped_ablation_scenario_defines_its_four_controllers():
         assert own.fault_accommodation == "none"
         assert own.model_dump(exclude={"fault_accommodation"}) == base.model_dump(
             exclude={"fault_accommodation"})
+
+
+def test_a_controller_may_have_an_observer_of_its_own():
+    sc = load_scenario_text(_doc("""\
+        run: [qp-mpc, state]
+        state: {base: qp-mpc, fault_accommodation: none, observer: {estimate: none,
+                process_cov_state: 1.0e-3}}
+        """))
+    assert sc.observer_of("qp-mpc") == sc.observer and sc.observer.estimate == "actuator"
+    own = sc.observer_of("state")
+    assert own.estimate == "none" and own.process_cov_state == 1e-3
+    assert own.design == sc.observer.design and own.measurement_cov == sc.observer.measurement_cov
+
+
+@pytest.mark.parametrize(("controllers", "key", "words"), [
+    ("run: [v]\nv: {base: qp-mpc, observer: {estimat: none}}\n", "controllers.v.observer.estimat",
+     "unknown observer key"),
+    ("run: [qp-mpc]\nqp_mpc: {observer: {process_cov_state: -1}}\n",
+     "controllers.qp_mpc.observer.process_cov_state", "greater than"),
+    ("run: [v]\nv: {base: qp-mpc, observer: {design: poles, poles: [0.5]}}\n",
+     "controllers.v.observer.poles", "needs 3 poles"),
+])
+def test_a_bad_controller_observer_names_its_key(controllers, key, words):
+    e = _err(_doc(controllers))
+    assert e.key == key and e.line is not None and words in str(e), (e.key, str(e))
