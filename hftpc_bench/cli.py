@@ -82,9 +82,10 @@ def run(
     scenario: Path = typer.Argument(..., help="Scenario YAML file, or a shipped scenario's "
                                               "name (hftpc-bench list)"),
     controller: list[str] | None = typer.Option(None, "--controller", "-c",
-                                                   help="a registered controller (hftpc-bench list) or a variant label of the scenario "
-                                                        "list; repeatable; default: the "
-                                                        "scenario's)"),
+                                                   help="a registered controller (hftpc-bench "
+                                                        "list) or a variant label the "
+                                                        "scenario defines (repeatable; "
+                                                        "default: the scenario's)"),
     qp_solver: str | None = typer.Option(None, help="QP backend for qp-mpc (default daqp)"),
     sdp_solver: str | None = typer.Option(None, help="SDP solver for hftpc (default clarabel)"),
     horizon: int | None = typer.Option(None, help="horizon N of every controller that has "

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 from pydantic import ValidationError
 
-from hftpc_bench.errors import DimensionError, InputError, ScenarioError
+from hftpc_bench.errors import InputError, ScenarioError
 from hftpc_bench.model.records import (
     ControllerModel,
     DelayBounds,
@@ -33,6 +33,7 @@ from hftpc_bench.spec.build_model import (
     vector,
     without_labels,
 )
+from hftpc_bench.spec.build_observer import controller_observers, observer_settings
 from hftpc_bench.spec.build_world import (
     check_controller_names,
     delay_of,
@@ -40,7 +41,6 @@ from hftpc_bench.spec.build_world import (
     plant_of,
     references_of,
 )
-from hftpc_bench.spec.build_observer import controller_observers, observer_settings
 from hftpc_bench.spec.messages import pydantic_error, section_key
 from hftpc_bench.spec.schema import controller_sections, scenario_schema
 from hftpc_bench.spec.shipped import resolve_shipped
