@@ -119,7 +119,8 @@ def controller_summary(sc: Scenario, run: ControllerRun, meta: ScenarioMeta | No
             steps_total=steps_total, u_min=b.u_min, u_max=b.u_max, y_min=b.y_min, y_max=b.y_max,
             setpoint_times=meta.setpoint_steps, anticipation_s=meta.anticipation_s or 0.0)
         if out.stability is not None:
-            radius = true_closed_loop_radius(sc, run.log.gain,
+            own = replace(sc, observer=sc.observer_of(run.controller))  # its own observer
+            radius = true_closed_loop_radius(own, run.log.gain,
                                              int(out.stability.window_steps or 0))
             out = out.with_run(stability=replace(out.stability, spectral_radius=radius))
     status = out.status

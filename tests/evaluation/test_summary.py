@@ -100,8 +100,10 @@ def test_summarize_controller_keys_and_values() -> None:
         "fault_onsets",
         "setpoint_steps_s",
         "tight_band",
+        "band_lost",
     }
     m = s["metrics"]
+    assert m["band_lost"] == {}  # it converges and stays in the band
     assert s["status"] == "ok"
     assert m["band"] == pytest.approx(0.02)  # A = |e(0)| = 1
     assert 0.1 * math.log(50) <= m["convergence_time_s"] <= 0.1 * math.log(50) + 0.01

@@ -42,6 +42,8 @@ def test_run_writes_each_label_as_its_own_controller(tmp_path, faulty):
     table = (out / "table.md").read_text()
     assert "## Ablation: fault accommodation" in table
     assert "| qp-mpc | qp-mpc |" in table and "Fault estimate on qp-mpc" in table
+    cmp = CliRunner().invoke(app, ["compare", str(out), str(out)])
+    assert cmp.exit_code == 0 and "plain" in cmp.output, cmp.output
 
 
 def test_an_unknown_label_on_the_command_line_exits_2(tmp_path, faulty):
