@@ -48,11 +48,13 @@ def split_variants(doc: SourceDoc) -> tuple[Any, dict[str, dict]]:
     for key, value in section.items():
         if not (isinstance(value, dict) and BASE_KEY in value):
             continue
-        if key in registered or key == "run":
-            raise doc.error(f"'{key}' is the name of a registered controller"
-                            f"{'' if key == 'run' else f' ({registered[key]})'}; a labelled "
-                            "variant needs a label of its own (e.g. "
-                            f"'{registered.get(key, key)}-plain')", ("controllers", key))
+        if key == "run":
+            raise doc.error("'run' is the list of controllers to run (a variant needs a "
+                            "label of its own)", ("controllers", key))
+        if key in registered:
+            raise doc.error(f"'{key}' is the name of a registered controller "
+                            f"({registered[key]}); a labelled variant needs a label of its "
+                            f"own (e.g. '{registered[key]}-plain')", ("controllers", key))
         raw[str(key)] = value
     if not raw:
         return data, {}
