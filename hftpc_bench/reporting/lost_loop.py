@@ -33,6 +33,7 @@ def lost_loop_sentences(ctrls: Mapping[str, Mapping], names: list[str], unit: st
             f"{count(c.get('uncertified_steps'))} uncertified of its "
             f"{count(c.get('steps_run'))} steps).")
     if out and held:
-        out.append(f"Held the loop: {', '.join(held)} (none of them ends the run outside the "
-                   f"band for {LOST_MIN_FRACTION:.0%} of it or longer).")
+        who = "it does not" if len(held) == 1 else "none of them does"
+        out.append(f"Held the loop: {', '.join(held)} ({who} end the run outside the band "
+                   f"for {LOST_MIN_FRACTION:.0%} of it or longer).")
     return out
