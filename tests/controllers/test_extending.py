@@ -79,7 +79,9 @@ def test_the_documented_controller_runs_through_the_cli(tmp_path, plugins) -> No
     assert math.isfinite(lqr["metrics"]["iae"]) and lqr["metrics"]["iae"] > 0
     assert summary["qp-mpc"]["steps_run"] == 40
     manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
-    assert manifest["settings"]["lqr"] == {"input_weight": 2.0}
+    # its own setting, and the ones every controller inherits (controllers/settings.py)
+    assert manifest["settings"]["lqr"] == {"input_weight": 2.0,
+                                           "fault_accommodation": "estimate", "observer": None}
     assert manifest["solvers_used"] == {"lqr": "none", "qp-mpc": "daqp"}  # from info()
 
 
