@@ -6,7 +6,7 @@
     res = api.run(sc, steps=100)                  # nothing written; api.run(sc, out=DIR) writes
     res.steps                                     # pandas DataFrame, one row per controller/step
     res.controllers["hftpc"].step_ms.median       # typed summary (ms, over res...step_ms.n)
-    res.table                                     # the comparison rows as table.md prints them
+    res.table                                     # the comparison rows: text, and .value numbers
 
 The same closed loops, metrics and table as `hftpc-bench run`; with ``out`` the run
 directory (manifest, steps.parquet, summary.json, table.md, figures, report.html) is written
@@ -32,6 +32,8 @@ from hftpc_bench.studies.summaries import RunSummary, SummaryFailure
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import pandas as pd
+
+    from hftpc_bench.reporting.row_values import Cell
 
 __all__ = ["Stats", "ControllerSummary", "Result", "load", "run", "scenarios"]
 
@@ -105,14 +107,16 @@ class Result:
     run_dir: Path | None
 
     @property
-    def table(self) -> list[tuple[str, dict[str, str]]]:
-        """The comparison rows: (row name, {controller: cell}), as table.md prints them."""
-        from hftpc_bench.reporting.table import row_label, table_rows
+    def table(self) -> list[tuple[str, dict[str, Cell]]]:
+        """The comparison rows: (row name, {controller: cell}); each cell is the text as
+        table.md prints it (a str) with its number in ``cell.value`` (a float, [lo, hi]
+        for an interval, a list per fault onset, or None)."""
+        from hftpc_bench.reporting.row_values import numbered_rows
+        from hftpc_bench.reporting.table import row_label
 
         meta = self.summary.get("meta") or {}
-        names = list(self.controllers)
-        return [(row_label(row, meta), dict(zip(names, cells, strict=True)))
-                for row, cells in table_rows(self.summary, meta)]
+        return [(row_label(row, meta), cells) for row, cells in numbered_rows(self.summary,
+                                                                            meta)]
 
     def table_markdown(self) -> str:
         """table.md's text (table, findings, definitions)."""

@@ -313,7 +313,7 @@ def suite(
         ts = load_testset(testset)
         outcome = run_suite(ts, controllers=names or None, workers=workers, scheduler=scheduler,
                             out=out, max_wall_s=max_wall, figures=not no_plots,
-                            progress=StepProgress(not quiet and sys.stderr.isatty()), argv=sys.argv)
+                            progress=StepProgress(not quiet, unit="tasks"), argv=sys.argv)
     except HftpcError as exc:
         _fail(exc)
         return
@@ -367,7 +367,7 @@ def regress(
     from hftpc_bench.errors import RegressionFound
     from hftpc_bench.studies.regress.command import run_regress
 
-    progress = (lambda line: typer.echo(line, err=True)) if verbose else None
+    progress = None if quiet else (lambda line: typer.echo(line, err=True))  # on stderr
     try:
         rep = run_regress(baseline, scenarios=scenarios, update=update,
                           fail_on_timing=fail_on_timing, timing_threshold=timing_threshold,

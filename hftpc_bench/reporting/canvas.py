@@ -54,6 +54,25 @@ def new_figure(rows: int = 1, cols: int = 1, *, sharex: bool = True,
     return fig, axes
 
 
+def blank_figure(height: float) -> Figure:
+    """An empty figure of the run figures' width, for layouts subplots() cannot make."""
+    select_headless_backend()
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(FIG_WIDTH, height), dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+#: line styles per controller position, so overlapping traces stay distinguishable in grey
+LINESTYLES = ("-", "--", "-.", ":", (0, (5, 1)), (0, (3, 1, 1, 1)), (0, (1, 1)))
+
+
+def line_style(i: int) -> Any:
+    return LINESTYLES[i % len(LINESTYLES)]
+
+
 def save_png(fig: Figure, path: Path | str) -> Path:
     """Rendered in memory, then written atomically: a full disk or a kill leaves the old
     figure or none, never a 0-byte or half PNG."""

@@ -74,3 +74,13 @@ def value_at(d: Any, *keys: str) -> Any:
             return None
         d = d.get(k)
     return d
+
+
+def ratio_text(x: Any) -> str:
+    """A ratio to three significant digits without an exponent: 0.0123, 1.87, 18.7, 1870."""
+    v = as_float(x)
+    if not math.isfinite(v):
+        return DASH
+    if abs(v) >= 100:
+        return f"{v:.0f}"
+    return f"{v:.3g}" if abs(v) >= 1e-3 else f"{v:.2g}"

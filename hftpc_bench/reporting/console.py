@@ -17,6 +17,11 @@ class StepProgress:
         self.every = every
         self.unit = unit  # what is counted: a run's steps, a sweep's tasks
 
+    def note(self, text: str) -> None:
+        """A one-line announcement of a silent phase (writing the figures and the report)."""
+        if self.enabled:
+            print(text, file=sys.stderr, flush=True)
+
     def __call__(self, name: str, total: int):
         if not self.enabled:
             return None
@@ -47,9 +52,14 @@ class StepProgress:
 
 
 class LineProgress:
-    """One stderr line per `every` seconds ("hftpc: 120/250 steps, 12 s"), and one at the end."""
+    """One stderr line per `every` seconds ("hftpc: 120/250 steps, 12 s"), and one at the end.
 
-    def __init__(self, name: str, total: int, every: float, unit: str = "steps") -> None:
+    A daemon thread keeps the lines coming while nothing advances (a sweep's first tasks,
+    a long step), so a piped log never goes silent for longer than `every`."""
+
+    def __init__(self, name: str, total: int, every: float, unit: str = "steps", *,
+                 ticker: bool = True) -> None:
+        import threading
         import time
 
         self._clock = time.monotonic
@@ -57,19 +67,33 @@ class LineProgress:
         self.done = 0
         self.t0 = self._clock()
         self.next = self.t0 + every
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        if ticker and every > 0:
+            threading.Thread(target=self._tick, name="progress-lines", daemon=True).start()
+
+    def _tick(self) -> None:
+        while not self._stop.wait(min(self.every, 1.0)):
+            self._maybe_line()
 
     def _line(self) -> None:
         print(f"{self.name}: {self.done}/{self.total} {self.unit}, "
               f"{self._clock() - self.t0:.0f} s", file=sys.stderr, flush=True)
 
+    def _maybe_line(self) -> None:
+        with self._lock:
+            if self._clock() >= self.next and not self._stop.is_set():
+                self.next = self._clock() + self.every
+                self._line()
+
     def advance(self, n: int = 1) -> None:
         self.done += n
-        if self._clock() >= self.next:
-            self.next = self._clock() + self.every
-            self._line()
+        self._maybe_line()
 
     def close(self) -> None:
-        self._line()
+        self._stop.set()
+        with self._lock:
+            self._line()
 
 
 def print_summary_table(outcome) -> None:
@@ -101,14 +125,18 @@ def print_summary_table(outcome) -> None:
 
 def json_document(outcome) -> dict:
     """What `run --json` prints: the table rows as printed, and the full summary."""
-    from hftpc_bench.reporting.table import row_label, table_rows
+    from hftpc_bench.reporting.row_values import numbered_rows
+    from hftpc_bench.reporting.table import row_label
 
     summary = outcome.summary
     meta = summary.get("meta") or {}
     names = list(summary.get("controllers") or {})
-    rows = [{"name": row_label(c, meta), "row": c, "values": dict(zip(names, cells,
-                                                                       strict=True))}
-            for c, cells in table_rows(summary, meta)]
+    # "values": the cells as printed; "numbers": the same cells as numbers (a float,
+    # [lo, hi] for an interval, a list per fault onset; null where a cell has none)
+    rows = [{"name": row_label(c, meta), "row": c, "values": {n: str(v) for n, v in
+                                                               cells.items()},
+             "numbers": {n: v.value for n, v in cells.items()}}
+            for c, cells in numbered_rows(summary, meta)]
     return {"run_dir": str(outcome.run_dir), "status": outcome.status,
             "scenario": summary.get("scenario"), "controllers": names, "table": rows,
             "summary": summary}

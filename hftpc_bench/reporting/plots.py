@@ -21,12 +21,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from hftpc_bench.reporting import zoom
 from hftpc_bench.reporting.canvas import (
     DPI,
     FIG_WIDTH,
     ROW_HEIGHT,
     add_title,
     as_array,
+    blank_figure,
     bound_list,
     controller_order,
     controller_rows,
@@ -34,6 +36,7 @@ from hftpc_bench.reporting.canvas import (
     indexed_columns,
     legend_outside,
     line_color,
+    line_style,
     log_ticks,
     mark_no_data,
     new_figure,
@@ -44,6 +47,13 @@ from hftpc_bench.reporting.canvas import (
     signal_label,
     time_axis,
     tracked_output,
+)
+from hftpc_bench.reporting.plots_more import (
+    plot_certificate,
+    plot_detection,
+    plot_fuzzy_mode,
+    plot_states,
+    readable,
 )
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
@@ -57,6 +67,9 @@ __all__ = [
     "plot_mode",
     "plot_faults",
     "plot_timing",
+    "plot_states",
+    "plot_detection",
+    "plot_certificate",
     "make_all",
     "mode_count",
 ]
@@ -65,43 +78,60 @@ __all__ = [
 
 
 def plot_outputs(df: pd.DataFrame, meta: dict, path: Path | str) -> Path:
-    """Tracked output (true, and as measured where noise makes them differ) against the
-    reference, per controller."""
+    """Tracked output (true) against the reference, per controller: the whole run, and below
+    it a zoomed window after each fault onset and set-point step (zoom.py), where the
+    controllers differ; the zoomed spans are shaded on the full-run panel."""
     Ts = float(meta.get("Ts", 1.0))
     i = tracked_output(meta)
-    fig, axes = new_figure(1, 1)
-    ax = axes[0, 0]
     names = controller_order(df, meta)
-    ref_drawn = False
+    series: list[tuple[str, int, np.ndarray, np.ndarray]] = []
+    ref: tuple[np.ndarray, np.ndarray] | None = None
     for j, name in enumerate(names):
         d = controller_rows(df, name)
         t = time_axis(d, Ts)
-        if not ref_drawn and reference_column(meta) in d.columns:
-            ax.plot(t, as_array(d[reference_column(meta)]), color="k", ls="--", lw=1.2,
-                    label="reference", zorder=3)
-            ref_drawn = True
-        true = as_array(d[f"ytrue_{i}"]) if f"ytrue_{i}" in d.columns else None
-        if f"y_{i}" in d.columns:
-            meas = as_array(d[f"y_{i}"])
-            # the measurement is drawn only where it is not the true output itself
-            if true is None or np.nanmax(np.abs(meas - true), initial=0.0) > 1e-9:
-                ax.plot(t, meas, color=line_color(j), lw=0.6, alpha=0.35, zorder=1,
-                        label=f"{name} (measured)")
-        if true is not None:
-            ax.plot(t, true, color=line_color(j), lw=1.5, zorder=2, label=f"{name}")
-    for key, lab in (("y_min", "bound"), ("y_max", None)):
+        if ref is None and reference_column(meta) in d.columns:
+            ref = (t, as_array(d[reference_column(meta)]))
+        if f"ytrue_{i}" in d.columns:
+            series.append((name, j, t, as_array(d[f"ytrue_{i}"])))
+    t_end = max((float(t[-1]) for _, _, t, _ in series if t.size), default=0.0)
+    evs = zoom.events(meta, t_end) if series else []
+    fig = blank_figure(ROW_HEIGHT * (2.0 if evs else 1.0) + 0.8)
+    rows = 2 if evs else 1
+    gs = fig.add_gridspec(rows, max(1, len(evs)), height_ratios=(1.3, 1.0)[:rows])
+    ax = fig.add_subplot(gs[0, :])
+    zooms = [fig.add_subplot(gs[1, c]) for c in range(len(evs))]
+    ylabel = (signal_label(meta, "outputs", i, "y") if meta.get("labels") else
+              f"y_{i} ({output_unit(meta)})")
+    for a in [ax, *zooms]:
+        if ref is not None:
+            a.plot(*ref, color="k", ls="--", lw=1.2, label="reference", zorder=3)
+        for name, j, t, y in series:
+            a.plot(t, y, color=line_color(j), ls=line_style(j), lw=1.4, zorder=2, label=name)
+        a.grid(True, lw=0.3)
+    for key, lab in (("y_min", "output bound"), ("y_max", None)):
         b = bound_list(meta, key, i + 1)[i]
         if math.isfinite(b):
             ax.axhline(b, color="0.5", lw=0.8, ls="-.", label=lab)
     draw_onsets(ax, meta)
+    for z, (t0, what) in zip(zooms, evs, strict=True):
+        lo, hi = zoom.window(t0, t_end, meta, len(evs))
+        ax.axvspan(lo, hi, color="0.92", zorder=0)
+        z.set_xlim(lo, hi)
+        lim = zoom.y_limits([(t, y) for _, _, t, y in series] + ([ref] if ref else []), lo, hi)
+        if lim:
+            z.set_ylim(*lim)
+        z.axvline(t0, color="0.35", ls="--", lw=0.9)
+        z.set_title(f"zoom: {what} at {t0:g} s", fontsize=8)
+        z.tick_params(labelsize=7)
+        z.set_xlabel("time (s)", fontsize=8)
+    if zooms:
+        zooms[0].set_ylabel(ylabel, fontsize=8)
     if not names:
         mark_no_data(ax)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel(signal_label(meta, "outputs", i, "y") if meta.get("labels") else
-                  f"y_{i} ({output_unit(meta)})")
-    ax.grid(True, lw=0.3)
+    ax.set_ylabel(ylabel)
     legend_outside(ax)
-    add_title(fig, meta, "tracked output vs reference")
+    add_title(fig, meta, "tracked output vs reference" + (" (shaded: zoomed below)" if evs else ""))
     return save_png(fig, path)
 
 
@@ -116,14 +146,31 @@ def plot_inputs(df: pd.DataFrame, meta: dict, path: Path | str) -> Path:
     hi = bound_list(meta, "u_max", len(u_cols))
     for r, col in enumerate(u_cols):
         ax = axes[r, 0]
+        vals = []
         for j, name in enumerate(names):
             d = controller_rows(df, name)
-            ax.step(time_axis(d, Ts), as_array(d[col]), where="post", color=line_color(j),
-                    lw=1.0, label=name)
-        for b, lab in ((lo[r], "bound"), (hi[r], None)):
-            if math.isfinite(b):
+            v = as_array(d[col])
+            vals.append(v[np.isfinite(v)])
+            ax.step(time_axis(d, Ts), v, where="post", color=line_color(j), ls=line_style(j),
+                    lw=1.1 if j == 0 else 0.9, alpha=1.0 if j == 0 else 0.85, label=name)
+        data = np.concatenate(vals) if vals else np.array([])
+        dlo, dhi = (float(data.min()), float(data.max())) if data.size else (0.0, 1.0)
+        span = max(dhi - dlo, 1e-9)
+        off = []
+        for b, lab in ((lo[r], "input bound"), (hi[r], None)):
+            if not math.isfinite(b):
+                continue
+            if dlo - 0.5 * span <= b <= dhi + 0.5 * span:  # near the signal: drawn
                 ax.axhline(b, color="0.3", lw=0.9, ls="-.", label=lab)
-        draw_onsets(ax, meta, label=False)
+                dlo, dhi = min(dlo, b), max(dhi, b)
+            else:
+                off.append(f"{b:g}")
+        pad = 0.08 * max(dhi - dlo, 1e-9)
+        ax.set_ylim(dlo - pad, dhi + pad)
+        if off:
+            ax.text(0.995, 0.97, "bounds " + ", ".join(off) + " off scale", ha="right",
+                    va="top", transform=ax.transAxes, fontsize=7, color="0.3")
+        draw_onsets(ax, meta, label=r == 0)
         ax.set_ylabel(signal_label(meta, "inputs", int(col[2:]), "u"), fontsize=8)
         ax.grid(True, lw=0.3)
         if r == 0 and names:
@@ -136,27 +183,47 @@ def plot_inputs(df: pd.DataFrame, meta: dict, path: Path | str) -> Path:
 
 
 def plot_errors(df: pd.DataFrame, meta: dict, path: Path | str) -> Path:
-    """Tracking error e = ytrue - r per controller, with the convergence band if known."""
+    """Tracking error e = ytrue - r per controller: e itself (the band ±ε as dashed lines,
+    the axes scaled to the data, not to the band), and |e| on a log axis against ε, which
+    keeps a settled error (10⁻³ of the transient) readable."""
     Ts = float(meta.get("Ts", 1.0))
     i = tracked_output(meta)
-    fig, axes = new_figure(1, 1)
-    ax = axes[0, 0]
+    unit = output_unit(meta)
+    fig, axes = new_figure(2, 1, row_height=ROW_HEIGHT * 0.9)
+    ax, lax = axes[0, 0], axes[1, 0]
     names = controller_order(df, meta)
+    drawn = False
     for j, name in enumerate(names):
         d = controller_rows(df, name)
         if f"ytrue_{i}" in d.columns and reference_column(meta) in d.columns:
             e = as_array(d[f"ytrue_{i}"]) - as_array(d[reference_column(meta)])
-            ax.plot(time_axis(d, Ts), e, color=line_color(j), lw=1.1, label=name)
+            t = time_axis(d, Ts)
+            ax.plot(t, e, color=line_color(j), ls=line_style(j), lw=1.1, label=name)
+            a = np.abs(e)
+            a[~(a > 0)] = np.nan
+            if np.isfinite(a).any():
+                drawn = True
+                lax.plot(t, a, color=line_color(j), ls=line_style(j), lw=0.9, label=name)
     eps = meta.get("band")
     if eps is not None and math.isfinite(float(eps)):
-        ax.axhspan(-float(eps), float(eps), color="0.85", zorder=0, label=f"band ±{float(eps):.3g}")
-    ax.axhline(0.0, color="k", lw=0.6)
+        eps = float(eps)
+        ax.axhline(eps, color="0.3", lw=0.8, ls=":", label=f"band ±ε, ε = {eps:.3g} {unit}")
+        ax.axhline(-eps, color="0.3", lw=0.8, ls=":")
+        if drawn:
+            lax.axhline(eps, color="0.3", lw=0.8, ls=":", label=f"ε = {eps:.3g} {unit}")
+    ax.axhline(0.0, color="k", lw=0.5)
     draw_onsets(ax, meta)
+    draw_onsets(lax, meta, label=False)
+    if drawn:
+        lax.set_yscale("log")
+        log_ticks(lax, "y")
     if not names:
         mark_no_data(ax)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel(f"e = y − r ({output_unit(meta)})")
-    ax.grid(True, lw=0.3)
+    lax.set_xlabel("time (s)")
+    ax.set_ylabel(f"e = y − r ({unit})", fontsize=8)
+    lax.set_ylabel(f"|e| ({unit}), log", fontsize=8)
+    for a in (ax, lax):
+        a.grid(True, lw=0.3)
     if names:
         legend_outside(ax)
     add_title(fig, meta, "tracking error")
@@ -174,11 +241,13 @@ def mode_count(df: pd.DataFrame, meta: dict) -> int:
 def plot_mode(df: pd.DataFrame, meta: dict, path: Path | str) -> Path:
     """The mode (switching signal) each controller's plant was in, as steps on a discrete
     axis labelled with the mode names (make_all leaves it out for a one-mode scenario)."""
+    if (meta.get("figures") or {}).get("fuzzy"):
+        return plot_fuzzy_mode(df, meta, path)
     Ts = float(meta.get("Ts", 1.0))
     names = controller_order(df, meta)
     rows = max(1, len(names))
     fig, axes = new_figure(rows, 1, row_height=1.0 + 0.25 * max(mode_count(df, meta), 1))
-    declared = [str(v) for v in meta.get("mode_names") or []]
+    declared = [readable(str(v)) for v in meta.get("mode_names") or []]
     numeric = "mode" in df.columns and np.issubdtype(df["mode"].dtype, np.number)
     if declared and numeric:
         ticks = list(range(len(declared)))
@@ -240,14 +309,16 @@ def plot_faults(df: pd.DataFrame, meta: dict, path: Path | str) -> Path:
     # one truth per axes: a channel whose truth is the same under every controller gets one
     # panel; one whose truth depends on the controller's own input (a loss of effectiveness
     # scales u) gets one panel per controller, each with its own truth
+    # one truth per axes. A loss of effectiveness scales the controller's own input, so its
+    # additive equivalent (u_eff - u) differs per controller: then every channel gets one
+    # panel per controller (a consistent layout), each with its own truth
+    per_ctrl = bool(names) and not all(shared_truth(tc) for tc, _ in pairs)
     panels: list[tuple[str, str, list[str]]] = []
     for tc, hc in pairs:
-        if not names or shared_truth(tc):
-            panels.append((tc, hc, names))
-        else:
-            panels += [(tc, hc, [n]) for n in names]
+        panels += [(tc, hc, [n]) for n in names] if per_ctrl else [(tc, hc, names)]
+    window = max(3, int(round(0.25 / Ts)))
     rows = max(1, len(panels))
-    fig, axes = new_figure(rows, 1)
+    fig, axes = new_figure(rows, 1, row_height=ROW_HEIGHT * (0.8 if rows > 2 else 1.0))
     for r, (tc, hc, who) in enumerate(panels):
         ax = axes[r, 0]
         for name in who:
@@ -255,11 +326,20 @@ def plot_faults(df: pd.DataFrame, meta: dict, path: Path | str) -> Path:
             d = controller_rows(df, name)
             t = time_axis(d, Ts)
             if name == who[0]:
-                ax.plot(t, as_array(d[tc]), color="k", lw=1.3, label="truth")
+                ax.plot(t, as_array(d[tc]), color="k", lw=1.3, label="truth (additive equivalent)")
             if hc in d.columns:
-                ax.plot(t, as_array(d[hc]), color=line_color(j), lw=0.9, ls="--",
-                        label=f"{name} estimate")
-        draw_onsets(ax, meta, label=False)
+                est = as_array(d[hc])
+                ax.plot(t, est, color=line_color(j), lw=0.6, alpha=0.35)
+                smooth = pd_rolling(est, window)
+                ax.plot(t, smooth, color=line_color(j), lw=1.1, ls=line_style(j),
+                        label=f"{name} estimate ({window * Ts:.2g} s mean; raw pale)")
+            if "fault_detected" in d.columns:
+                flag = d["fault_detected"].to_numpy(dtype=bool, na_value=False)
+                if flag.any():
+                    t_det = float(t[np.argmax(flag)])
+                    ax.axvline(t_det, color=line_color(j), lw=1.2, ls=":",
+                               label=f"{name} detector raised ({t_det:g} s)")
+        draw_onsets(ax, meta, label=r == 0)
         kind = "actuator" if tc.startswith("fa_") else "sensor"
         k = int(tc.rsplit("_", 1)[1])
         channel = signal_label(meta, "inputs" if kind == "actuator" else "outputs", k,
@@ -271,8 +351,18 @@ def plot_faults(df: pd.DataFrame, meta: dict, path: Path | str) -> Path:
     if not pairs:
         mark_no_data(axes[0, 0], "no fault columns")
     axes[-1, 0].set_xlabel("time (s)")
-    add_title(fig, meta, "faults: truth vs estimate (additive equivalent)")
+    why = ("\na loss of effectiveness acts as u_eff − u: each controller's truth is its own; "
+           "the threshold on ‖f̂‖: detection.png" if per_ctrl else "")
+    add_title(fig, meta, "faults: truth (additive equivalent) vs estimate" + why)
     return save_png(fig, path)
+
+
+def pd_rolling(v: np.ndarray, window: int) -> np.ndarray:
+    """A centred moving mean over `window` samples (NaN where fewer than half are finite)."""
+    import pandas as pd
+
+    return pd.Series(v).rolling(window, center=True, min_periods=max(1, window // 2)).mean(
+        ).to_numpy(dtype=float)
 
 
 def plot_timing(df: pd.DataFrame, meta: dict, path: Path | str) -> Path:
@@ -349,10 +439,13 @@ def plot_timing(df: pd.DataFrame, meta: dict, path: Path | str) -> Path:
 #: file name -> figure function, in the order reports show them
 FIGURES = {
     "outputs.png": plot_outputs,
-    "inputs.png": plot_inputs,
     "errors.png": plot_errors,
+    "inputs.png": plot_inputs,
+    "states.png": plot_states,
     "mode.png": plot_mode,
     "faults.png": plot_faults,
+    "detection.png": plot_detection,
+    "certificate.png": plot_certificate,
     "timing.png": plot_timing,
 }
 
@@ -362,8 +455,10 @@ def make_all(df: pd.DataFrame, meta: dict, out_dir: Path | str) -> list[Path]:
     A one-mode scenario gets no mode figure (it would be a flat line)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    stale = out / "mode.png"
     skip = {"mode.png"} if mode_count(df, meta) <= 1 else set()
-    if skip and stale.exists():  # a rebuild must not keep an old run's mode figure
-        stale.unlink()
+    if not any(c.startswith(("fa_hat_", "fs_hat_")) for c in df.columns):
+        skip.add("detection.png")  # no fault estimate: nothing to detect with
+    for name in skip:  # a rebuild must not keep an old run's figure
+        if (out / name).exists():
+            (out / name).unlink()
     return [fn(df, meta, out / name) for name, fn in FIGURES.items() if name not in skip]

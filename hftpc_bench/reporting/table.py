@@ -23,6 +23,7 @@ from hftpc_bench.reporting.cells import (
     general,
     interval,
     is_finite,
+    ratio_text,
     value_at,
 )
 
@@ -266,8 +267,8 @@ def _speed_sentence(ctrls: Mapping[str, Mapping], a: str, b: str) -> str:
     tf, tsl = min(ta, tb), max(ta, tb)
     return (
         f"Per solved step, {fast} is faster: median controller step time {fixed(tf)} ms "
-        f"against {fixed(tsl)} ms for {slow}, {tsl / tf:.3g} times faster "
-        f"(ratio {a} / {b} = {ratio:.3g}; {over})."
+        f"against {fixed(tsl)} ms for {slow}, {ratio_text(tsl / tf)} times faster "
+        f"(ratio {a} / {b} = {ratio_text(ratio)}; {over})."
     )
 
 
@@ -338,7 +339,7 @@ def table_rows(summary: Mapping, meta: Mapping) -> list[tuple[str, list[str]]]:
     if "hftpc" in ctrls and "qp-mpc" in ctrls:
         th, tq = _median_step(ctrls["hftpc"]), _median_step(ctrls["qp-mpc"])
         r = step_time_ratio(th, tq)
-        ratio = DASH if r is None else f"{r:.3g}"
+        ratio = DASH if r is None else ratio_text(r)
         rows.append(
             (
                 RATIO_ROW,

@@ -23,6 +23,7 @@ from hftpc_bench.evaluation.summary import ControllerSummary, summarize_controll
 from hftpc_bench.loop.closed_loop import ControllerRun, StopFlag, rows_frame, simulate_controller
 from hftpc_bench.model.records import Scenario
 from hftpc_bench.model.references import setpoint_steps
+from hftpc_bench.reporting.figure_meta import figure_meta
 from hftpc_bench.storage.environment import environment
 from hftpc_bench.storage.run_dir import (
     new_run_dir,
@@ -78,6 +79,7 @@ def scenario_record(sc: Scenario, controllers: list[str]) -> ScenarioMeta:
         "labels": {
             "names": {k: sc.labels.names_of(k, size) for k, size in _sizes(sc).items()},
             "units": {k: sc.labels.units_of(k, size) for k, size in _sizes(sc).items()}},
+        "figures": figure_meta(sc),
     })
 
 
@@ -321,6 +323,8 @@ def _run_locked(sc: Scenario, names: list[str], run_dir: Path, *, plots: bool,
                                  "stop_reason": stop.reason or None})
                 write_json(run_dir / "manifest.json", manifest)
                 raise RunFailedError("the run was stopped before any controller ran")
+            _announce(progress_factory, "writing steps.parquet, summary.json, table.md"
+                      + (", figures" if plots else "") + " and report.html ...")
             outcome = _write_results(sc, run_dir, runs, status, plots)
             manifest.update({"finished": utc_now(), "status": outcome.status,
                              "stop_reason": stop.reason or None,
@@ -381,6 +385,13 @@ def _guarded(errors: list[str], what: str, fn: Callable, *args, **kwargs):
     except Exception as exc:  # noqa: BLE001 - recorded in the manifest and the summary
         errors.append(f"{what}: {type(exc).__name__}: {exc}")
         return None
+
+
+def _announce(progress: object, text: str) -> None:
+    """Tell the user about a silent phase through the progress object, if it can."""
+    note = getattr(progress, "note", None)
+    if callable(note):
+        note(text)
 
 
 def _write_results(sc: Scenario, run_dir: Path, runs: list[ControllerRun], status: str,

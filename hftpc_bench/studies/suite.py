@@ -313,6 +313,8 @@ def run_suite(ts: TestSet, *, controllers: list[str] | None = None, workers: int
                          "HFTPC_SUITE_MEMORY_GB", MEMORY_LIMIT_GB)),
                      "tasks_cpu_s": float(sum(r.get("task_cpu_s") or 0.0 for r in rows)),
                      "command_line": argv, **environment()}
+    if figures and callable(getattr(progress, "note", None)):
+        progress.note(f"suite {ts.name}: writing the performance profiles ...")
     if figures:
         report["figures"] = [str(p.relative_to(out_dir)) for p in
                              performance_profiles(report, out_dir / "figures")]

@@ -43,6 +43,7 @@ class ScenarioMeta:
     anticipation_s: float | None  # the preview lead before a set-point step
     mode_names: list[str]
     labels: dict[str, dict[str, list[str]]]
+    figures: dict[str, Any] | None = None  # what only the figures need (reporting/figure_meta.py)
 
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> ScenarioMeta:

@@ -192,6 +192,10 @@ def _run_sweep_in(sweep: Sweep, out_dir: Path, prev: dict | None, *, workers: in
         exec_s = time.perf_counter() - t_exec
         status = "interrupted" if (stop.stopped or broken) else "complete"
         tasks_df = consolidate(out_dir)
+        note = getattr(progress_factory, "note", None)
+        if callable(note):
+            note(f"sweep {sweep.name}: writing the aggregate report"
+                 + (" and figures" if figures else "") + " ...")
         agg = build_report(out_dir, tasks_df, figures=figures)
         done = agg.get("tasks_done", 0)
         session.update({"finished": utc_now(), "tasks_run": ran, "status": status,
