@@ -8,6 +8,7 @@ from pathlib import Path
 
 import typer
 
+from hftpc_bench.cli_help import add_epilogs, readable_value_names
 from hftpc_bench.errors import HftpcError, InputError
 from hftpc_bench.reporting.console import StepProgress, json_document, print_summary_table
 
@@ -42,25 +43,7 @@ def _use_plugins(files: list[Path] | None) -> None:
         _fail(exc)
 
 
-def _flags_without_type() -> None:
-    """Recent typer prints a type ('<bool>') beside flags in --help; a flag takes no value,
-    so show none."""
-    try:
-        from typer.core import TyperOption
-    except ImportError:  # pragma: no cover - typer's layout changed
-        return
-    shown = getattr(TyperOption, "display_type_rich", None)
-    if shown is None or getattr(shown, "_hftpc_flags", False):
-        return
-
-    def display_type_rich(self, ctx):
-        return None if getattr(self, "is_flag", False) else shown(self, ctx)
-
-    display_type_rich._hftpc_flags = True
-    TyperOption.display_type_rich = display_type_rich
-
-
-_flags_without_type()
+readable_value_names()  # click-style value names in --help (cli_help.py)
 
 
 def _version(value: bool) -> None:
@@ -211,8 +194,10 @@ def list_cmd(plugin: list[Path] | None = _plugin_option()) -> None:
 
 
 @app.command()
-def report(run_dir: Path = typer.Argument(..., help="A run directory"),
-           no_plots: bool = typer.Option(False, "--no-plots")) -> None:
+def report(run_dir: Path = typer.Argument(..., help="A run directory (or a sweep directory)"),
+           no_plots: bool = typer.Option(False, "--no-plots",
+                                         help="rebuild table.md and report.html only, keep "
+                                              "the figures as they are")) -> None:
     """Rebuild table.md, figures/ and report.html from a run directory's stored data
     (or a sweep directory's aggregate report from its finished tasks)."""
     from hftpc_bench.reporting.rebuild import rebuild
@@ -232,7 +217,8 @@ def report(run_dir: Path = typer.Argument(..., help="A run directory"),
 
 
 @app.command()
-def compare(run_a: Path, run_b: Path) -> None:
+def compare(run_a: Path = typer.Argument(..., help="the first run directory (A)"),
+            run_b: Path = typer.Argument(..., help="the second run directory (B)")) -> None:
     """Two runs side by side with ratios B/A."""
     from hftpc_bench.reporting.compare import compare_runs
 
@@ -407,6 +393,9 @@ def main() -> None:
         typer.echo(f"error: internal error, please report it: {type(exc).__name__}: {exc}",
                    err=True)
         sys.exit(3)
+
+
+add_epilogs(app)  # examples and exit codes under each command's --help (cli_help.py)
 
 
 if __name__ == "__main__":

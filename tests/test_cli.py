@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import stat
 import subprocess
 import sys
@@ -31,10 +32,26 @@ def test_list_shows_shipped_scenarios_by_name(tmp_path, monkeypatch):
     assert "hybrid_arm " in res.output and "kothare1996_angular" in res.output
 
 
-def test_help_shows_no_bool_on_flags():
+def test_help_shows_no_python_types_and_ends_with_examples_and_exit_codes():
     res = CliRunner().invoke(app, ["run", "--help"], env={"COLUMNS": "120"})
-    assert res.exit_code == 0 and "--json" in res.output and "<bool>" not in res.output
-    assert "<int>" in res.output  # options that take a value still say what
+    assert res.exit_code == 0 and "--json" in res.output
+    assert "<" not in res.output.replace("<name>-<time>", "")  # no <bool>, <list[str]>
+    assert "{scenario}" not in res.output and "run [OPTIONS] SCENARIO" in res.output
+    assert re.search(r"--steps\s+INTEGER", res.output)  # a value still says what it is
+    assert re.search(r"--plugin\s+PATH", res.output)
+    assert "Examples:" in res.output and "hftpc-bench run hybrid_arm" in res.output
+    assert "Exit codes: 0 ok" in res.output
+
+
+@pytest.mark.parametrize("command", ["report", "compare"])
+def test_every_argument_and_option_has_help(command):
+    import typer.main
+
+    cmd = typer.main.get_command(app).commands[command]
+    params = [p for p in cmd.params if p.name != "help"]
+    assert params
+    for p in params:
+        assert getattr(p, "help", None), f"{command} {p.name} has no help"
 
 
 @pytest.mark.slow

@@ -165,8 +165,12 @@ def no_information(cells: list[str], numbers: Mapping[str, Number]) -> str | Non
     """Why a row carries nothing to compare, or None: every cell empty, —, n/a, or zero."""
     if all(str(c).strip() in ("", DASH, NA) for c in cells):
         return "no value for any controller"
-    if numbers and all(v == 0 for v in numbers.values()) and all(
-            isinstance(v, float) for v in numbers.values()):
+    def zero(v: Number) -> bool:
+        if isinstance(v, list):
+            return bool(v) and all(x == 0 for x in v)
+        return isinstance(v, float) and v == 0
+
+    if numbers and all(zero(v) for v in numbers.values()):
         return "zero for every controller"
     return None
 

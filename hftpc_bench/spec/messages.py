@@ -137,7 +137,17 @@ def _typo_of_missing(data: Any, path: tuple) -> str | None:
     known = known_keys()
     strays = [str(k) for k in data if str(k) not in known]
     close = difflib.get_close_matches(str(path[-1]), strays, n=1, cutoff=0.75)
+    if close:
+        return close[0]
+    # short keys: one letter off is most of the word (Qo for Q0, r0 for R0)
+    folded = [s for s in strays if _fold(s) == _fold(str(path[-1]))]
+    close = folded or difflib.get_close_matches(str(path[-1]), strays, n=1, cutoff=0.5)
     return close[0] if close else None
+
+
+def _fold(key: str) -> str:
+    """A key with its look-alike characters folded (case, o/0, l/1, - and _)."""
+    return key.lower().translate(str.maketrans({"o": "0", "l": "1", "i": "1", "-": "_"}))
 
 
 def _did_you_mean(path: tuple) -> str:

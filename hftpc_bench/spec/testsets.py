@@ -137,8 +137,12 @@ def resolve_set(name_or_path: str | Path) -> Path:
     root = sets_root()
     if root is not None and (root / str(name_or_path) / "set.yaml").is_file():
         return root / str(name_or_path) / "set.yaml"
-    raise InputError(f"unknown test set '{name_or_path}'; shipped: {', '.join(set_names())}",
-                     key="TESTSET")
+    import difflib
+
+    close = difflib.get_close_matches(str(name_or_path), set_names(), n=1, cutoff=0.6)
+    hint = f" (did you mean '{close[0]}'?)" if close else ""
+    raise InputError(f"unknown test set '{name_or_path}'{hint}; shipped: "
+                     f"{', '.join(set_names())}", key="TESTSET")
 
 
 def load_testset(name_or_path: str | Path) -> TestSet:

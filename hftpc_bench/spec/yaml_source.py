@@ -154,7 +154,11 @@ class SourceDoc:
         try:
             text = read_text_file(path)
         except FileNotFoundError:
-            raise ScenarioError("no such file", file=str(path)) from None
+            other = Path(path).with_suffix({".yml": ".yaml", ".yaml": ".yml"}.get(
+                Path(path).suffix, Path(path).suffix))
+            hint = f" (did you mean '{other}'?)" if other != Path(path) and other.is_file() \
+                else ""
+            raise ScenarioError("no such file" + hint, file=str(path)) from None
         except (OSError, UnicodeDecodeError) as exc:
             raise ScenarioError(f"cannot read the file ({exc})", file=str(path)) from None
         return cls(text, str(path))

@@ -192,6 +192,28 @@ def test_a_typo_of_a_required_key_is_pointed_at():
     assert "missing required key 'steps'" in str(e) and "did you mean 'steps'" in str(e)
 
 
+def test_a_nested_look_alike_typo_is_named_with_a_suggestion():
+    e = _err(MINIMAL.replace("    Q0:", "    Qo:"))  # letter o for the digit 0
+    assert e.key == "model.weights.Qo"
+    assert "missing required key 'Q0'" in str(e) and "found 'Qo': did you mean 'Q0'?" in str(e)
+
+
+def test_a_missing_yml_names_the_yaml_beside_it(tmp_path):
+    (tmp_path / "arm.yaml").write_text(MINIMAL, encoding="utf-8")
+    with pytest.raises(InputError, match=r"no such file \(did you mean '.*arm\.yaml'\?\)"):
+        load_scenario(tmp_path / "arm.yml")
+    with pytest.raises(InputError) as info:  # no sibling: no guess
+        load_scenario(tmp_path / "other.yml")
+    assert "did you mean" not in str(info.value)
+
+
+def test_a_test_set_typo_gets_a_suggestion():
+    from hftpc_bench.spec.testsets import resolve_set
+
+    with pytest.raises(InputError, match="did you mean 'literature'"):
+        resolve_set("literatur")
+
+
 def test_signal_names_and_units_are_checked_and_leave_the_hash_alone():
     labelled = MINIMAL.replace("  weights:", "  names: {states: [angle, rate], inputs: [torque]}\n"
                                "  units: {states: [rad, rad/s], outputs: [rad]}\n  weights:")
