@@ -209,6 +209,8 @@ def report(run_dir: Path = typer.Argument(..., help="A run directory (or a sweep
             agg = build_report(run_dir, figures=not no_plots)
             typer.echo(f"rebuilt the sweep report in {run_dir} ({len(agg)} sections)")
             return
+        typer.echo(f"rebuilding table.md{'' if no_plots else ', figures/'} and report.html "
+                   f"in {run_dir} ...", err=True)
         out = rebuild(run_dir, plots=not no_plots)
     except HftpcError as exc:
         _fail(exc)

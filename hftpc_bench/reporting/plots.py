@@ -155,13 +155,14 @@ def plot_inputs(df: pd.DataFrame, meta: dict, path: Path | str) -> Path:
                     lw=1.1 if j == 0 else 0.9, alpha=1.0 if j == 0 else 0.85, label=name)
         data = np.concatenate(vals) if vals else np.array([])
         dlo, dhi = (float(data.min()), float(data.max())) if data.size else (0.0, 1.0)
-        span = max(dhi - dlo, 1e-9)
+        reach = max(dhi - dlo, abs(dlo), abs(dhi), 1e-9)  # a bound this near is drawn
         off = []
-        for b, lab in ((lo[r], "input bound"), (hi[r], None)):
+        for b, lab in ((lo[r], "input bound"), (hi[r], "input bound")):
             if not math.isfinite(b):
                 continue
-            if dlo - 0.5 * span <= b <= dhi + 0.5 * span:  # near the signal: drawn
-                ax.axhline(b, color="0.3", lw=0.9, ls="-.", label=lab)
+            if dlo - reach <= b <= dhi + reach:  # near the signal: drawn
+                drawn = any(ln.get_label() == lab for ln in ax.get_lines())
+                ax.axhline(b, color="0.3", lw=0.9, ls="-.", label=None if drawn else lab)
                 dlo, dhi = min(dlo, b), max(dhi, b)
             else:
                 off.append(f"{b:g}")
@@ -201,7 +202,7 @@ def plot_errors(df: pd.DataFrame, meta: dict, path: Path | str) -> Path:
             ax.plot(t, e, color=line_color(j), ls=line_style(j), lw=1.1, label=name)
             a = np.abs(e)
             a[~(a > 0)] = np.nan
-            if np.isfinite(a).any():
+            if np.isfinite(a).any() and np.nanmax(a) > np.nanmin(a):
                 drawn = True
                 lax.plot(t, a, color=line_color(j), ls=line_style(j), lw=0.9, label=name)
     eps = meta.get("band")
@@ -326,7 +327,7 @@ def plot_faults(df: pd.DataFrame, meta: dict, path: Path | str) -> Path:
             d = controller_rows(df, name)
             t = time_axis(d, Ts)
             if name == who[0]:
-                ax.plot(t, as_array(d[tc]), color="k", lw=1.3, label="truth (additive equivalent)")
+                ax.plot(t, as_array(d[tc]), color="k", lw=1.3, label="truth")
             if hc in d.columns:
                 est = as_array(d[hc])
                 ax.plot(t, est, color=line_color(j), lw=0.6, alpha=0.35)
