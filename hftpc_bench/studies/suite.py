@@ -395,38 +395,40 @@ def build_report(ts: TestSet, rows: list[dict]) -> dict:
 
 
 def performance_profiles(report: dict, fig_dir: Path) -> list[Path]:
-    """Dolan-More profiles of the step-time and cost ratios, one figure each."""
-    from hftpc_bench.reporting.canvas import select_headless_backend
-
-    select_headless_backend()
-    import matplotlib.pyplot as plt
+    """Dolan-More profiles of the step-time and cost ratios, one figure each, in the run
+    figures' colours and line styles (reporting/canvas.py), the legend beside the data."""
+    from hftpc_bench.reporting.canvas import (
+        legend_outside,
+        line_color,
+        line_style,
+        log_ticks,
+        new_figure,
+        save_png,
+    )
 
     fig_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for key, what in (("step_time_ratios", "per-step time"), ("cost_ratios", "closed-loop cost")):
         ratios = report[key]
-        fig, ax = plt.subplots(figsize=(6, 4))
+        fig, axes = new_figure(1, 1, row_height=3.4)
+        ax = axes[0, 0]
         finite = [v for p in ratios.values() for v in p.values() if math.isfinite(v)]
         tmax = max(finite + [1.0]) * 1.2
         taus = np.logspace(0, math.log10(max(tmax, 1.01)), 300)
-        for c in report["controllers"]:
+        for i, c in enumerate(report["controllers"]):
             vals = np.array([ratios[p].get(c, math.inf) for p in ratios])
-            ax.step(taus, [(vals <= t).mean() for t in taus], where="post", label=c)
+            ax.step(taus, [(vals <= t).mean() for t in taus], where="post", label=c,
+                    color=line_color(i), ls=line_style(i), lw=1.4)
         ax.set_xscale("log")
+        log_ticks(ax, "x")
         ax.set_xlabel(f"tau ({what} / best on the problem)")
         ax.set_ylabel("share of problems within tau")
         ax.set_ylim(0, 1.02)
         ax.set_title(f"{report['testset']}: performance profile, {what} "
-                     f"({report['n_problems']} problems)")
+                     f"({report['n_problems']} problems)", fontsize=10)
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend()
-        fig.tight_layout()
-        path = fig_dir / f"profile_{key.removesuffix('_ratios')}.png"
-        tmp = path.with_suffix(".tmp.png")
-        fig.savefig(tmp, dpi=110)
-        plt.close(fig)
-        tmp.replace(path)
-        paths.append(path)
+        legend_outside(ax)
+        paths.append(save_png(fig, fig_dir / f"profile_{key.removesuffix('_ratios')}.png"))
     return paths
 
 

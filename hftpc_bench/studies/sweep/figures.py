@@ -1,5 +1,7 @@
-"""figures/vs_<axis>.png: every plotted metric against each axis, one line (median and
-p10-p90 band over the tasks) or scatter per controller.
+"""figures/vs_<axis>.png: every plotted metric against each axis, one line (median, and
+the p10-p90 band over the tasks where a point has enough of them) or scatter per
+controller, in the run figures' colours; a point without a value (not converged) is marked
+at the top edge, and a metric equal at every point is stated, not drawn as float noise.
 """
 
 from __future__ import annotations
@@ -20,7 +22,23 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
 PLOT_METRICS = ("metrics.iae", "metrics.convergence_time_faulty_s", "timing.step_ms.median")
 
 
-_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b")
+#: what each plotted metric is, with its unit ("{u}": the scenario's output unit)
+METRIC_LABELS = {"metrics.iae": "IAE ({u}·s)",
+                 "metrics.convergence_time_faulty_s": "convergence after\nthe faults, worst (s)",
+                 "timing.step_ms.median": "median controller\nstep time (ms)"}
+#: a p10–p90 band needs this many tasks per point (fewer: the tasks are drawn as dots)
+BAND_MIN_SAMPLES = 5
+
+
+def metric_label(m: str, unit: str = "rad") -> str:
+    return METRIC_LABELS.get(m, m.rsplit(".", 1)[-1].replace("_", " ")).replace("{u}", unit)
+
+
+def _constant(y: np.ndarray) -> bool:
+    """Every finite value equal up to float noise (1e-9 relative): a flat panel of 1e-16
+    wiggles says nothing."""
+    f = y[np.isfinite(y)]
+    return f.size > 0 and float(f.max() - f.min()) <= 1e-9 * max(1.0, float(np.abs(f).max()))
 
 
 def _plan_cell(values: list, v: Any) -> Scalar:
@@ -37,12 +55,13 @@ def axis_figures(tasks: pd.DataFrame, plan: dict, fig_dir: Path) -> list[Path]:
     scatter per controller."""
     import io
 
-    from hftpc_bench.reporting.canvas import select_headless_backend
+    from hftpc_bench.reporting.canvas import line_color, line_style, select_headless_backend
     from hftpc_bench.storage.run_dir import write_atomic
 
     select_headless_backend()
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from matplotlib.transforms import blended_transform_factory
 
     metrics = [m for m in PLOT_METRICS if m in tasks.columns]
     if not metrics:
@@ -54,7 +73,7 @@ def axis_figures(tasks: pd.DataFrame, plan: dict, fig_dir: Path) -> list[Path]:
         col = ax_spec["column"]
         if col not in tasks.columns:
             continue
-        fig = Figure(figsize=(8.0, 2.6 * len(metrics) + 0.6), dpi=100)
+        fig = Figure(figsize=(9.0, 2.4 * len(metrics) + 0.8), dpi=100, layout="constrained")
         FigureCanvasAgg(fig)
         axs = fig.subplots(len(metrics), 1, sharex=True, squeeze=False)[:, 0]
         xs_all = tasks[col]
@@ -76,37 +95,60 @@ def axis_figures(tasks: pd.DataFrame, plan: dict, fig_dir: Path) -> list[Path]:
                 y = np.asarray(d[m], dtype=float)
                 x = (np.asarray(d[col], dtype=float) if numeric
                      else np.array([cats.index(str(v)) for v in d[col]], dtype=float))
-                color = _COLORS[i % len(_COLORS)]
+                color = line_color(i)
+                nan = ~np.isfinite(y)
+                if nan.any():  # not converged / undefined: marked at the top edge, not dropped
+                    a.plot(x[nan], np.ones(int(nan.sum())), "v", color=color, ms=6, alpha=0.8,
+                           transform=blended_transform_factory(a.transData, a.transAxes),
+                           label=f"{c}: no value (▼, e.g. not converged)", clip_on=False)
                 if many:
                     a.scatter(x, y, s=12, color=color, label=c, alpha=0.7)
                     continue
                 ux = np.unique(x)
-                med, lo, hi = [], [], []
+                med, lo, hi, n = [], [], [], []
                 for u in ux:
                     s = dist(y[x == u])
                     med.append(np.nan if s["median"] is None else s["median"])
                     lo.append(np.nan if s["p10"] is None else s["p10"])
                     hi.append(np.nan if s["p90"] is None else s["p90"])
-                a.plot(ux, med, marker="o", color=color, label=c)
-                a.fill_between(ux, lo, hi, color=color, alpha=0.15, linewidth=0)
-            if not np.isfinite(np.asarray(tasks[m], dtype=float)).any():
+                    n.append(int(np.isfinite(y[x == u]).sum()))
+                a.plot(ux, med, marker="o", color=color, ls=line_style(i), label=c)
+                if min(n, default=0) >= BAND_MIN_SAMPLES:
+                    a.fill_between(ux, lo, hi, color=color, alpha=0.15, linewidth=0)
+                elif max(n, default=0) > 1:  # too few for a band: every task as a dot
+                    a.scatter(x[~nan], y[~nan], s=8, color=color, alpha=0.5)
+            allv = np.asarray(tasks[m], dtype=float)
+            if _constant(allv):
+                a.text(0.5, 0.5, f"the same for every point: {np.nanmedian(allv):.4g}",
+                       transform=a.transAxes, ha="center", va="center", fontsize=8,
+                       color="0.3", bbox={"fc": "white", "ec": "0.8"})
+                a.set_yticks([])
+            if not np.isfinite(allv).any():
                 a.text(0.5, 0.5, "no finite values (undefined, e.g. no fault phase in the run, "
                        "or never converged)", transform=a.transAxes, ha="center", va="center",
                        fontsize=8, color="0.4")
                 a.set_yticks([])
-            a.set_ylabel(m.split(".", 1)[1] if m.startswith("metrics.") else m, fontsize=8)
-            if m.startswith("timing."):
+            a.set_ylabel(metric_label(m, str(plan.get("output_unit") or "rad")), fontsize=8)
+            if m.startswith("timing.") and not _constant(allv):
                 ymin = np.nanmin(np.asarray(tasks[m], dtype=float)) if len(tasks) else np.nan
                 if np.isfinite(ymin) and ymin > 0:
                     a.set_yscale("log")
             a.grid(True, alpha=0.3)
-        axs[0].legend(fontsize=8, loc="best")
-        axs[-1].set_xlabel(ax_spec["key"])
+        handles, labels = axs[0].get_legend_handles_labels()
+        for a in axs[1:]:  # the no-value markers of every panel, once
+            for h, lab in zip(*a.get_legend_handles_labels(), strict=True):
+                if lab not in labels:
+                    handles.append(h)
+                    labels.append(lab)
+        if handles:
+            fig.legend(handles, labels, fontsize=8, loc="outside lower center", frameon=False,
+                       ncol=min(4, len(handles)))
+        axs[-1].set_xlabel(ax_spec.get("label") or ax_spec["key"])
         if cats:
             axs[-1].set_xticks(range(len(cats)), cats, rotation=30, fontsize=7)
-        fig.suptitle(f"{plan['sweep']}: metrics vs {ax_spec['key']} (median, p10–p90 band)",
-                     fontsize=10)
-        fig.tight_layout()
+        band = (f"median, p10–p90 band where ≥ {BAND_MIN_SAMPLES} tasks per point" if not many
+                else "one dot per task")
+        fig.suptitle(f"{plan['sweep']}: metrics vs {ax_spec['key']} ({band})", fontsize=10)
         path = fig_dir / f"vs_{_slug(ax_spec['key'])}.png"
         buf = io.BytesIO()  # written atomically: never a half PNG
         fig.savefig(buf, format="png", metadata={"Software": None})
