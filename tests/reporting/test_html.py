@@ -39,3 +39,18 @@ def test_report_page_has_one_title_links_and_a_collapsed_manifest(tmp_path: Path
     for f in ("steps.parquet", "summary.json", "table.md"):
         assert f'href="{f}"' in text
     assert re.search(r"<details><summary>manifest.json[^<]*</summary>\s*<pre>", text)
+
+
+def test_the_page_leads_with_the_answer_and_ends_with_the_definitions(tmp_path: Path) -> None:
+    d, df, _ = synthetic_run_dir(tmp_path)
+    for name in ("outputs", "errors", "inputs"):
+        getattr(plots, f"plot_{name}")(df, META, d / "figures" / f"{name}.png")
+    text = render_html(d).read_text(encoding="utf-8")
+    at = {k: text.index(k) for k in ('id="findings"', 'id="fig-outputs"', 'id="fig-errors"',
+                                      'id="table"', 'id="fig-inputs"', 'id="definitions"',
+                                      'id="manifest"')}
+    assert list(at) == sorted(at, key=at.get)  # in that order on the page
+    assert "Per solved step" in text[at['id="findings"']:at['id="fig-outputs"']]
+    assert "<figcaption>Tracked output of each controller" in text  # what it shows, not a name
+    assert "**error**" not in text and "<strong>error</strong>" in text[at['id="definitions"']:]
+    assert 'class="best"' in text and "carry no\ninformation" in text
