@@ -347,7 +347,8 @@ def regress(
                                                  "baseline's manifest"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="print the verdict line only"),
     verbose: bool = typer.Option(False, "--verbose", "-v",
-                                 help="per-run progress lines and the gates' full definitions"),
+                                 help="the gates' full definitions (progress lines go to stderr "
+                                      "unless --quiet)"),
     plugin: list[Path] | None = _plugin_option(),
 ) -> None:
     """CI regression gate: deterministic signals vs the baseline, and same-run timing ratios."""
