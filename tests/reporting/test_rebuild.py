@@ -22,7 +22,8 @@ def test_rebuild_reproduces_the_table(tmp_path: Path) -> None:
     assert (d / "table.md").read_bytes() == original
     assert [p.name for p in out["figures"]] == list(plots.FIGURES)
     assert all(p.stat().st_size > 1000 for p in out["figures"])
-    assert out["report"].read_text(encoding="utf-8").count("data:image/png;base64,") == 6
+    assert out["report"].read_text(encoding="utf-8").count("data:image/png;base64,") == len(
+        plots.FIGURES)
     out2 = rebuild(d, plots=False)
     assert out2["figures"] == [] and (d / "table.md").read_bytes() == original
 
