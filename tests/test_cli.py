@@ -17,6 +17,7 @@ from hftpc_bench import __version__
 from hftpc_bench.cli import app
 
 
+@pytest.mark.slow
 def test_version_and_module_entry_point():
     res = CliRunner().invoke(app, ["--version"])
     assert res.exit_code == 0 and res.output.strip() == f"hftpc-bench {__version__}"

@@ -79,6 +79,7 @@ def test_a_failing_metric_keeps_the_steps(tmp_path, monkeypatch):
     assert not (tmp_path / "r" / "writer.lock").exists()
 
 
+@pytest.mark.slow
 def test_memory_limit_is_overridable(monkeypatch):
     text = hostile.big_model(60)
     with pytest.raises(InputError, match="HFTPC_BENCH_MAX_MEMORY_GB"):
@@ -110,6 +111,7 @@ def test_a_full_disk_while_drawing_leaves_no_half_figure(tmp_path, monkeypatch):
     assert json.loads((tmp_path / "r" / "manifest.json").read_text())["status"] == "incomplete"
 
 
+@pytest.mark.slow
 def test_a_failed_sweep_session_is_not_left_running(tmp_path, monkeypatch):
     import json
 
@@ -151,6 +153,7 @@ def test_an_unforeseen_error_is_one_line_and_exit_3(monkeypatch, capsys):
     assert "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_flushing_is_timed_apart_and_rate_limited(tmp_path, monkeypatch):
     """Flushes are their own part of the wall time, and never closer than FLUSH_MIN_SECONDS."""
     import time

@@ -18,6 +18,7 @@ from hftpc_bench.spec.scenario import load_scenario
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["validation/kothare1996_constrained", "hybrid_arm"])
 def test_naive_baseline_solves_the_same_problem(name: str, monkeypatch) -> None:
     """Both stepped on the same recorded contexts: the same gamma to 1e-3 on every step

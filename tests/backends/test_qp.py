@@ -139,6 +139,7 @@ def test_time_limit_is_passed_where_the_backend_has_one() -> None:
 # ------------------------------------------------------------------ the registry
 
 
+@pytest.mark.slow
 def test_every_backend_and_cvxpy_agree_on_one_qp_with_every_constraint_kind() -> None:
     """The fast cross-check: delay, offsets, fault, du weight, output and input bounds."""
     case = handmade_cases()[0]
@@ -222,6 +223,7 @@ def _doc_example() -> str:
     return section.split("```python\n", 1)[1].split("```", 1)[0]
 
 
+@pytest.mark.slow
 def test_the_documented_record_is_the_registry_entry_and_runs(tmp_path) -> None:
     import hftpc_bench.backends.qp as registry
 

@@ -69,6 +69,7 @@ def cli(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
                           env=env, capture_output=True, text=True, timeout=300)
 
 
+@pytest.mark.slow
 def test_the_documented_controller_runs_through_the_cli(tmp_path, plugins) -> None:
     res = cli(tmp_path, "run", scenario(tmp_path), "--plugin", plugins["controller"],
               "--no-plots", "--out", tmp_path / "run", "--json")
@@ -83,6 +84,7 @@ def test_the_documented_controller_runs_through_the_cli(tmp_path, plugins) -> No
     assert manifest["solvers_used"] == {"lqr": "none", "qp-mpc": "daqp"}  # from info()
 
 
+@pytest.mark.slow
 def test_the_documented_plant_runs_through_the_cli(tmp_path, plugins) -> None:
     path = scenario(tmp_path, run="[lqr]", settings="{}",
                     plant="plant: {kind: drag_cart, parameters: {drag: 0.2}}")
@@ -93,6 +95,7 @@ def test_the_documented_plant_runs_through_the_cli(tmp_path, plugins) -> None:
     assert lqr["steps_run"] == 40 and math.isfinite(lqr["metrics"]["iae"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("run", "settings", "line", "key", "words"), [
     ("[lqx, qp-mpc]", "{input_weight: 2.0}", 11, "controllers.run[0]",
      "unknown controller 'lqx' (did you mean 'lqr'?)"),
@@ -109,6 +112,7 @@ def test_bad_names_and_settings_exit_2_with_file_key_and_line(tmp_path, plugins,
     assert f"s.yaml:{line}, key '{key}'" in res.stderr and words in res.stderr, res.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("body", "words"), [
     ("x = 1\n", "registers no controller and no plant"),
     ("raise RuntimeError('boom')\n", "the plugin failed to import: RuntimeError: boom"),
@@ -127,6 +131,7 @@ def test_a_broken_plugin_exits_2_naming_the_file(tmp_path, body, words) -> None:
     assert missing.returncode == 2 and "plugin file not found" in missing.stderr
 
 
+@pytest.mark.slow
 def test_a_plugin_controller_without_its_plugin_says_how_to_load_it(tmp_path) -> None:
     res = cli(tmp_path, "validate", scenario(tmp_path))
     assert res.returncode == 2

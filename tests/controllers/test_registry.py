@@ -87,6 +87,7 @@ def test_decoupled_settings_keep_their_old_defaults() -> None:
     assert load_scenario_text(text).settings_of("qp-mpc").horizon == 5
 
 
+@pytest.mark.slow
 def test_an_installed_entry_point_registers_its_controller(tmp_path) -> None:
     """The `hftpc_bench.controllers` entry-point group is read at discovery (a fresh process,
     its installed entry points replaced by one naming a module on sys.path)."""

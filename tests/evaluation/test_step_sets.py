@@ -109,6 +109,7 @@ def nominal_run(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_nominal_only_model_on_the_true_plant_is_reported_growing(nominal_run: Path) -> None:
     """Kothare 1996 ex. 1, model alpha = 1 only, plant alpha = 9: rho(A(9) + B F) = 1.0053."""
     s = json.loads((nominal_run / "summary.json").read_text())
@@ -218,6 +219,7 @@ def test_every_step_gets_a_reference_preview_of_the_horizon_length(monkeypatch) 
     assert np.ptp(np.concatenate([p for _, p in seen])) > 0  # the reference does change
 
 
+@pytest.mark.slow
 def test_servo_network_times_are_over_the_solver_steps(tmp_path: Path) -> None:
     """hftpc skips the solve at its target on most servo steps: the headline and the ratio
     are over the 26 steps that called the solver, the counts say so, and the sentence in

@@ -65,6 +65,7 @@ def test_qp_mpc_stage_targets_are_the_trajectory_and_reach_r_k_plus_N() -> None:
     assert not np.allclose(q1.q, q2.q)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["qp-mpc", "hftpc"])
 def test_closed_loop_tracks_a_sinusoid_with_the_trajectory_and_lags_without(name) -> None:
     text = (MINIMAL.replace("steps: 20", "steps: 150")

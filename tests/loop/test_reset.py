@@ -42,6 +42,7 @@ def test_a_reused_instance_runs_like_a_fresh_one(scenario, controller, steps) ->
     assert [again.describe[k] for k in keys] == [fresh.describe[k] for k in keys]
 
 
+@pytest.mark.slow
 def test_info_names_the_solver_not_the_route() -> None:
     sc = load_scenario(scenario_path("servo_network"))
     sc = with_settings(sc, "hftpc", fallback_solver="scs")

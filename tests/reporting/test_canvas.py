@@ -16,6 +16,7 @@ def test_labels_come_from_the_scenario():
     assert output_unit(META) == "rad"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("lo, hi", [(0.05, 30.0), (1.0, 4.0)])
 def test_log_ticks_are_plain_numbers(lo, hi):
     fig, axes = new_figure(1, 1)

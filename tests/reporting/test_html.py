@@ -42,9 +42,9 @@ def test_report_page_has_one_title_links_and_a_collapsed_manifest(tmp_path: Path
 
 
 def test_the_page_leads_with_the_answer_and_ends_with_the_definitions(tmp_path: Path) -> None:
-    d, df, _ = synthetic_run_dir(tmp_path)
-    for name in ("outputs", "errors", "inputs"):
-        getattr(plots, f"plot_{name}")(df, META, d / "figures" / f"{name}.png")
+    d, _, _ = synthetic_run_dir(tmp_path)
+    for name in ("inputs", "errors", "outputs"):  # the page orders them, not the file names
+        (d / "figures" / f"{name}.png").write_bytes(b"\x89PNG\r\n\x1a\n" + name.encode())
     text = render_html(d).read_text(encoding="utf-8")
     at = {k: text.index(k) for k in ('id="findings"', 'id="fig-outputs"', 'id="fig-errors"',
                                       'id="table"', 'id="fig-inputs"', 'id="definitions"',

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from hftpc_bench.reporting import plots
 
@@ -24,6 +25,7 @@ META = {"Ts": 0.1, "u_min": [-1.0], "u_max": [1.0], "tracked_output": 0, "fault_
                                     "units": {"inputs": ["N m"], "outputs": ["rad"]}}}
 
 
+@pytest.mark.slow
 def test_one_mode_gets_no_mode_figure_two_modes_do(tmp_path):
     one = plots.make_all(_df([0] * 6, {"a": 1.0}), {**META, "mode_names": ["only"]},
                          tmp_path / "one")

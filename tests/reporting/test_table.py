@@ -10,6 +10,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import pytest
+
 from hftpc_bench.evaluation.metrics import json_safe
 from hftpc_bench.reporting.table import (
     RATIO_ROW,
@@ -62,6 +64,7 @@ def _table_in_a_fresh_interpreter(summary_json: Path, hash_seed: str) -> str:
     return out.stdout.decode("utf-8")
 
 
+@pytest.mark.slow
 def test_table_is_deterministic_and_reads_nan_and_null_alike(tmp_path: Path) -> None:
     """The table a run writes (from its summary in memory: tuples, NaN) is the table rebuilt
     from summary.json (lists, null), whatever order the stored objects' keys are in, and in a

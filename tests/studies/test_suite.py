@@ -18,6 +18,7 @@ from hftpc_bench.studies.suite import build_report, run_suite
 from ..conftest import SCENARIOS
 
 
+@pytest.mark.slow
 def test_shipped_sets_load():
     assert {"literature", "random", "seed"} <= set(set_names())
     lit = load_testset("literature")
@@ -90,6 +91,7 @@ def _tiny_set(tmp_path, known_gamma: float = 33.887):
     return tmp_path / "set.yaml"
 
 
+@pytest.mark.slow
 def test_suite_on_two_tiny_problems(tmp_path):
     ts = load_testset(_tiny_set(tmp_path))
     out = run_suite(ts, workers=1, out=tmp_path / "out", figures=True)

@@ -78,6 +78,7 @@ def test_stacked_check_equals_the_block_by_block_reference(case) -> None:
     assert seen == {True, False}  # both outcomes exercised
 
 
+@pytest.mark.slow
 def test_certificate_checks_every_block() -> None:
     ctrl = build(load_scenario(VALIDATION / "kothare1996_constrained.yaml"))
     prob = ctrl.problem(False, None)
@@ -91,6 +92,7 @@ def test_certificate_checks_every_block() -> None:
     assert not worse.certified and not worse.bounds_ok
 
 
+@pytest.mark.slow
 def test_non_finite_and_missing_values_are_not_certified() -> None:
     struct, data, _ = pendulum_step_data("lk")
     prob = KothareProblem(struct)
@@ -150,6 +152,7 @@ def _scaled_reference(struct, sol: LMISolution, data: LMIData) -> dict[str, floa
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", list(_cases()), ids=lambda c: c[0])
 def test_scaled_check_equals_the_block_by_block_congruence(case) -> None:
     _, struct, data = case
@@ -232,6 +235,7 @@ def test_violation_relative_to_q_is_rejected_at_1e_9() -> None:
     assert cert.min_eig_rel > -1e-9  # the norm-relative figure would have let it through
 
 
+@pytest.mark.slow
 def test_cuzzola_design_and_first_step_land_on_the_boundary_certified(tmp_path) -> None:
     from typer.testing import CliRunner
 

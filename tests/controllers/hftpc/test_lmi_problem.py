@@ -19,6 +19,7 @@ from hftpc_bench.spec.scenario import load_scenario, load_scenario_text
 from .lmi_cases import SERVO_LIKE, VALIDATION, ctx, pendulum_step_data
 
 
+@pytest.mark.slow
 def test_time_limit_is_passed_as_the_solvers_own_option(monkeypatch) -> None:
     seen: list[dict] = []
     real = cp.Problem.solve

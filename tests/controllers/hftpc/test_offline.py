@@ -57,6 +57,7 @@ def test_table_condition14_and_cache_reuse(cache: Path) -> None:
     assert np.allclose(again.F, ctrl.F) and np.allclose(again.Qinv, ctrl.Qinv)
 
 
+@pytest.mark.slow
 def test_corrupt_cache_is_rebuilt(cache: Path) -> None:
     sc = load_scenario(CONSTRAINED)
     path = cache_path(sc)

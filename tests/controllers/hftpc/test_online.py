@@ -44,6 +44,7 @@ def test_kothare_example1_robust_unconstrained_reference_numbers() -> None:
     assert d["design_gamma"] == pytest.approx(0.006456, rel=1e-3)
 
 
+@pytest.mark.slow
 def test_kothare_example1_constrained_closed_loop() -> None:
     sc = load_scenario(VALIDATION / "kothare1996_constrained.yaml")
     ctrl = build(sc)
@@ -272,6 +273,7 @@ controllers: {run: [hftpc]}
 """
 
 
+@pytest.mark.slow
 def test_fault_detection_switches_the_vertex_set_and_compensates() -> None:
     ctrl = build(load_scenario_text(FAULTY_ANGULAR))
     x = np.array([0.05, 0.0])
@@ -313,6 +315,7 @@ def test_uncontrollable_mode_selects_the_per_mode_remedy() -> None:
     assert ctrl.counts["uncertified"] == 1
 
 
+@pytest.mark.slow
 def test_uncontrollable_mode_without_remedy_is_a_design_error() -> None:
     with pytest.raises(DesignError, match="mode 2 \\(servo2\\) is not stabilizable"):
         build(load_scenario_text(SERVO_LIKE.replace("REMEDY", "false")))

@@ -67,6 +67,7 @@ def test_missing_unreadable_or_foreign_baseline_exits_2(tmp_path: Path) -> None:
     assert res.exit_code == 2 and "not a regress baseline" in res.output
 
 
+@pytest.mark.slow
 def test_schema_version_and_malformed_entries_exit_2(own_baseline: Path) -> None:
     doc = json.loads(own_baseline.read_text())
     doc["schema_version"] = 999
@@ -80,6 +81,7 @@ def test_schema_version_and_malformed_entries_exit_2(own_baseline: Path) -> None
         load_baseline(own_baseline)
 
 
+@pytest.mark.slow
 def test_a_hand_edited_deterministic_part_fails(own_baseline: Path) -> None:
     doc = json.loads(own_baseline.read_text())
     doc["scenarios"][SCEN]["controllers"]["qp-mpc"]["metrics"]["iae"] = 1.0
@@ -89,6 +91,7 @@ def test_a_hand_edited_deterministic_part_fails(own_baseline: Path) -> None:
     assert "baseline integrity" in rep.render()
 
 
+@pytest.mark.slow
 def test_timing_only_update_keeps_the_deterministic_part(own_baseline: Path) -> None:
     before = json.loads(own_baseline.read_text())
     with pytest.raises(InputError, match="reason"):
@@ -109,6 +112,7 @@ def test_timing_only_update_keeps_the_deterministic_part(own_baseline: Path) -> 
     assert any("timing-only update" in p for p in integrity_problems(after))
 
 
+@pytest.mark.slow
 def test_timing_only_update_refuses_changed_results(own_baseline: Path, monkeypatch) -> None:
     scale_qp_mpc_inputs(monkeypatch, 1.01)
     before = own_baseline.read_text()
@@ -120,6 +124,7 @@ def test_timing_only_update_refuses_changed_results(own_baseline: Path, monkeypa
     assert any("refused" in w for w in rep.warnings)
 
 
+@pytest.mark.slow
 def test_version_1_baseline_is_still_read(own_baseline: Path) -> None:
     doc = json.loads(own_baseline.read_text())
     doc["schema_version"] = 1

@@ -71,6 +71,7 @@ def test_trajectory_tolerance_is_relative_to_the_state_scale() -> None:
     assert not bad.passed and "step 2" in bad.detail
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("other_cpu", "moved", "passes"), [
     (True, 1e-4, True),  # floating point of another CPU: within the widened tolerance
     (True, 1e-2, False),  # a change of behaviour: caught on any CPU

@@ -45,6 +45,7 @@ def test_two_identical_runs_are_not_flagged(baseline: Path) -> None:
         assert rep.settings["steps"] == {SCEN: STEPS}  # taken from the baseline
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("passes", "verdict", "exit_code"), [
     ([(2.5, 1.0), (2.5, 1.0)], "slower", 1),  # flagged, confirmed: fails
     ([(2.5, 1.0), (1.0, 1.0)], "same", 0),  # flagged once, not confirmed
@@ -84,6 +85,7 @@ def test_confirmation_on_fixed_samples(baseline: Path, monkeypatch, passes, verd
         assert all("flagged once, not confirmed" in t.note for t in rows.values())
 
 
+@pytest.mark.slow
 def test_slowdown_outside_the_solver_is_named_so(baseline: Path, monkeypatch) -> None:
     base = json.loads(baseline.read_text())["scenarios"][SCEN]
     fixed = _fixed_pass(base, 1.0, 1.0, 0)

@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import time
 
+import pytest
+
 from hftpc_bench.studies.sweep.executors import LocalExecutor
 
 
+@pytest.mark.slow
 def test_abort_terminates_a_running_task():
     """A closed loop cannot be cancelled once it runs; abort() stops its worker instead (the
     pool's workers report their pid from the initializer)."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from hftpc_bench.studies.sweep import figures
 
@@ -41,6 +42,7 @@ def _figure(monkeypatch, tmp_path, per_point: int):
     return seen[0]
 
 
+@pytest.mark.slow
 def test_metrics_are_labelled_with_units_and_noise_is_not_drawn(monkeypatch, tmp_path):
     fig = _figure(monkeypatch, tmp_path, per_point=2)
     iae, conv, step = fig.axes[:3]
@@ -50,6 +52,7 @@ def test_metrics_are_labelled_with_units_and_noise_is_not_drawn(monkeypatch, tmp
     assert step.get_yscale() == "linear"  # no log axis stretching 1e-16 apart
 
 
+@pytest.mark.slow
 def test_points_without_a_value_are_marked_and_two_tasks_get_no_band(monkeypatch, tmp_path):
     fig = _figure(monkeypatch, tmp_path, per_point=2)
     conv = fig.axes[1]
