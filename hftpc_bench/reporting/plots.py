@@ -169,8 +169,9 @@ def plot_inputs(df: pd.DataFrame, meta: dict, path: Path | str) -> Path:
         pad = 0.08 * max(dhi - dlo, 1e-9)
         ax.set_ylim(dlo - pad, dhi + pad)
         if off:
-            ax.text(0.995, 0.97, "bounds " + ", ".join(off) + " off scale", ha="right",
-                    va="top", transform=ax.transAxes, fontsize=7, color="0.3")
+            ax.text(0.995, 0.03, "bound " + ", ".join(off) + " off scale", ha="right",
+                    va="bottom", transform=ax.transAxes, fontsize=7, color="0.3",
+                    bbox={"fc": "white", "ec": "none", "alpha": 0.8})
         draw_onsets(ax, meta, label=r == 0)
         ax.set_ylabel(signal_label(meta, "inputs", int(col[2:]), "u"), fontsize=8)
         ax.grid(True, lw=0.3)
