@@ -24,6 +24,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import pytest
+
 PACKAGE = Path(__file__).resolve().parents[1] / "hftpc_bench"
 MAX_LINES = 600
 #: private-looking names of other modules that are documented public API
@@ -312,6 +314,7 @@ def test_no_module_over_the_hard_size_limit() -> None:
         f"  {w}: {n} lines" for n, w in reversed(over))
 
 
+@pytest.mark.slow
 def test_no_import_cycle_counting_imports_inside_functions() -> None:
     edges = [e for m in MODULES.values() for e in _imports(m)]
     cycles = _cycles(edges)
@@ -325,11 +328,13 @@ def test_no_import_cycle_counting_imports_inside_functions() -> None:
         "\n".join(lines)
 
 
+@pytest.mark.slow
 def test_nothing_private_is_used_across_modules() -> None:
     uses = [u for m in MODULES.values() for u in _private_uses(m)]
     assert not uses, "private names used across modules:\n" + "\n".join(f"  {u}" for u in uses)
 
 
+@pytest.mark.slow
 def test_no_test_hook_in_production_code() -> None:
     hooks = [f"  {m.where}:{line}: reads ${name}" for m in MODULES.values()
              for line, name in _env_reads(m) if TEST_WORD.search(name)]

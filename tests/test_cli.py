@@ -33,6 +33,7 @@ def test_list_shows_shipped_scenarios_by_name(tmp_path, monkeypatch):
     assert "hybrid_arm " in res.output and "kothare1996_angular" in res.output
 
 
+@pytest.mark.slow
 def test_help_shows_no_python_types_and_ends_with_examples_and_exit_codes():
     res = CliRunner().invoke(app, ["run", "--help"], env={"COLUMNS": "120"})
     assert res.exit_code == 0 and "--json" in res.output

@@ -63,6 +63,7 @@ def test_a_held_lock_names_its_holder_and_a_dead_one_is_crashed(tmp_path):
     assert writer_state(tmp_path) == ("crashed", "4242")
 
 
+@pytest.mark.slow
 def test_a_failing_metric_keeps_the_steps(tmp_path, monkeypatch):
     def broken(*a, **k):
         raise ValueError("amplitude must be finite; got inf")
@@ -88,6 +89,7 @@ def test_memory_limit_is_overridable(monkeypatch):
     assert load_scenario_text(text).model.n == 60
 
 
+@pytest.mark.slow
 def test_a_full_disk_while_drawing_leaves_no_half_figure(tmp_path, monkeypatch):
     """ENOSPC while a figure is written: no 0-byte PNG, the steps stay, the run is marked."""
     import errno

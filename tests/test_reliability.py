@@ -298,6 +298,7 @@ def test_out_path_that_is_a_file_is_refused(tmp_path):
 # ================================================================== failures during a run
 
 
+@pytest.mark.slow
 def test_infeasible_qp_is_recorded_and_the_run_completes(tmp_path):
     # y = x1 <= 1 but x1(k+1) = x1 + 0.1 x2 = 2 whatever the input: every QP is infeasible
     text = runtime_yaml(x0="[2.0, 0.0]", bounds="{u_max: [5.0], y_max: [1.0]}",
@@ -315,6 +316,7 @@ def test_infeasible_qp_is_recorded_and_the_run_completes(tmp_path):
     _assert_counts_agree(tmp_path / "run", df, summary)
 
 
+@pytest.mark.slow
 def test_infeasible_sdp_is_recorded(tmp_path):
     # open-loop unstable and |u| <= 0.01: no invariant ellipsoid through x0 = 1 exists
     text = runtime_yaml(A="[[1.2]]", B="[[1.0]]", C="[[1.0]]", x0="[1.0]",
@@ -329,6 +331,7 @@ def test_infeasible_sdp_is_recorded(tmp_path):
     _assert_counts_agree(out.run_dir, df, summary)
 
 
+@pytest.mark.slow
 def test_uncertified_lmi_solution_is_counted_and_not_applied(tmp_path, monkeypatch):
     from hftpc_bench.controllers.hftpc import solve_attempts
 
@@ -351,6 +354,7 @@ def test_uncertified_lmi_solution_is_counted_and_not_applied(tmp_path, monkeypat
     _assert_counts_agree(out.run_dir, df, summary)
 
 
+@pytest.mark.slow
 def test_a_qp_solver_that_raises_is_recorded(tmp_path, monkeypatch):
     import qpsolvers
 
@@ -366,6 +370,7 @@ def test_a_qp_solver_that_raises_is_recorded(tmp_path, monkeypatch):
     _assert_counts_agree(out.run_dir, df, summary)
 
 
+@pytest.mark.slow
 def test_an_sdp_solver_that_raises_is_recorded(tmp_path, monkeypatch):
     import cvxpy as cp
 
@@ -400,6 +405,7 @@ def test_a_controller_that_raises_keeps_the_steps_before(tmp_path, monkeypatch):
     assert len(df) == 5 and summary["status"] == "complete"
 
 
+@pytest.mark.slow
 def test_nan_state_from_the_plant_is_recorded_as_divergence(tmp_path, monkeypatch):
     from hftpc_bench.world.plants.linear import LinearPlant
 
@@ -437,6 +443,7 @@ def test_infinite_input_from_the_controller_is_recorded_as_divergence(tmp_path, 
     _assert_counts_agree(out.run_dir, df, summary)
 
 
+@pytest.mark.slow
 def test_a_plant_parameter_that_blows_up(tmp_path):
     plant = ("{x_max: 1.0e6, parameter: {draw: fixed, value: 100.0, "
              "A_coeff: [[1.0, 0.0], [0.0, 1.0]]}}")
@@ -446,6 +453,7 @@ def test_a_plant_parameter_that_blows_up(tmp_path):
     assert "diverged" in _table(out.run_dir)["Run status (steps run / total)"]["qp-mpc"]
 
 
+@pytest.mark.slow
 def test_open_loop_unstable_plant_validates_and_diverges(tmp_path):
     text = runtime_yaml(A="[[1.5]]", B="[[1.0]]", C="[[1.0]]", x0="[1.0]", steps=30,
                         bounds="{u_max: [0.01]}", plant="{x_max: 100.0}")
@@ -464,6 +472,7 @@ def test_open_loop_unstable_plant_validates_and_diverges(tmp_path):
     _assert_counts_agree(tmp_path / "run", df, summary)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller, settings, word", [
     ("qp-mpc", "{qp_solver: osqp, horizon: 60, time_limit_s: 1.0e-9}", "time limit"),
     ("hftpc", "{time_limit_s: 1.0e-9}", "user_limit"),
@@ -478,6 +487,7 @@ def test_per_step_time_limit_through_the_solver_option(tmp_path, controller, set
     _assert_counts_agree(out.run_dir, df, summary)
 
 
+@pytest.mark.slow
 def test_run_level_wall_clock_limit(tmp_path, monkeypatch):
     """--max-wall stops the loop at the first step past the limit, keeping the steps run.
 
@@ -549,6 +559,7 @@ def test_a_failure_while_writing_marks_the_manifest_failed(tmp_path, monkeypatch
     assert manifest["status"] == "failed" and "disk full" in manifest["error"]
 
 
+@pytest.mark.slow
 def test_rerun_into_an_existing_run_directory_needs_force(tmp_path):
     path = _write(tmp_path, TINY.replace("steps: 12", "steps: 4"))
     out = tmp_path / "run"

@@ -156,6 +156,7 @@ def test_every_backend_and_cvxpy_agree_on_one_qp_with_every_constraint_kind() ->
         assert close_inputs(out.x[:case.mode.m], ref.U[0], scale), backend
 
 
+@pytest.mark.slow
 def test_every_installed_backend_has_a_record_whose_options_it_accepts() -> None:
     names = [b.name for b in RECORDS]
     assert len(names) == len(set(names))

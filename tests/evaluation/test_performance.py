@@ -141,6 +141,7 @@ def test_fault_estimation_rms() -> None:
 # --------------------------------------------------------------------------- properties
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None)
 @given(
     st.lists(st.floats(-2, 2, allow_nan=False), min_size=1, max_size=60),

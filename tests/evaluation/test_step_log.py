@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from hftpc_bench.evaluation.step_log import VECTOR_SIGNALS, StepLog
 from hftpc_bench.loop.closed_loop import rows_frame, simulate_controller
@@ -29,6 +30,7 @@ def test_columns_split_each_vector_signal_in_file_order() -> None:
     assert list(cols)[-5:] == ["status", "solver_status", "error", "vertex_set", "gain"]
 
 
+@pytest.mark.slow
 def test_from_frame_reads_the_written_table_back() -> None:
     run = _run()
     df = run.frame()

@@ -132,11 +132,13 @@ def test_nominal_only_model_on_the_true_plant_is_reported_growing(nominal_run: P
     assert "Unstable: the closed loop of hftpc is growing" in findings
 
 
+@pytest.mark.slow
 def test_solvers_used_names_the_solver_not_the_route(nominal_run: Path) -> None:
     man = json.loads((nominal_run / "manifest.json").read_text())
     assert man["solvers_used"] == {"hftpc": "clarabel", "qp-mpc": "daqp"}
 
 
+@pytest.mark.slow
 def test_timing_headline_is_over_solver_steps_with_counts(nominal_run: Path) -> None:
     s = json.loads((nominal_run / "summary.json").read_text())
     for c in s["controllers"].values():
@@ -150,6 +152,7 @@ def test_timing_headline_is_over_solver_steps_with_counts(nominal_run: Path) -> 
     assert r["step_set"] == "solver_steps" and r["solver_steps"] == {"hftpc": 399, "qp-mpc": 399}
 
 
+@pytest.mark.slow
 def test_compare_warns_and_marks_ratios_of_different_scenarios(nominal_run: Path,
                                                                tmp_path: Path) -> None:
     other = tmp_path / "other"

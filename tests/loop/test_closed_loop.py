@@ -79,6 +79,7 @@ def _linear_faulty_noiseless():
     return sc
 
 
+@pytest.mark.slow
 def test_recorded_columns_obey_the_plant_and_fault_equations():
     sc = _linear_faulty_noiseless()
     run = simulate_controller(sc, "qp-mpc")
@@ -115,6 +116,7 @@ def test_recorded_columns_obey_the_plant_and_fault_equations():
     assert set(mode.tolist()) == {0, 1}  # both modes of the schedule were visited
 
 
+@pytest.mark.slow
 def test_columns_are_what_the_controller_saw_and_returned(recording):
     # hybrid_arm: d_max = 2, so the context's state history has 3 rows
     sc = replace(load_scenario(SCENARIOS / "hybrid_arm.yaml"), steps=12)
@@ -161,6 +163,7 @@ def test_gain_column_holds_python_float_lists(recording):
     assert any(g is not None for g in gains)
 
 
+@pytest.mark.slow
 def test_frame_columns_dtypes_of_an_interrupted_run():
     sc = replace(load_scenario(SCENARIOS / "switched_process.yaml"), steps=30)
     stop = StopFlag()
@@ -210,6 +213,7 @@ def test_wall_time_partition_is_consistent(name):
     assert w["harness_share_of_total"] < w["harness_share"]
 
 
+@pytest.mark.slow
 def test_design_failure_reports_design_time():
     sc = load_scenario(SCENARIOS / "servo_network.yaml")  # mode 2 not stabilizable
     run = simulate_controller(sc, "hftpc-offline")

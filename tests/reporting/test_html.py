@@ -5,12 +5,15 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import pytest
+
 from hftpc_bench.reporting import plots
 from hftpc_bench.reporting.html import markdown_to_html, render_html
 
 from .synthetic_run import META, synthetic_run_dir
 
 
+@pytest.mark.slow
 def test_render_html_is_self_contained(tmp_path: Path) -> None:
     d, df, _ = synthetic_run_dir(tmp_path)
     plots.plot_outputs(df, META, d / "figures" / "outputs.png")

@@ -227,6 +227,7 @@ def test_signal_names_and_units_are_checked_and_leave_the_hash_alone():
     assert "2 names for 1 inputs" in str(e)
 
 
+@pytest.mark.slow
 def test_shipped_scenarios_by_name(tmp_path, monkeypatch):
     from hftpc_bench.spec.scenario import resolve_shipped, shipped_names
 

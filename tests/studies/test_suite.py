@@ -35,6 +35,7 @@ def test_shipped_sets_load():
     assert len(load_testset("seed").problems) == 4
 
 
+@pytest.mark.slow
 def test_random_problems_are_open_loop_unstable():
     from hftpc_bench.spec.scenario import load_scenario_text
 
@@ -137,6 +138,7 @@ def test_bad_set_file_names_its_line(tmp_path):
     assert res.exit_code == 2 and "unknown test set" in res.output
 
 
+@pytest.mark.slow
 def test_seed_set_references_the_shipped_scenarios():
     seed = load_testset("seed")
     files = {p.file for p in seed.problems}

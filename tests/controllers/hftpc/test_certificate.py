@@ -175,6 +175,7 @@ def _cuzzola_problem():
     return ctrl, struct, data, s
 
 
+@pytest.mark.slow
 def test_cuzzola_cold_inaccurate_point_is_rejected_in_the_scale_of_q() -> None:
     """A point that passes the check relative to each block's norm (the gamma-sized vertex
     blocks) but violates a Q-sized part of them: rejected in the scale of Q and gamma.
@@ -201,6 +202,7 @@ def test_cuzzola_cold_inaccurate_point_is_rejected_in_the_scale_of_q() -> None:
     assert certify(struct, bad, data, scaled_tol=np.inf).certified
 
 
+@pytest.mark.slow
 def test_cuzzola_point_outside_the_ellipsoid_is_rejected() -> None:
     """x'Q^-1 x = 1.0087 (the reference's optimal_inaccurate point), every other block kept
     feasible by scaling (Q, Y, gamma) together: rejected by the initial block."""

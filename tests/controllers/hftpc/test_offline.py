@@ -30,6 +30,7 @@ def cache(tmp_path, monkeypatch) -> Path:
     return tmp_path
 
 
+@pytest.mark.slow
 def test_table_condition14_and_cache_reuse(cache: Path) -> None:
     sc = load_scenario(CONSTRAINED)
     before = lmi_offline.TABLE_BUILDS["count"]
@@ -68,6 +69,7 @@ def test_corrupt_cache_is_rebuilt(cache: Path) -> None:
     assert HFTPCOffline(sc).table_source == "cache"
 
 
+@pytest.mark.slow
 def test_interpolation_puts_x_on_the_boundary_of_the_mixed_ellipsoid(cache: Path) -> None:
     ctrl = build(load_scenario(CONSTRAINED))
     z = np.array([0.5, 0.1])
@@ -82,6 +84,7 @@ def test_interpolation_puts_x_on_the_boundary_of_the_mixed_ellipsoid(cache: Path
     assert res.status == "outside_table" and res.certified is False
 
 
+@pytest.mark.slow
 def test_online_law_respects_bounds_and_settles(cache: Path) -> None:
     sc = load_scenario(CONSTRAINED)
     ctrl = build(sc)

@@ -21,6 +21,7 @@ def angular(alpha: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array([[1.0, 0.1], [0.0, 1.0 - 0.1 * alpha]]), np.array([[0.0], [0.0787]])
 
 
+@pytest.mark.slow
 def test_kothare_example1_robust_unconstrained_reference_numbers() -> None:
     sc = load_scenario(VALIDATION / "kothare1996_angular.yaml")
     ctrl = build(sc)
@@ -221,6 +222,7 @@ def test_fallback_solver_rescues_a_rejected_solve() -> None:
     assert res.u[0] == pytest.approx(25.8, abs=0.5)
 
 
+@pytest.mark.slow
 def test_corrupted_solution_and_solver_exception_are_caught(monkeypatch) -> None:
     sc = load_scenario(VALIDATION / "kothare1996_angular.yaml")
     ctrl = build(sc)
@@ -321,6 +323,7 @@ def test_uncontrollable_mode_without_remedy_is_a_design_error() -> None:
         build(load_scenario_text(SERVO_LIKE.replace("REMEDY", "false")))
 
 
+@pytest.mark.slow
 def test_inaccurate_status_is_failed_unless_certified_inaccurate_is_accepted(monkeypatch) -> None:
     real_solve = KothareProblem.solve
 
@@ -341,6 +344,7 @@ def test_inaccurate_status_is_failed_unless_certified_inaccurate_is_accepted(mon
         assert res.certified is accept and res.failed is (not accept)
 
 
+@pytest.mark.slow
 def test_a_solve_past_the_budget_is_recorded_as_an_overrun(monkeypatch) -> None:
     """A solver call cannot be interrupted: its overrun of time_limit_s is data."""
     real_solve = KothareProblem.solve
@@ -375,6 +379,7 @@ def test_a_design_solve_out_of_time_is_not_called_infeasible() -> None:
     assert not ctrl.out_of_time(limit)  # stopped at its iteration limit, with time left
 
 
+@pytest.mark.slow
 def test_solver_time_is_this_solves_own_and_within_the_step() -> None:
     """solve_time is the work done in this call: never above the call's wall time (cvxpy's
     warm-started Clarabel reported the first setup again in every solve_time) and never

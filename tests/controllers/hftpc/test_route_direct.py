@@ -25,6 +25,7 @@ def _clarabel_objects(ctrl: HFTPC) -> list:
     return [] if direct is None else [obj for obj, _, _ in direct.kept_solvers]
 
 
+@pytest.mark.slow
 def test_time_limit_keeps_one_solver_object_over_the_steps() -> None:
     """The step's budget (a new float every step) is not part of the solver object's key.
 

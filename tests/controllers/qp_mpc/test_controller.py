@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 import qpsolvers
 
 from hftpc_bench.backends.qp_solve import solve_qp
@@ -29,6 +30,7 @@ from .qp_problems import (
 )
 
 
+@pytest.mark.slow
 def test_unconstrained_mpc_first_input_is_the_dlqr_gain() -> None:
     B = np.array([[0.0, 0.1], [0.1, 0.02]])
     Qw, R = np.diag([1.0, 0.5]), np.diag([0.5, 0.2])
@@ -82,6 +84,7 @@ def test_switched_modes_use_the_active_mode() -> None:
         assert np.allclose(res.u, solve_qp(qp, "daqp").x[:1], rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_fuzzy_model_uses_the_blended_model() -> None:
     m1 = make_mode([[1.0, 0.1], [0.0, 0.9]], [[0.0], [0.1]], [[1.0, 0.0]], name="r1")
     m2 = make_mode([[1.0, 0.1], [0.3, 0.7]], [[0.0], [0.15]], [[1.0, 0.0]], name="r2")

@@ -78,6 +78,7 @@ def solve_at(model, weights, x, settings) -> np.ndarray:
     return solve_qp(qp, "daqp").x[:1]
 
 
+@pytest.mark.slow
 def test_positive_tolerance_reuses_within_and_rebuilds_beyond_it() -> None:
     model = fuzzy_model()
     ctl = Q.QPMPC(scenario_with(model, horizon=8, reblend_tolerance=0.05, warm_start=False))

@@ -63,6 +63,7 @@ TWO_VERTEX = textwrap.dedent("""\
     """)
 
 
+@pytest.mark.slow
 def test_single_vertex_reduces_to_qp_mpc():
     sc = load_scenario_text(ONE_VERTEX)
     a = simulate_controller(sc, "qp-mpc")
@@ -73,6 +74,7 @@ def test_single_vertex_reduces_to_qp_mpc():
     np.testing.assert_allclose(ub, ua, rtol=0, atol=1e-6 * np.abs(ua).max())
 
 
+@pytest.mark.slow
 def test_single_vertex_with_a_reference_trajectory_reduces_to_qp_mpc():
     """A smooth reference: both follow the same reference trajectory (target auto ->
     trajectory), so with one vertex the inputs agree as with static targets."""

@@ -13,6 +13,7 @@ from hftpc_bench.studies.regress.command import run_regress
 from .support import SCEN, cli
 
 
+@pytest.mark.slow
 def test_scenario_not_in_baseline_or_other_steps_exit_2(baseline: Path) -> None:
     res = cli("--baseline", str(baseline), "--scenarios", "servo_network")
     assert res.exit_code == 2 and "not in the baseline" in res.output
@@ -20,6 +21,7 @@ def test_scenario_not_in_baseline_or_other_steps_exit_2(baseline: Path) -> None:
     assert res.exit_code == 2 and "step counts" in res.output
 
 
+@pytest.mark.slow
 def test_bad_options_exit_2(baseline: Path) -> None:
     with pytest.raises(InputError, match="not in the regression set"):
         run_regress(baseline, scenarios=["no_such_scenario"])
@@ -28,6 +30,7 @@ def test_bad_options_exit_2(baseline: Path) -> None:
         assert cli("--baseline", str(baseline), *args).exit_code == 2, args
 
 
+@pytest.mark.slow
 def test_a_crashing_closed_loop_exits_3(baseline: Path, monkeypatch) -> None:
     import hftpc_bench.loop.closed_loop as sim
 

@@ -143,6 +143,7 @@ def test_bad_sweep_file_exits_2_and_runs_nothing(tmp_path, body, where, what):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_invalid_value_names_sweep_and_scenario(tmp_path):
     f = _write(tmp_path / "bad.yaml", f"""\
 name: bad

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+import pytest
 from scipy.linalg import expm
 
 from hftpc_bench.model.records import DelaySequence
@@ -87,6 +88,7 @@ def test_delayed_linear_plant_matches_augmented_model():
         np.testing.assert_allclose(z[:3], x_next, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_cart_pendulum_linearises_to_rule1_near_upright():
     """Small-angle free response of the nonlinear ODE matches ZOH of rule 1 (friction off)."""
     sc = load_scenario(SCENARIOS / "fuzzy_pendulum.yaml")
