@@ -52,7 +52,8 @@ def open_page(path: Path) -> dict:
             problems += [f"image did not load: {alt}" for alt in broken]
             counts = page.evaluate("() => ({img: document.images.length, "
                                    "h1: document.querySelectorAll('h1').length, "
-                                   "details: document.querySelectorAll('#manifest details').length})")
+                                   "details: document.querySelectorAll("
+                                   "'#manifest details').length})")
         finally:
             browser.close()
     return {"problems": problems, **counts}
