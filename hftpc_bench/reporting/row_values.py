@@ -11,6 +11,7 @@ where a row has no better side: counts, verdicts, status).
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -78,11 +79,12 @@ def _position(c: Mapping) -> Number:
 
 #: row name -> (the number of a controller's cell, which way is better)
 ROW_VALUES: dict[str, tuple[Callable[[Mapping], Number], str | None]] = {
-    T.TABLE_ROWS[0]: (_position, "narrower"),
+    # the output's range: set by the reference when tracking, so no better side (the error
+    # intervals below carry the comparison)
+    T.TABLE_ROWS[0]: (_position, None),
     T.TRACKING_ROWS[0]: (_metric("chattering_interval", _pair), "narrower"),
     T.TABLE_ROWS[1]: (_metric("convergence_time_s"), "sooner"),
-    T.TABLE_ROWS[2]: (_faulty("output_interval_faulty", "chattering_interval_faulty"),
-                      "narrower"),
+    T.TABLE_ROWS[2]: (_faulty("output_interval_faulty", "chattering_interval_faulty"), None),
     T.TRACKING_ROWS[1]: (_faulty("chattering_interval_faulty", "chattering_interval_faulty"),
                          "narrower"),
     T.TABLE_ROWS[3]: (_faulty_time, "sooner"),
@@ -172,6 +174,8 @@ def no_information(cells: list[str], numbers: Mapping[str, Number]) -> str | Non
 
     if numbers and all(zero(v) for v in numbers.values()):
         return "zero for every controller"
+    if cells and all(re.fullmatch(r"[\s.\-/~]*0[\s0.\-/~]*", str(c)) for c in cells):
+        return "zero for every controller (as printed)"
     return None
 
 

@@ -61,3 +61,10 @@ def test_cells_are_their_text_with_the_number_beside() -> None:
     assert isinstance(cell, str) and cell.startswith("1.0")  # reads as before
     assert abs(cell.value - summary["controllers"]["qp-mpc"]["timing"]["step_ms"]["median"]) \
         < 1e-12
+
+
+def test_rows_zero_as_printed_are_folded_and_output_ranges_have_no_better_side() -> None:
+    assert RV.no_information(["0.000 / 0.000", "0.000 / 0.000"],
+                             {"a": [0.0, 4.4e-16], "b": [0.0, 4.4e-16]}) is not None
+    assert RV.no_information(["0.000 / 0.010", "0.000 / 0.000"], {"a": None, "b": None}) is None
+    assert RV.direction(TABLE_ROWS[0]) is None and RV.direction(TABLE_ROWS[2]) is None
