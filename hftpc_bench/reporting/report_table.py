@@ -16,6 +16,7 @@ from hftpc_bench.reporting import row_values as RV
 from hftpc_bench.reporting.table import (
     ALL_STEPS_ROW,
     DISSERTATION_COLUMNS,
+    TABLE_ROWS,
     TIMING_ROWS,
     row_label,
     summary_controllers,
@@ -55,7 +56,7 @@ def report_table(summary: Mapping, meta: Mapping) -> dict:
         if canonical == ALL_STEPS_ROW and cells == texts_of.get(TIMING_ROWS[2]):
             why = f"the same as “{row_label(TIMING_ROWS[2], meta)}” (every timed step "
             why += "called a solver)"
-        if why:
+        if why and canonical not in TABLE_ROWS:  # Table 4.4's own rows always show
             folded.append((label, why))
             continue
         texts = dict(zip(names, cells, strict=True))
