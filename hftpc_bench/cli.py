@@ -8,6 +8,7 @@ from pathlib import Path
 
 import typer
 
+from hftpc_bench.cli_help import add_epilogs, readable_value_names
 from hftpc_bench.errors import HftpcError, InputError
 from hftpc_bench.reporting.console import StepProgress, json_document, print_summary_table
 
@@ -42,25 +43,7 @@ def _use_plugins(files: list[Path] | None) -> None:
         _fail(exc)
 
 
-def _flags_without_type() -> None:
-    """Recent typer prints a type ('<bool>') beside flags in --help; a flag takes no value,
-    so show none."""
-    try:
-        from typer.core import TyperOption
-    except ImportError:  # pragma: no cover - typer's layout changed
-        return
-    shown = getattr(TyperOption, "display_type_rich", None)
-    if shown is None or getattr(shown, "_hftpc_flags", False):
-        return
-
-    def display_type_rich(self, ctx):
-        return None if getattr(self, "is_flag", False) else shown(self, ctx)
-
-    display_type_rich._hftpc_flags = True
-    TyperOption.display_type_rich = display_type_rich
-
-
-_flags_without_type()
+readable_value_names()  # click-style value names in --help (cli_help.py)
 
 
 def _version(value: bool) -> None:
@@ -212,8 +195,10 @@ def list_cmd(plugin: list[Path] | None = _plugin_option()) -> None:
 
 
 @app.command()
-def report(run_dir: Path = typer.Argument(..., help="A run directory"),
-           no_plots: bool = typer.Option(False, "--no-plots")) -> None:
+def report(run_dir: Path = typer.Argument(..., help="A run directory (or a sweep directory)"),
+           no_plots: bool = typer.Option(False, "--no-plots",
+                                         help="rebuild table.md and report.html only, keep "
+                                              "the figures as they are")) -> None:
     """Rebuild table.md, figures/ and report.html from a run directory's stored data
     (or a sweep directory's aggregate report from its finished tasks)."""
     from hftpc_bench.reporting.rebuild import rebuild
@@ -225,6 +210,8 @@ def report(run_dir: Path = typer.Argument(..., help="A run directory"),
             agg = build_report(run_dir, figures=not no_plots)
             typer.echo(f"rebuilt the sweep report in {run_dir} ({len(agg)} sections)")
             return
+        typer.echo(f"rebuilding table.md{'' if no_plots else ', figures/'} and report.html "
+                   f"in {run_dir} ...", err=True)
         out = rebuild(run_dir, plots=not no_plots)
     except HftpcError as exc:
         _fail(exc)
@@ -233,7 +220,8 @@ def report(run_dir: Path = typer.Argument(..., help="A run directory"),
 
 
 @app.command()
-def compare(run_a: Path, run_b: Path) -> None:
+def compare(run_a: Path = typer.Argument(..., help="the first run directory (A)"),
+            run_b: Path = typer.Argument(..., help="the second run directory (B)")) -> None:
     """Two runs side by side with ratios B/A."""
     from hftpc_bench.reporting.compare import compare_runs
 
@@ -314,7 +302,7 @@ def suite(
         ts = load_testset(testset)
         outcome = run_suite(ts, controllers=names or None, workers=workers, scheduler=scheduler,
                             out=out, max_wall_s=max_wall, figures=not no_plots,
-                            progress=StepProgress(not quiet and sys.stderr.isatty()), argv=sys.argv)
+                            progress=StepProgress(not quiet, unit="tasks"), argv=sys.argv)
     except HftpcError as exc:
         _fail(exc)
         return
@@ -360,7 +348,8 @@ def regress(
                                                  "baseline's manifest"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="print the verdict line only"),
     verbose: bool = typer.Option(False, "--verbose", "-v",
-                                 help="per-run progress lines and the gates' full definitions"),
+                                 help="the gates' full definitions (progress lines go to stderr "
+                                      "unless --quiet)"),
     plugin: list[Path] | None = _plugin_option(),
 ) -> None:
     """CI regression gate: deterministic signals vs the baseline, and same-run timing ratios."""
@@ -368,7 +357,7 @@ def regress(
     from hftpc_bench.errors import RegressionFound
     from hftpc_bench.studies.regress.command import run_regress
 
-    progress = (lambda line: typer.echo(line, err=True)) if verbose else None
+    progress = None if quiet else (lambda line: typer.echo(line, err=True))  # on stderr
     try:
         rep = run_regress(baseline, scenarios=scenarios, update=update,
                           fail_on_timing=fail_on_timing, timing_threshold=timing_threshold,
@@ -408,6 +397,9 @@ def main() -> None:
         typer.echo(f"error: internal error, please report it: {type(exc).__name__}: {exc}",
                    err=True)
         sys.exit(3)
+
+
+add_epilogs(app)  # examples and exit codes under each command's --help (cli_help.py)
 
 
 if __name__ == "__main__":

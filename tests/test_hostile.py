@@ -63,6 +63,7 @@ def test_a_held_lock_names_its_holder_and_a_dead_one_is_crashed(tmp_path):
     assert writer_state(tmp_path) == ("crashed", "4242")
 
 
+@pytest.mark.slow
 def test_a_failing_metric_keeps_the_steps(tmp_path, monkeypatch):
     def broken(*a, **k):
         raise ValueError("amplitude must be finite; got inf")
@@ -79,6 +80,7 @@ def test_a_failing_metric_keeps_the_steps(tmp_path, monkeypatch):
     assert not (tmp_path / "r" / "writer.lock").exists()
 
 
+@pytest.mark.slow
 def test_memory_limit_is_overridable(monkeypatch):
     text = hostile.big_model(60)
     with pytest.raises(InputError, match="HFTPC_BENCH_MAX_MEMORY_GB"):
@@ -87,6 +89,7 @@ def test_memory_limit_is_overridable(monkeypatch):
     assert load_scenario_text(text).model.n == 60
 
 
+@pytest.mark.slow
 def test_a_full_disk_while_drawing_leaves_no_half_figure(tmp_path, monkeypatch):
     """ENOSPC while a figure is written: no 0-byte PNG, the steps stay, the run is marked."""
     import errno
@@ -110,6 +113,7 @@ def test_a_full_disk_while_drawing_leaves_no_half_figure(tmp_path, monkeypatch):
     assert json.loads((tmp_path / "r" / "manifest.json").read_text())["status"] == "incomplete"
 
 
+@pytest.mark.slow
 def test_a_failed_sweep_session_is_not_left_running(tmp_path, monkeypatch):
     import json
 
@@ -151,6 +155,7 @@ def test_an_unforeseen_error_is_one_line_and_exit_3(monkeypatch, capsys):
     assert "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_flushing_is_timed_apart_and_rate_limited(tmp_path, monkeypatch):
     """Flushes are their own part of the wall time, and never closer than FLUSH_MIN_SECONDS."""
     import time

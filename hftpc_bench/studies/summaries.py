@@ -46,6 +46,7 @@ class ScenarioMeta:
     # per controller of the run: its base, fault_accommodation and a fingerprint of its
     # other settings (reporting/ablation.py pairs the variants that differ only in that)
     designs: dict[str, dict[str, str]] = field(default_factory=dict)
+    figures: dict[str, Any] | None = None  # what only the figures need (reporting/figure_meta.py)
 
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> ScenarioMeta:

@@ -109,6 +109,7 @@ def nominal_run(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_nominal_only_model_on_the_true_plant_is_reported_growing(nominal_run: Path) -> None:
     """Kothare 1996 ex. 1, model alpha = 1 only, plant alpha = 9: rho(A(9) + B F) = 1.0053."""
     s = json.loads((nominal_run / "summary.json").read_text())
@@ -131,11 +132,13 @@ def test_nominal_only_model_on_the_true_plant_is_reported_growing(nominal_run: P
     assert "Unstable: the closed loop of hftpc is growing" in findings
 
 
+@pytest.mark.slow
 def test_solvers_used_names_the_solver_not_the_route(nominal_run: Path) -> None:
     man = json.loads((nominal_run / "manifest.json").read_text())
     assert man["solvers_used"] == {"hftpc": "clarabel", "qp-mpc": "daqp"}
 
 
+@pytest.mark.slow
 def test_timing_headline_is_over_solver_steps_with_counts(nominal_run: Path) -> None:
     s = json.loads((nominal_run / "summary.json").read_text())
     for c in s["controllers"].values():
@@ -149,6 +152,7 @@ def test_timing_headline_is_over_solver_steps_with_counts(nominal_run: Path) -> 
     assert r["step_set"] == "solver_steps" and r["solver_steps"] == {"hftpc": 399, "qp-mpc": 399}
 
 
+@pytest.mark.slow
 def test_compare_warns_and_marks_ratios_of_different_scenarios(nominal_run: Path,
                                                                tmp_path: Path) -> None:
     other = tmp_path / "other"
@@ -218,6 +222,7 @@ def test_every_step_gets_a_reference_preview_of_the_horizon_length(monkeypatch) 
     assert np.ptp(np.concatenate([p for _, p in seen])) > 0  # the reference does change
 
 
+@pytest.mark.slow
 def test_servo_network_times_are_over_the_solver_steps(tmp_path: Path) -> None:
     """hftpc skips the solve at its target on most servo steps: the headline and the ratio
     are over the 26 steps that called the solver, the counts say so, and the sentence in

@@ -18,6 +18,7 @@ from hftpc_bench.studies.suite import build_report, run_suite
 from ..conftest import SCENARIOS
 
 
+@pytest.mark.slow
 def test_shipped_sets_load():
     assert {"literature", "random", "seed"} <= set(set_names())
     lit = load_testset("literature")
@@ -34,6 +35,7 @@ def test_shipped_sets_load():
     assert len(load_testset("seed").problems) == 4
 
 
+@pytest.mark.slow
 def test_random_problems_are_open_loop_unstable():
     from hftpc_bench.spec.scenario import load_scenario_text
 
@@ -90,6 +92,7 @@ def _tiny_set(tmp_path, known_gamma: float = 33.887):
     return tmp_path / "set.yaml"
 
 
+@pytest.mark.slow
 def test_suite_on_two_tiny_problems(tmp_path):
     ts = load_testset(_tiny_set(tmp_path))
     out = run_suite(ts, workers=1, out=tmp_path / "out", figures=True)
@@ -135,6 +138,7 @@ def test_bad_set_file_names_its_line(tmp_path):
     assert res.exit_code == 2 and "unknown test set" in res.output
 
 
+@pytest.mark.slow
 def test_seed_set_references_the_shipped_scenarios():
     seed = load_testset("seed")
     files = {p.file for p in seed.problems}

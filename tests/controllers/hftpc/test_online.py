@@ -21,6 +21,7 @@ def angular(alpha: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array([[1.0, 0.1], [0.0, 1.0 - 0.1 * alpha]]), np.array([[0.0], [0.0787]])
 
 
+@pytest.mark.slow
 def test_kothare_example1_robust_unconstrained_reference_numbers() -> None:
     sc = load_scenario(VALIDATION / "kothare1996_angular.yaml")
     ctrl = build(sc)
@@ -44,6 +45,7 @@ def test_kothare_example1_robust_unconstrained_reference_numbers() -> None:
     assert d["design_gamma"] == pytest.approx(0.006456, rel=1e-3)
 
 
+@pytest.mark.slow
 def test_kothare_example1_constrained_closed_loop() -> None:
     sc = load_scenario(VALIDATION / "kothare1996_constrained.yaml")
     ctrl = build(sc)
@@ -220,6 +222,7 @@ def test_fallback_solver_rescues_a_rejected_solve() -> None:
     assert res.u[0] == pytest.approx(25.8, abs=0.5)
 
 
+@pytest.mark.slow
 def test_corrupted_solution_and_solver_exception_are_caught(monkeypatch) -> None:
     sc = load_scenario(VALIDATION / "kothare1996_angular.yaml")
     ctrl = build(sc)
@@ -272,6 +275,7 @@ controllers: {run: [hftpc]}
 """
 
 
+@pytest.mark.slow
 def test_fault_detection_switches_the_vertex_set_and_compensates() -> None:
     ctrl = build(load_scenario_text(FAULTY_ANGULAR))
     x = np.array([0.05, 0.0])
@@ -313,11 +317,13 @@ def test_uncontrollable_mode_selects_the_per_mode_remedy() -> None:
     assert ctrl.counts["uncertified"] == 1
 
 
+@pytest.mark.slow
 def test_uncontrollable_mode_without_remedy_is_a_design_error() -> None:
     with pytest.raises(DesignError, match="mode 2 \\(servo2\\) is not stabilizable"):
         build(load_scenario_text(SERVO_LIKE.replace("REMEDY", "false")))
 
 
+@pytest.mark.slow
 def test_inaccurate_status_is_failed_unless_certified_inaccurate_is_accepted(monkeypatch) -> None:
     real_solve = KothareProblem.solve
 
@@ -338,6 +344,7 @@ def test_inaccurate_status_is_failed_unless_certified_inaccurate_is_accepted(mon
         assert res.certified is accept and res.failed is (not accept)
 
 
+@pytest.mark.slow
 def test_a_solve_past_the_budget_is_recorded_as_an_overrun(monkeypatch) -> None:
     """A solver call cannot be interrupted: its overrun of time_limit_s is data."""
     real_solve = KothareProblem.solve
@@ -372,6 +379,7 @@ def test_a_design_solve_out_of_time_is_not_called_infeasible() -> None:
     assert not ctrl.out_of_time(limit)  # stopped at its iteration limit, with time left
 
 
+@pytest.mark.slow
 def test_solver_time_is_this_solves_own_and_within_the_step() -> None:
     """solve_time is the work done in this call: never above the call's wall time (cvxpy's
     warm-started Clarabel reported the first setup again in every solve_time) and never
