@@ -72,7 +72,7 @@ def timing_of(run, Ts: float) -> dict:
     """Timing figures of one ControllerRun over the step sets of metrics.step_set_timing:
     step and solver times over the solver steps (headline), step time over every timed
     step, the counts; the warm-up row excluded."""
-    from hftpc_bench.evaluation.metrics import step_set_timing
+    from hftpc_bench.evaluation.metrics import cpu_explained_misses, step_set_timing
 
     df = run.frame()
     warm = df["warmup"].to_numpy(bool) if "warmup" in df else np.arange(len(df)) == 0
@@ -82,8 +82,12 @@ def timing_of(run, Ts: float) -> dict:
                         failed=df["failed"].to_numpy(bool), warmup=warm, Ts=Ts)
     called = np.isfinite(solve_all) & ~warm
     st, so = step_all[called], solve_all[called]
+    cpu = df["step_cpu_ms"].to_numpy(float)
     out = {"steps": int(np.count_nonzero(~warm)), "step_set": t["step_set"],
            "step_ms": _q(st), "solve_ms": _q(so), "step_ms_all_steps": _q(step_all[~warm]),
+           "step_cpu_ms": _q(cpu[called]),
+           "deadline_misses_cpu_within_ts": cpu_explained_misses(step_all[~warm],
+                                                                 cpu[~warm], Ts),
            "counts": t["counts"], "solved_steps": t["counts"]["solver_called"],
            "deadline_misses": t["deadline_misses"],
            "status_counts": {str(k): int(v) for k, v in
@@ -420,7 +424,20 @@ def write_report(bench: dict, out: Path, figures: list[str]) -> None:
          "its target: `at_target`), the warm-up row (each controller's first step) "
          "excluded; every median and percentile is over the n shown. The machine is shared: single "
          "steps can be stretched by other processes, which shows in p99/max more than in "
-         "medians; compare medians and the ratios measured here.", ""]
+         "medians; compare medians and the ratios measured here. `CPU` columns: the step's "
+         "own thread CPU time (time.thread_time around the same call), which waiting for a "
+         "core does not inflate; the hftpc / qp-mpc ratios are by CPU time, wall beside.", ""]
+    load = bench.get("load") or {}
+    if load:
+        from hftpc_bench.evaluation.machine_load import BUSY_RULE, busy_reasons
+
+        avg = [(load.get(f"loadavg_{w}") or [None])[0] for w in ("start", "end")]
+        L += [f"Machine load: 1-minute load average {_f(avg[0])} at the start, {_f(avg[1])} at "
+              f"the end, on {load.get('cpu_count')} cores; process CPU share "
+              f"{_f(load.get('cpu_share'))} (process CPU time / wall time)."
+              + (f" **Warning: the machine was busy** ({'; '.join(busy_reasons(load))}; "
+                 f"rule: {BUSY_RULE}): read the CPU columns." if busy_reasons(load) else ""),
+              ""]
     L += ["## Targets", "", "| target | scenario | measured | met |", "|---|---|---|---|"]
     for t, sc, v, ok in targets(bench):
         L.append(f"| {t} | {sc} | {v} | {'yes' if ok else ('no' if ok is False else '—')} |")
@@ -440,13 +457,14 @@ def write_report(bench: dict, out: Path, figures: list[str]) -> None:
               "| controller | n (solver called / solved / at target / failed, of timed) "
               "| step median | p95 | p99 | max | solver median | p95 | p99 | max "
               "| step median, all steps | overhead | misses | harness share (wall − design − "
-              "step − observer − plant; ms/step) | observer share | statuses |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "step − observer − plant; ms/step) | observer share | statuses "
+              "| CPU median | CPU p99 | misses with CPU ≤ Ts |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for key, t in s["controllers"].items():
             st, so = t["step_ms"], t["solve_ms"]
             if not t["steps"]:
                 L.append(f"| {key} | {t['run_status']}: {t.get('message', '')[:300]} |" +
-                         " |" * 14)
+                         " |" * 17)
                 continue
             stat = ", ".join(f"{k} {v}" for k, v in t["status_counts"].items())
             k = t.get("counts") or {}
@@ -461,7 +479,10 @@ def write_report(bench: dict, out: Path, figures: list[str]) -> None:
                      f"{t['deadline_misses']}/{t['steps']} | "
                      f"{100 * t['wall']['harness_share']:.1f} % "
                      f"({t['wall']['harness_ms_per_step']:.4f}) | "
-                     f"{100 * t['wall']['observer_share']:.1f} % | {stat} |")
+                     f"{100 * t['wall']['observer_share']:.1f} % | {stat} | "
+                     f"{_f((t.get('step_cpu_ms') or {}).get('median'), 3)} | "
+                     f"{_f((t.get('step_cpu_ms') or {}).get('p99'), 3)} | "
+                     f"{t.get('deadline_misses_cpu_within_ts', '—')} |")
         h = s["controllers"].get("hftpc", {})
         if h.get("solver_status_counts"):
             L.append("")
@@ -557,15 +578,20 @@ def write_report(bench: dict, out: Path, figures: list[str]) -> None:
                  f"{', '.join(f'{k} {v}' for k, v in r['naive_status_counts'].items())} |")
     L += ["", "## hftpc against qp-mpc: the \"computation burden\" claim", "",
           "Ratio of median step times hftpc / qp-mpc, each over its own solver steps "
-          "(> 1: hftpc is slower per solved step).", "",
+          "(> 1: hftpc is slower per solved step), by CPU time, the wall-time ratio in "
+          "brackets.", "",
           "| scenario | " + " | ".join(bench["backends"]) + " |",
           "|---|" + "---|" * len(bench["backends"])]
     for name, s in bench["scenarios"].items():
-        h = (s["controllers"].get("hftpc", {}).get("step_ms") or {}).get("median")
+        def med(key: str, what: str, s=s) -> float | None:
+            return (s["controllers"].get(key, {}).get(what) or {}).get("median")
+
         cells = []
         for b in bench["backends"]:
-            q = (s["controllers"].get(f"qp-mpc/{b}", {}).get("step_ms") or {}).get("median")
-            cells.append(_f(h / q, 1) if h and q else "—")
+            h, q = med("hftpc", "step_cpu_ms"), med(f"qp-mpc/{b}", "step_cpu_ms")
+            hw, qw = med("hftpc", "step_ms"), med(f"qp-mpc/{b}", "step_ms")
+            cells.append((_f(h / q, 1) if h and q else "—")
+                         + (f" ({_f(hw / qw, 1)})" if hw and qw else ""))
         L.append(f"| {name} | " + " | ".join(cells) + " |")
     g = bench.get("growth")
     if g:
@@ -660,6 +686,9 @@ def main(argv: list[str] | None = None) -> int:
                    "environment": environment(), "targets": TARGETS, "scenarios": {},
                    "naive": {}}
     traces: dict = {}
+    from hftpc_bench.evaluation.machine_load import LoadProbe
+
+    probe = LoadProbe.start()
     bench["noise_before"] = noise_probe()
     log(f"noise probe (fixed ~0.5 ms workload): median {bench['noise_before']['median']:.3f} ms,"
         f" p99 / median {bench['noise_before']['p99_over_median']:.2f}")
@@ -706,6 +735,7 @@ def main(argv: list[str] | None = None) -> int:
             log(f"  exponent {k:30s} step {_f(s['exponent_step'])}  solver "
                 f"{_f(s['exponent_solve'])}")
     bench["finished"] = utc_now()
+    bench["load"] = probe.finish()
     bench["total_s"] = time.perf_counter() - t_all
     (out / "bench.json").write_text(json.dumps(bench, indent=1, default=str))
     write_report(bench, out, figures)

@@ -53,6 +53,7 @@ from hftpc_bench.evaluation.timing import (
     StepCounts,
     StepSetTiming,
     TimingStats,
+    cpu_explained_misses,
     deadline_misses,
     shifted_geometric_mean,
     solver_steps,
@@ -80,6 +81,7 @@ __all__ = [
     "chattering_interval",
     "closed_loop_growth",
     "convergence_time",
+    "cpu_explained_misses",
     "deadline_misses",
     "detection_delay",
     "error_range",
@@ -151,6 +153,11 @@ METRIC_DEFINITIONS: dict[str, str] = {
     "no fresh usable solution (failed_steps, also the uncertifiable-mode steps that call no "
     "solver).",
     "deadline_misses": "Number of steps whose controller step time exceeded the sample time Ts.",
+    "step_cpu_ms": "The controller step's own thread CPU time (time.thread_time around the "
+    "same call as step_ms), over the same solver steps: other processes on the machine "
+    "stretch step_ms, not this; the hftpc / qp-mpc ratio is printed by CPU time with the "
+    "wall-time ratio beside it. A deadline miss whose CPU time is within Ts is the "
+    "machine's (the step waited for a core), not the step's work.",
     "overhead_ratio": "median(step_ms) / median(solve_ms), both over the solver steps: how "
     "much of a step is spent outside the solver (>= 1: each step contains its solve).",
     "failed_steps": "Steps where the controller could not use a fresh solution.",

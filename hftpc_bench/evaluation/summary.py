@@ -332,6 +332,7 @@ def summarize_controller(
         failed=failed,
         warmup=np.asarray(log.warmup, dtype=bool),
         Ts=Ts,
+        step_cpu_ms=np.asarray(log.step_cpu_ms, dtype=float),
     )
 
     cert = np.asarray(log.certified, dtype=float)

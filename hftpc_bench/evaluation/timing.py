@@ -64,6 +64,18 @@ def deadline_misses(step_ms: Any, Ts: float) -> int:
         return int(np.count_nonzero(a > Ts * 1000.0))
 
 
+def cpu_explained_misses(step_ms: Any, step_cpu_ms: Any, Ts: float) -> int:
+    """Deadline misses the machine explains: steps over Ts by wall time whose own thread CPU
+    time is within Ts (the step was preempted or slowed by other load, not too much work)."""
+    Ts = check_ts(Ts)
+    wall = as_1d(step_ms, "step_ms") if np.size(step_ms) else np.zeros(0)
+    cpu = as_1d(step_cpu_ms, "step_cpu_ms") if np.size(step_cpu_ms) else np.zeros(0)
+    if cpu.shape != wall.shape:
+        raise ValueError("step_ms and step_cpu_ms need the same length")
+    with np.errstate(invalid="ignore"):
+        return int(np.count_nonzero((wall > Ts * 1000.0) & (cpu <= Ts * 1000.0)))
+
+
 def solver_steps(solve_ms: Any, warmup: Any) -> np.ndarray:
     """Mask of the timed steps that called a solver: a finite solve_ms, warm-up row excluded.
 
@@ -103,6 +115,10 @@ class StepSetTiming:
     counts: StepCounts
     deadline_misses: int
     overhead_ratio: float
+    # the step's own thread CPU time over the same solver steps; misses whose CPU time is
+    # within Ts (cpu_explained_misses); None for a log without the CPU column
+    step_cpu_ms: TimingStats | None = None
+    deadline_misses_cpu_within_ts: int | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """summary.json's `timing` (NaN kept; the summary makes it JSON-safe)."""
@@ -110,17 +126,22 @@ class StepSetTiming:
                 "step_ms": self.step_ms.as_dict(),
                 "step_ms_all_steps": self.step_ms_all_steps.as_dict(),
                 "counts": self.counts.as_dict(), "deadline_misses": self.deadline_misses,
-                "overhead_ratio": self.overhead_ratio}
+                "overhead_ratio": self.overhead_ratio,
+                **({} if self.step_cpu_ms is None else {
+                    "step_cpu_ms": self.step_cpu_ms.as_dict(),
+                    "deadline_misses_cpu_within_ts": self.deadline_misses_cpu_within_ts})}
 
 
 def step_set_summary(solve_ms: Any, step_ms: Any, *, statuses: Sequence[str], failed: Any,
-                     warmup: Any, Ts: float) -> StepSetTiming:
+                     warmup: Any, Ts: float, step_cpu_ms: Any = None) -> StepSetTiming:
     """Timing over declared step sets (METRIC_DEFINITIONS "timing", "step_sets").
 
     Headline `solve_ms` / `step_ms` / `overhead_ratio`: the solver steps (`solver_steps`);
     `step_ms_all_steps`: every timed step; `counts`: how the timed steps split (solver
     called, solved, skipped at target, failed; warm-up rows are not timed);
-    `deadline_misses`: over every timed step (a deadline concerns every step)."""
+    `deadline_misses`: over every timed step (a deadline concerns every step);
+    `step_cpu_ms` (optional, the step's thread CPU time): over the solver steps too, with
+    the misses whose CPU time stays within Ts (`cpu_explained_misses`)."""
     solve = as_1d(solve_ms, "solve_ms") if np.size(solve_ms) else np.zeros(0)
     step = as_1d(step_ms, "step_ms") if np.size(step_ms) else np.zeros(0)
     warm = np.asarray(warmup, dtype=bool).reshape(-1)
@@ -147,14 +168,25 @@ def step_set_summary(solve_ms: Any, step_ms: Any, *, statuses: Sequence[str], fa
         ),
         deadline_misses=deadline_misses(step[timed], Ts),
         overhead_ratio=overhead,
+        **({} if step_cpu_ms is None or not np.size(step_cpu_ms) else _cpu_part(
+            as_1d(step_cpu_ms, "step_cpu_ms"), step, called, timed, Ts)),
     )
 
 
+def _cpu_part(cpu: np.ndarray, step: np.ndarray, called: np.ndarray, timed: np.ndarray,
+              Ts: float) -> dict[str, Any]:
+    """The CPU-time fields of StepSetTiming (a log written before the column was: all NaN)."""
+    if np.all(np.isnan(cpu)):
+        return {}
+    return {"step_cpu_ms": timing_summary(cpu[called]),
+            "deadline_misses_cpu_within_ts": cpu_explained_misses(step[timed], cpu[timed], Ts)}
+
+
 def step_set_timing(solve_ms: Any, step_ms: Any, *, statuses: Sequence[str], failed: Any,
-                    warmup: Any, Ts: float) -> dict[str, Any]:
+                    warmup: Any, Ts: float, step_cpu_ms: Any = None) -> dict[str, Any]:
     """`step_set_summary` as a plain dict (NaN kept), for array-level callers."""
     return step_set_summary(solve_ms, step_ms, statuses=statuses, failed=failed,
-                            warmup=warmup, Ts=Ts).as_dict()
+                            warmup=warmup, Ts=Ts, step_cpu_ms=step_cpu_ms).as_dict()
 
 
 def step_time_ratio(numerator_ms: float | None, denominator_ms: float | None) -> float | None:

@@ -14,6 +14,7 @@ from hftpc_bench.errors import InputError
 from hftpc_bench.evaluation.metrics import METRIC_DEFINITIONS
 from hftpc_bench.evaluation.timing import step_time_ratio
 from hftpc_bench.evaluation.tracking import TRACKING_DEFINITIONS
+from hftpc_bench.reporting import cpu_rows
 from hftpc_bench.reporting.cells import (
     DASH,
     NA,
@@ -103,6 +104,7 @@ _DEFINITION_KEYS = (
     "step_sets",
     "overhead_ratio",
     "deadline_misses",
+    "step_cpu_ms",
     "failed_steps",
     "uncertified_steps",
     "detection_delay_s",
@@ -321,9 +323,11 @@ def table_rows(summary: Mapping, meta: Mapping) -> list[tuple[str, list[str]]]:
         (TIMING_ROWS[1], per(lambda c: _with_n(c, "timing", "solve_ms", "p99"))),
         (TIMING_ROWS[2], per(lambda c: _with_n(c, "timing", "step_ms", "median"))),
         (TIMING_ROWS[3], per(lambda c: _with_n(c, "timing", "step_ms", "p99"))),
+        *cpu_rows.cpu_time_rows(ctrls, names),
         (ALL_STEPS_ROW, per(lambda c: _with_n(c, "timing", "step_ms_all_steps", "median"))),
         (COUNTS_ROW, per(_step_counts)),
         (TIMING_ROWS[4], per(lambda c: count(value_at(c, "timing", "deadline_misses")))),
+        cpu_rows.cpu_misses_row(ctrls, names),
         (TIMING_ROWS[5], per(lambda c: _count_if_ran(c, "failed_steps"))),
         (TIMING_ROWS[6], per(lambda c: _count_if_ran(c, "uncertified_steps"))),
         (TIMING_ROWS[7], per(lambda c: general(value_at(c, "metrics", "iae")))),
@@ -336,9 +340,7 @@ def table_rows(summary: Mapping, meta: Mapping) -> list[tuple[str, list[str]]]:
         (RHO_ROW, per(lambda c: general(value_at(c, "stability", "spectral_radius"), 6))),
     ]
     if "hftpc" in ctrls and "qp-mpc" in ctrls:
-        th, tq = _median_step(ctrls["hftpc"]), _median_step(ctrls["qp-mpc"])
-        r = step_time_ratio(th, tq)
-        ratio = DASH if r is None else f"{r:.3g}"
+        ratio = cpu_rows.ratio_cell(ctrls)
         rows.append(
             (
                 RATIO_ROW,
@@ -408,6 +410,7 @@ def table_markdown(summary: Mapping, meta: Mapping) -> str:
     onsets = _onsets_shown(ctrls)
     if onsets:
         lines.append(f"Per-onset rows: fault onsets at {onsets} s, in that order.")
+    lines.extend(cpu_rows.load_lines(summary, ctrls, names))
     steps = meta.get("setpoint_steps")
     if isinstance(steps, (list, tuple)):
         lead = general(meta.get("anticipation_s"))
@@ -441,6 +444,9 @@ def table_markdown(summary: Mapping, meta: Mapping) -> str:
     else:
         a, b = pair
         lines.append(_speed_sentence(ctrls, a, b))
+        cpu_sentence = cpu_rows.cpu_speed_sentence(ctrls, a, b)
+        if cpu_sentence:
+            lines.extend(["", cpu_sentence])
         lines.append("")
         lines.append(_convergence_sentence(ctrls, a, b, "convergence_time_s", "Initial phase"))
         if _has_fault_phases(ctrls[a]) or _has_fault_phases(ctrls[b]):

@@ -18,6 +18,7 @@ from pathlib import Path
 from hftpc_bench.controllers.trajectory import resolve_target
 from hftpc_bench.errors import InputError, RunFailedError
 from hftpc_bench.evaluation.json_values import json_safe
+from hftpc_bench.evaluation.machine_load import LoadProbe
 from hftpc_bench.evaluation.step_log import StepLog
 from hftpc_bench.evaluation.summary import ControllerSummary, summarize_controller
 from hftpc_bench.loop.closed_loop import ControllerRun, StopFlag, rows_frame, simulate_controller
@@ -300,6 +301,7 @@ def _run_locked(sc: Scenario, names: list[str], run_dir: Path, *, plots: bool,
     # cannot cut a write short (each file is also written atomically)
     with stop_on_signals(stop):
         write_json(run_dir / "manifest.json", manifest)
+        probe = LoadProbe.start()
         try:
             with single_threaded_blas():
                 for name in names:
@@ -321,7 +323,8 @@ def _run_locked(sc: Scenario, names: list[str], run_dir: Path, *, plots: bool,
                                  "stop_reason": stop.reason or None})
                 write_json(run_dir / "manifest.json", manifest)
                 raise RunFailedError("the run was stopped before any controller ran")
-            outcome = _write_results(sc, run_dir, runs, status, plots)
+            manifest["load"] = load = json_safe(probe.finish())
+            outcome = _write_results(sc, run_dir, runs, status, plots, load)
             manifest.update({"finished": utc_now(), "status": outcome.status,
                              "stop_reason": stop.reason or None,
                              "solvers_used": json_safe({r.controller: _solver_of(r)
@@ -384,7 +387,7 @@ def _guarded(errors: list[str], what: str, fn: Callable, *args, **kwargs):
 
 
 def _write_results(sc: Scenario, run_dir: Path, runs: list[ControllerRun], status: str,
-                   plots: bool) -> RunOutcome:
+                   plots: bool, load: dict | None = None) -> RunOutcome:
     """steps.parquet first (the data), then summary.json and the report of the completed
     steps, each guarded: a failing metric or figure is recorded, the steps remain."""
     import shutil
@@ -396,7 +399,7 @@ def _write_results(sc: Scenario, run_dir: Path, runs: list[ControllerRun], statu
     write_parquet(run_dir / "steps.parquet", df)
     shutil.rmtree(run_dir / PARTIAL_DIR, ignore_errors=True)  # all of it is in steps.parquet
     errors: list[str] = []
-    typed = build_run_summary(sc, runs, status, errors)
+    typed = build_run_summary(sc, runs, status, errors, load=load)
     summary = typed.to_dict()
     write_json(run_dir / "summary.json", summary)
     from hftpc_bench.reporting.rebuild import write_report
@@ -406,7 +409,8 @@ def _write_results(sc: Scenario, run_dir: Path, runs: list[ControllerRun], statu
 
 
 def build_run_summary(sc: Scenario, runs: list[ControllerRun], status: str,
-                      errors: list[str] | None = None) -> RunSummary:
+                      errors: list[str] | None = None, *,
+                      load: dict | None = None) -> RunSummary:
     """summary.json's content: per-controller metrics and timing, the meta, the ratios.
 
     Each part is guarded: a failure is appended to `errors` (and to the summary's
@@ -422,7 +426,7 @@ def build_run_summary(sc: Scenario, runs: list[ControllerRun], status: str,
             r.status, r.message, errors[-1], r.steps_run, sc.steps)
     ratios = _guarded(errors, "step-time ratios", StepTimeRatios.of, ctrls)
     return RunSummary(sc.name, sc.content_hash, sc.seed, status, meta, ctrls, ratios,
-                      list(errors) or None)
+                      list(errors) or None, load)
 
 
 def build_summary(sc: Scenario, runs: list[ControllerRun], status: str,

@@ -73,12 +73,14 @@ class SummaryFailure:
 
 @dataclass(frozen=True)
 class StepTimeRatios:
-    """hftpc / qp-mpc median step time, each over its solver steps (their n beside it)."""
+    """hftpc / qp-mpc median step time, each over its solver steps (their n beside it), by
+    wall time and by the step's own thread CPU time (which other load cannot inflate)."""
 
     step_time_hftpc_over_qp_mpc: float | None
     step_set: str
     faster_per_solved_step: str | None
     solver_steps: dict[str, int | None]
+    step_cpu_time_hftpc_over_qp_mpc: float | None = None
 
     @classmethod
     def of(cls, controllers: Mapping[str, ControllerSummary | SummaryFailure]
@@ -88,21 +90,25 @@ class StepTimeRatios:
             return None
         a, n_a = _median_step(controllers["hftpc"])
         b, n_b = _median_step(controllers["qp-mpc"])
+        ca, _ = _median_step(controllers["hftpc"], "step_cpu_ms")
+        cb, _ = _median_step(controllers["qp-mpc"], "step_cpu_ms")
         return cls(step_time_ratio(a, b), "solver_steps",
                    None if a is None or not b or a == b else "hftpc" if a < b else "qp-mpc",
-                   {"hftpc": n_a, "qp-mpc": n_b})
+                   {"hftpc": n_a, "qp-mpc": n_b}, step_time_ratio(ca, cb))
 
     def to_dict(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-def _median_step(c: ControllerSummary | SummaryFailure) -> tuple[float | None, int | None]:
-    """The median step time over the solver steps (None if not finite) and its n."""
-    timing = getattr(c, "timing", None)
-    if timing is None:
+def _median_step(c: ControllerSummary | SummaryFailure, key: str = "step_ms"
+                 ) -> tuple[float | None, int | None]:
+    """The median step time (`key`: wall `step_ms` or `step_cpu_ms`) over the solver steps
+    (None if not finite or not recorded) and its n."""
+    stats = getattr(getattr(c, "timing", None), key, None)
+    if stats is None:
         return None, None
-    median = timing.step_ms.median
-    return (float(median) if np.isfinite(median) else None), int(timing.step_ms.n)
+    median = stats.median
+    return (float(median) if np.isfinite(median) else None), int(stats.n)
 
 
 @dataclass(frozen=True)
@@ -118,6 +124,7 @@ class RunSummary:
     controllers: dict[str, ControllerSummary | SummaryFailure]
     ratios: StepTimeRatios | None = None
     errors: list[str] | None = None
+    load: dict | None = None  # evaluation/machine_load.py: how busy the machine was
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {
@@ -128,6 +135,8 @@ class RunSummary:
             d["ratios"] = self.ratios.to_dict()
         if self.errors:
             d["errors"] = list(self.errors)
+        if self.load is not None:
+            d["load"] = dict(self.load)
         return json_safe(d)
 
 

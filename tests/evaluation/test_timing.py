@@ -54,3 +54,30 @@ def test_typed_timing_is_the_dict_of_the_arrays_api() -> None:
     typed = M.step_set_summary(solve, step, **kw)
     assert typed.as_dict() == M.step_set_timing(solve, step, **kw)
     assert typed.step_ms.n == 2 and typed.counts.at_target == 1 and typed.step_set == "solver_steps"
+
+
+def test_cpu_explained_misses_are_over_ts_by_wall_within_it_by_cpu() -> None:
+    wall = np.array([5.0, 25.0, 30.0, 40.0, np.nan])
+    cpu = np.array([4.0, 8.0, 20.0, 35.0, 1.0])
+    # Ts = 20 ms: misses at 25, 30, 40; CPU <= 20 at the first two (20.0 counts as within)
+    assert M.deadline_misses(wall, 0.02) == 3
+    assert M.cpu_explained_misses(wall, cpu, 0.02) == 2
+    with pytest.raises(ValueError):
+        M.cpu_explained_misses(wall, cpu[:2], 0.02)
+
+
+def test_step_set_summary_carries_cpu_time_over_the_solver_steps() -> None:
+    solve = np.array([50.0, 1.0, np.nan, 3.0, 2.0])
+    step = np.array([60.0, 1.5, 0.01, 30.0, 2.5])
+    cpu = np.array([55.0, 1.4, 0.01, 9.0, 2.4])
+    kw = dict(statuses=["optimal", "optimal", "at_target", "optimal", "optimal"],
+              failed=np.zeros(5, bool), warmup=np.arange(5) == 0, Ts=0.02)
+    typed = M.step_set_summary(solve, step, step_cpu_ms=cpu, **kw)
+    assert typed.step_cpu_ms.n == 3 and typed.step_cpu_ms.median == 2.4  # 1.4, 9.0, 2.4
+    assert typed.deadline_misses == 1 and typed.deadline_misses_cpu_within_ts == 1
+    d = typed.as_dict()
+    assert d["step_cpu_ms"]["max"] == 9.0 and d["deadline_misses_cpu_within_ts"] == 1
+    # a log without the CPU column (all NaN, or not given) has no CPU fields
+    for none in (None, np.full(5, np.nan)):
+        assert "step_cpu_ms" not in M.step_set_summary(solve, step, step_cpu_ms=none,
+                                                       **kw).as_dict()
