@@ -19,7 +19,7 @@ import scipy.sparse as spa
 
 from hftpc_bench.backends.qp import qp_backend
 
-__all__ = ["FEAS_TOL", "QPOutcome", "as_sparse", "max_violation", "solve_qp"]
+__all__ = ["FEAS_TOL", "QPOutcome", "as_sparse", "judged", "max_violation", "solve_qp"]
 
 FEAS_TOL = 1e-6  # independent feasibility check: max violation <= FEAS_TOL * scale
 
@@ -90,19 +90,26 @@ def solve_qp(problem: qpsolvers.Problem, backend: str, initvals: np.ndarray | No
         bstatus = spec.status(extras)  # daqp, highs: qpsolvers passes no status on
         word = "infeasible" if bstatus is not None and "infeas" in bstatus.lower() else "failed"
         return QPOutcome(None, word, dt, iters, bstatus, "backend returned no solution")
+    obj = float(sol.obj) if spec.objective_reported and sol.obj is not None else float("nan")
+    return judged(problem, x, dt, iters, scale_rhs, check, obj, lambda: spec.status(extras))
+
+
+def judged(problem: qpsolvers.Problem, x: Any, dt: float, iters: int, scale_rhs: float,
+           check: Callable[[np.ndarray], float] | None, obj: float,
+           status: Callable[[], str | None]) -> QPOutcome:
+    """A backend's solution x, checked by us (`check`, else `max_violation` on the problem's
+    own data): the one judgement of every route (qpsolvers or a direct call, qp_direct.py)."""
     x = np.asarray(x, float)
     if x.shape != problem.q.shape:
         viol = math.nan
     else:
         viol = max_violation(problem, x) if check is None else check(x)
     if viol != viol:
-        return QPOutcome(None, "failed", dt, iters, spec.status(extras),
-                         "non-finite or misshaped solution")
+        return QPOutcome(None, "failed", dt, iters, status(), "non-finite or misshaped solution")
     if viol > FEAS_TOL * scale_rhs and problem.h is not None:  # relative to |h| as well
         scale_rhs = max(scale_rhs, float(np.abs(problem.h).max()))
     if viol > FEAS_TOL * scale_rhs:
-        return QPOutcome(None, "failed", dt, iters, spec.status(extras),
+        return QPOutcome(None, "failed", dt, iters, status(),
                          f"independent check: constraint violation {viol:.3g}", viol)
-    obj = float(sol.obj) if spec.objective_reported and sol.obj is not None else float("nan")
     return QPOutcome(x, "optimal", dt, iters, None, None, viol, obj)
 

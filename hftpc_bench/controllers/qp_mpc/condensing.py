@@ -149,6 +149,12 @@ class Prediction:
         v = max(lo - float(U.min()), float(U.max()) - hi)  # NaN, or +inf and -inf
         return v if v == v else math.nan
 
+    def boxes_violation(self, U: np.ndarray) -> float:
+        """`max_violation` of an output-unbounded QP with finite lb, ub (any number of
+        inputs), in one numpy expression; NaN if U holds a NaN."""
+        v = float(np.maximum(self.lb - U, U - self.ub).max())
+        return max(v, 0.0) if v == v else math.nan
+
     @cached_property
     def _all_rows(self) -> tuple[np.ndarray, np.ndarray]:
         """[G; I; -I] and a buffer for [h; ub; -lb]: every constraint as one product."""
@@ -173,7 +179,7 @@ class Prediction:
         if self.lb is None or self.ub is None:
             return None
         if self.G is None:
-            return self.box_violation if self.m == 1 else None
+            return self.box_violation if self.m == 1 else self.boxes_violation
         return partial(self.rows_violation, h=h)
 
     @cached_property

@@ -13,6 +13,7 @@ rebuild, and reused as a whole otherwise (0: rebuilt every step).
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any
@@ -20,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from hftpc_bench.backends.qp import check_qp_solver, qp_backend
+from hftpc_bench.backends.qp_direct import DIRECT_BACKENDS, prepared_qp
 from hftpc_bench.backends.qp_solve import FEAS_TOL, QPOutcome, solve_qp
 from hftpc_bench.controllers.base import ControlContext, ControllerInfo, ControlResult
 from hftpc_bench.controllers.common import BlendKeeper
@@ -78,6 +80,10 @@ class QPMPC:
             opts[self.time_limit_option] = float(self.settings.time_limit_s)
         self.options = opts
         self.warm_start = bool(self.settings.warm_start) and backend.warm_start
+        # the direct DAQP route (backends/qp_direct.py): one prepared QP per prediction
+        self.route = ("direct" if self.settings.qp_route == "auto"
+                      and self.backend in DIRECT_BACKENDS and not self.sparse else "qpsolvers")
+        self._prepared: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
         self._preds = tuple(prediction_matrices(self.model, md, self.settings)
                             for md in self.model.modes)
         self._one_hot = self.model.switching.kind != "fuzzy"
@@ -170,6 +176,12 @@ class QPMPC:
             out = QPOutcome(None, "infeasible", float("nan"),  # no solver was called
                             error=f"output bound violated whatever the input "
                                   f"(by {sq.fixed_violation:.3g})")
+        elif self.route == "direct":
+            prep = self._prepared.get(pred)
+            if prep is None:
+                prep = self._prepared[pred] = prepared_qp(self.backend, problem, self.options)
+            out = (prep.solve(problem, initvals, sq.scale_rhs, check) if prep is not None else
+                   solve_qp(problem, self.backend, initvals, self.options, sq.scale_rhs, check))
         else:
             out = solve_qp(problem, self.backend, initvals, self.options, sq.scale_rhs, check)
         if out.x is not None:
@@ -214,7 +226,7 @@ class QPMPC:
         return self._cond
 
     def info(self) -> ControllerInfo:
-        return ControllerInfo(solver=self.backend, route="qpsolvers")
+        return ControllerInfo(solver=self.backend, route=self.route)
 
     def describe(self) -> dict:
         s = self.settings
@@ -225,6 +237,7 @@ class QPMPC:
             "formulation": "condensed QP over the nominal model of the current mode "
                            "(docs/formulations.md section 7)",
             "backend": self.backend,
+            "qp_route": self.route,
             "backend_matrices": "scipy.sparse.csc_matrix" if self.sparse else "dense ndarray",
             "solver_options": dict(self.options),
             "horizon": int(s.horizon),

@@ -38,6 +38,7 @@ import qpsolvers
 import scipy.sparse as spa
 
 from hftpc_bench.backends.qp import check_qp_solver, qp_backend
+from hftpc_bench.backends.qp_direct import DIRECT_BACKENDS, prepared_qp
 from hftpc_bench.backends.qp_solve import FEAS_TOL, QPOutcome, solve_qp
 from hftpc_bench.controllers.base import ControlContext, ControllerInfo, ControlResult
 from hftpc_bench.controllers.common import BlendKeeper, tracking_target
@@ -257,10 +258,16 @@ class RobustQPMPC:
         if solver_options:
             self.options.update(solver_options)
         self.warm_start = bool(self.settings.warm_start) and backend.warm_start
+        self.route = ("direct" if self.settings.qp_route == "auto"
+                      and self.backend in DIRECT_BACKENDS and not self.sparse else "qpsolvers")
         self._fuzzy = self.model.switching.kind == "fuzzy"
         groups = ([self.model.modes] if self._fuzzy else [(md,) for md in self.model.modes])
         self._trees = [build_tree(self.model, branches_of(self.model, g, self.settings),
                                   self.settings) for g in groups]
+        # per tree, what depends on it only: the QP object (its q, h set per step), the
+        # stage weight kron(I_N, R0), the direct route's prepared QP
+        self._qp = [_TreeQP.of(t, self.sparse, self.backend if self.route == "direct" else None,
+                               self.options) for t in self._trees]
         # T-S: the nominal model (target) kept like qp-mpc's, within its reblend_tolerance
         self._keeper = BlendKeeper(self.model, self.settings.reblend_tolerance)
         self._delayed = self.model.delay.d_max > 0
@@ -324,6 +331,7 @@ class RobustQPMPC:
         else:
             idx = int(np.argmax(ctx.mode_weights)) if len(model.modes) > 1 else 0
             tree, mode = self._trees[idx], model.modes[idx]
+        tq = self._qp[0 if self._fuzzy else idx]
         N, m, nz, S = tree.N, tree.m, tree.nz, tree.S
         preview = ctx.reference_preview
         if preview is None or len(preview) == 0:
@@ -339,13 +347,11 @@ class RobustQPMPC:
         e = np.einsum("snm,m->sn", tree.E, fa) + tree.c  # (S, n)
         free = tree.Phi @ z + np.einsum("sij,sj->si", tree.Go, e) - Zs  # (S, N nz)
         f = tree.M1 @ free.ravel() - tree.RT @ Us
-        const = _weighted(free, tree) / S + float(Us @ np.kron(np.eye(N), tree.R0) @ Us)
+        const = _weighted(free, tree) / S + float(Us @ tq.Rbar @ Us)
         if tree.du > 0:
             f[:m] -= tree.scale * tree.du * np.asarray(ctx.u_prev, float)
             const += tree.du * float(ctx.u_prev @ ctx.u_prev)
         h, fixed = _rhs(tree, z, e)
-        P = spa.csc_matrix(tree.H) if self.sparse else tree.H
-        G = None if tree.G is None else (spa.csc_matrix(tree.G) if self.sparse else tree.G)
         initvals = None
         if self.warm_start and self._theta is not None:
             initvals = self._theta
@@ -353,8 +359,10 @@ class RobustQPMPC:
             out = QPOutcome(None, "infeasible", 0.0,
                             error=f"output bound violated whatever the input (by {fixed:.3g})")
         else:
-            problem = qpsolvers.Problem(P, f, G, h, None, None, tree.lb, tree.ub)
-            out = solve_qp(problem, self.backend, initvals, self.options)
+            problem = tq.problem
+            problem.q, problem.h = f, h
+            out = (tq.direct.solve(problem, initvals) if tq.direct is not None
+                   else solve_qp(problem, self.backend, initvals, self.options))
         info: dict[str, Any] = {"scenarios": S, "tree_inputs": tree.n_theta,
                                 "warm_started": initvals is not None}
         if out.x is not None:
@@ -386,7 +394,7 @@ class RobustQPMPC:
         self._keeper.reset()
 
     def info(self) -> ControllerInfo:
-        return ControllerInfo(solver=self.backend, route="qpsolvers")
+        return ControllerInfo(solver=self.backend, route=self.route)
 
     def describe(self) -> dict:
         s = self.settings
@@ -396,6 +404,7 @@ class RobustQPMPC:
             "formulation": "multi-stage scenario-tree MPC, mean of the scenario costs, robust "
                            "constraints (docs/methods.md)",
             "backend": self.backend, "solver_options": dict(self.options),
+            "qp_route": self.route,
             "horizon": int(s.horizon), "robust_horizon": int(s.robust_horizon),
             "scenarios_per_tree": [tr.S for tr in self._trees],
             "tree_inputs_per_tree": [tr.n_theta for tr in self._trees],
@@ -409,6 +418,28 @@ class RobustQPMPC:
             "failure_fallback": "previous plan (first scenario) shifted by one step, else "
                                 "previous input saturated to the bounds",
         }
+
+
+@dataclass(frozen=True, eq=False)
+class _TreeQP:
+    """What a tree's steps share: the QP object (q, h replaced per step), kron(I_N, R0),
+    and the prepared direct QP (None: through qpsolvers)."""
+
+    problem: qpsolvers.Problem
+    Rbar: np.ndarray
+    direct: Any
+
+    @classmethod
+    def of(cls, tree: Tree, sparse: bool, direct_backend: str | None,
+           options: Mapping[str, Any]) -> _TreeQP:
+        P = spa.csc_matrix(tree.H) if sparse else tree.H
+        G = None if tree.G is None else (spa.csc_matrix(tree.G) if sparse else tree.G)
+        problem = qpsolvers.Problem(P, np.zeros(tree.n_theta), G,
+                                    None if G is None else np.zeros(G.shape[0]), None, None,
+                                    tree.lb, tree.ub)
+        direct = None if direct_backend is None else prepared_qp(direct_backend, problem,
+                                                                 options)
+        return cls(problem, np.kron(np.eye(tree.N), tree.R0), direct)
 
 
 def _weighted(free: np.ndarray, tree: Tree) -> float:

@@ -17,6 +17,9 @@ class QPMPCSettings(ReblendSettings):
     terminal: Literal["dare", "none"] = "dare"
     warm_start: bool = True
     time_limit_s: FiniteFloat | None = Field(None, gt=0)
+    # auto: DAQP called directly on the prepared QP (backends/qp_direct.py), every other
+    # backend through qpsolvers; qpsolvers: every backend through qpsolvers
+    qp_route: Literal["auto", "qpsolvers"] = "auto"
     # stage targets: "trajectory" (trajectory.py), "static" (x_ss, u_ss per preview row) or
     # "auto" (trajectory for smooth references: sine, raised cosine)
     target: Literal["trajectory", "static", "auto"] = "auto"
@@ -44,6 +47,7 @@ class RobustQPSettings(ControllerSettings):
     warm_start: bool = True
     max_scenarios: int = Field(512, ge=1, le=100_000)  # L**robust_horizon above: refused
     fault_corners: bool = True  # branch on B diag(1 - loe_max) too (where loe_max > 0)
+    qp_route: Literal["auto", "qpsolvers"] = "auto"  # as qp-mpc's
     # the stage targets: qp-mpc's reference trajectory (trajectory.py) or static targets
     target: Literal["trajectory", "static", "auto"] = "auto"
     # T-S models: keep the blended model within this membership change (was read from

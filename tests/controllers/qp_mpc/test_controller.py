@@ -117,6 +117,7 @@ def test_delayed_closed_loop_regulates() -> None:
 def test_solver_exception_is_recorded_and_the_shifted_plan_applied(monkeypatch) -> None:
     sc = base_scenario()
     ctl = Q.QPMPC(sc)
+    ctl.route = "qpsolvers"  # the failure is injected into qpsolvers (direct: test_qp_direct)
     model = sc.model
     first = ctl.step(context(model, [[1.0, 0.0]]))
     assert first.status == "optimal"
@@ -134,6 +135,7 @@ def test_solver_exception_is_recorded_and_the_shifted_plan_applied(monkeypatch) 
     assert np.allclose(res.u, plan[1:2], atol=1e-8)
 
     fresh = Q.QPMPC(sc)
+    fresh.route = "qpsolvers"
     res = fresh.step(context(model, [[1.0, 0.0]], u_prev=[5.0]))
     assert res.failed and res.info["fallback"] == "saturated_previous"
     assert np.array_equal(res.u, [2.0])
@@ -142,6 +144,7 @@ def test_solver_exception_is_recorded_and_the_shifted_plan_applied(monkeypatch) 
 def test_a_solution_breaking_the_bounds_is_rejected(monkeypatch) -> None:
     sc = base_scenario()
     ctl = Q.QPMPC(sc)
+    ctl.route = "qpsolvers"
 
     def liar(problem, solver, initvals=None, **kwargs):
         sol = qpsolvers.Solution(problem)
@@ -156,6 +159,7 @@ def test_a_solution_breaking_the_bounds_is_rejected(monkeypatch) -> None:
 
 def test_shifted_plan_runs_out_then_previous_input_is_held(monkeypatch) -> None:
     ctl = Q.QPMPC(scenario_with(base_scenario().model, horizon=3))
+    ctl.route = "qpsolvers"
     model = ctl.model
     ok = ctl.step(context(model, [[1.0, 0.0]]))
     monkeypatch.setattr(qpsolvers, "solve_problem",
