@@ -278,6 +278,7 @@ class RobustQPMPC:
         self._theta: np.ndarray | None = None
         self._target_cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
         self._target_mode: Mode | None = None
+        self._maps: dict[int, tuple[Mode, Any]] = {}
 
     def _trajectory_targets(self, mode: Mode, preview: np.ndarray, fa_hat: np.ndarray,
                             N: int, nz: int) -> tuple[np.ndarray, np.ndarray]:
@@ -300,7 +301,13 @@ class RobustQPMPC:
         affine)."""
         if mode is not self._target_mode:
             self._target_cache, self._target_mode = {}, mode
-            self._affine = static_target_map(self.model, mode)
+            # probed once per mode, not at every switch (keyed by identity, the mode kept)
+            got = self._maps.get(id(mode))
+            if got is None or got[0] is not mode:
+                if len(self._maps) > 64:  # T-S blends come and go
+                    self._maps.clear()
+                got = self._maps[id(mode)] = (mode, static_target_map(self.model, mode))
+            self._affine = got[1]
         L = preview.shape[0]
         ix, iu = stage_rows(L, N)
         t = self._affine
