@@ -6,14 +6,15 @@ from __future__ import annotations
 #: words"): "solution" (a fresh solution the solver called optimal, or a certified one from
 #: the fallback solver or the offline table), "inaccurate" (the solver said
 #: optimal_inaccurate and the numpy certificate passed), "skipped" (no solve needed: at the
-#: target, the previous certified gain is kept), "infeasible" (no input satisfies the
-#: constraints, or the state is outside the certified region), "failed" (no usable fresh
-#: solution, or the loop diverged).
+#: target, the previous certified gain is kept; reused_certified: `resolve: when_needed` and
+#: the last certified solve still holds, controllers/hftpc/reuse.py), "infeasible" (no input
+#: satisfies the constraints, or the state is outside the certified region), "failed" (no
+#: usable fresh solution, or the loop diverged).
 STATUS_GROUPS: dict[str, str] = {
     "optimal": "solution", "solved": "solution", "interpolated": "solution",
     "analytic": "solution", "fallback": "solution",
     "inaccurate_certified": "inaccurate",
-    "at_target": "skipped",
+    "at_target": "skipped", "reused_certified": "skipped",
     "infeasible": "infeasible", "target_infeasible": "infeasible",
     "outside_table": "infeasible",
     "failed": "failed", "failed_no_gain": "failed", "failed_kept_previous": "failed",

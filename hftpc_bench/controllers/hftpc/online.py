@@ -35,6 +35,7 @@ from hftpc_bench.controllers.hftpc.polytope import (
     lmi_state,
     resolve_method,
 )
+from hftpc_bench.controllers.hftpc.reuse import CertifiedGain
 from hftpc_bench.controllers.hftpc.settings import HFTPCSettings
 from hftpc_bench.controllers.hftpc.solve_attempts import (
     CertifiedSolve,
@@ -89,7 +90,10 @@ class HFTPC:
         self._last_faulty = False  # Algorithm 3.2 starts on the healthy set
         self._design_at_x0 = True
         self.counts = {"steps": 0, "solves": 0, "failed": 0, "uncertified": 0, "fallback": 0,
-                       "over_budget": 0}
+                       "over_budget": 0, "reused": 0}
+        # resolve: when_needed (reuse.py): the last certified solve, while it still holds
+        self._when_needed = st.resolve == "when_needed"
+        self._certified: CertifiedGain | None = None
         # the solver calls' largest overrun of time_limit_s in a step: a solver checks its limit
         # between iterations and a call cannot be interrupted, so the budget can be exceeded
         # by up to one iteration (docs/methods.md); the overrun is recorded, not hidden
@@ -114,6 +118,7 @@ class HFTPC:
         reference history; problems built by steps are dropped and the design's own get
         their warm start (gamma hint) back."""
         self._F = None
+        self._certified = None
         self._last_faulty = False
         self.counts = dict.fromkeys(self.counts, 0)
         self.max_over_budget_s = 0.0
@@ -396,6 +401,14 @@ class HFTPC:
             status = ("uncertified_kept_previous" if self._F is not None else "failed_no_gain")
             return result(self._apply(self._F, vs, dev, center), status, certified=False,
                           failed=True, F=self._F)
+        fa = np.asarray(ctx.fa_hat, float)
+        c = self._certified
+        if c is not None and c.holds((faulty, modes), mode, data.x * s,
+                                     None if data.G is None else data.G * s, x_ss, u_ss, fa,
+                                     v, w):
+            self.counts["reused"] += 1
+            return result(self._apply(c.F, vs, dev, center), "reused_certified", certified=True,
+                          failed=False, gamma=c.gamma, F=c.F)
         self.counts["solves"] += 1
         res = self.solve_certified(prob, data)
         out, cert = res.outcome, res.cert
@@ -417,6 +430,11 @@ class HFTPC:
         if res.accepted:
             F = out.solution.F
             self._F = F
+            if self._when_needed:
+                self._certified = CertifiedGain.of(
+                    (faulty, modes), mode, out.solution.Q,
+                    out.solution.W if prob.struct.lk else None, s, F,
+                    out.solution.gamma * s ** 2, x_ss, u_ss, fa, v, w)
             if res.fell_back:
                 self.counts["fallback"] += 1
             status = ("fallback" if res.fell_back else "inaccurate_certified" if res.inaccurate
@@ -475,6 +493,9 @@ class HFTPC:
             "target": self.target,
             "target_setting": self.settings.target,
             "trajectory_maps_built": 0 if self._trajectory is None else self._trajectory.built,
+            "resolve": ("when_needed (reuse the last certified solve while x'Q^-1x <= 1 and "
+                        "the problem, target and fault estimate are unchanged)"
+                        if self._when_needed else "every_step"),
         }
 
 

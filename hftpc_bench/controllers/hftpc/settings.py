@@ -59,6 +59,9 @@ class HFTPCSettings(ReblendSettings):
     # the reference samples beyond k the trajectory target is computed over (20: the value
     # it had when the preview was sized from qp-mpc's horizon)
     trajectory_window: Count = Field(20, ge=1, le=500)
+    # every_step: the dissertation's per-step solve; when_needed: reuse the last certified
+    # (Q, Y, gamma) while Kothare's invariance keeps it valid (reuse.py)
+    resolve: Literal["every_step", "when_needed"] = "every_step"
 
     def preview_steps(self) -> int:
         return self.trajectory_window
