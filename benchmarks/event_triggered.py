@@ -36,6 +36,8 @@ def _row(sc, name: str, run) -> dict:
     status = df["status"].astype(str)
     cost, kind = _closed_loop_cost(sc, run.log)
     met = summary["metrics"]
+    if kind == "ise":  # the suite's cost of a tracking problem is the run's ISE
+        cost = met["ise"]
     return {"variant": name, "timed": t["timed"], "solves": t["solver_called"],
             "reused": int(((status == "reused_certified") & ~warm).sum()),
             "uncertified": summary["uncertified_steps"], "failed": summary["failed_steps"],

@@ -1,6 +1,6 @@
 """Event-triggered hftpc (`resolve: when_needed`): keep the last certified (Q, Y, gamma) while
 Kothare's invariance argument says it still holds, re-solve otherwise (docs/formulations.md
-section 5b).
+section 2b).
 
 Kothare (1996), Theorem 2: a feasible (Q, Y, gamma) at x(k) makes the ellipsoid
 {z : z' Q^-1 z <= 1} invariant for every vertex of the set under F = Y Q^-1, with the input
