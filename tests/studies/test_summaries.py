@@ -9,10 +9,12 @@ from hftpc_bench.evaluation.timing import StepCounts, StepSetTiming, timing_summ
 from hftpc_bench.studies.summaries import RunSummary, StepTimeRatios, SummaryFailure
 
 
-def _timed(ms: list[float]) -> ControllerSummary:
+def _timed(ms: list[float], cpu: list[float] | None = None) -> ControllerSummary:
     stats = timing_summary(ms)
     timing = StepSetTiming("solver_steps", stats, stats, stats, StepCounts(len(ms), len(ms),
-                           len(ms), 0, 0, 1), 0, math.nan)
+                           len(ms), 0, 0, 1), 0, math.nan,
+                           None if cpu is None else timing_summary(cpu), None if cpu is None
+                           else 0)
     return ControllerSummary("ok", None, timing, 0, 0, len(ms) + 1, len(ms) + 1)
 
 
@@ -20,7 +22,12 @@ def test_ratio_over_the_solver_steps_with_their_n() -> None:
     r = StepTimeRatios.of({"hftpc": _timed([2.0, 4.0]), "qp-mpc": _timed([1.0, 1.0, 1.0])})
     assert r.to_dict() == {"step_time_hftpc_over_qp_mpc": 3.0, "step_set": "solver_steps",
                            "faster_per_solved_step": "qp-mpc",
-                           "solver_steps": {"hftpc": 2, "qp-mpc": 3}}
+                           "solver_steps": {"hftpc": 2, "qp-mpc": 3},
+                           "step_cpu_time_hftpc_over_qp_mpc": None}  # no CPU times recorded
+    by_cpu = StepTimeRatios.of({"hftpc": _timed([2.0, 4.0], [1.0, 2.0]),
+                                "qp-mpc": _timed([1.0, 1.0, 1.0], [0.5, 0.5, 0.5])})
+    assert by_cpu.step_cpu_time_hftpc_over_qp_mpc == 3.0  # 1.5 / 0.5, the wall ratio beside
+    assert by_cpu.step_time_hftpc_over_qp_mpc == 3.0
     assert StepTimeRatios.of({"hftpc": _timed([1.0])}) is None
     failed = SummaryFailure("failed", "boom", "summary of qp-mpc: boom", 3, 3)
     r = StepTimeRatios.of({"hftpc": _timed([1.0]), "qp-mpc": failed})
