@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hftpc_bench.controllers.hftpc.certified_bound import certified_bound
 from hftpc_bench.controllers.hftpc.lmi_records import (
     CertifyPlan,
     LMIData,
@@ -39,6 +40,10 @@ class Certificate:
     # min over blocks of lambda_min after the congruence that brings Q, W and gamma I to the
     # identity (`_scaled_min_eigs`): the figure the check is made on
     min_eig_scaled: float = float("nan")
+    # the smallest cost bound the returned matrices certify (certified_bound.py), in the
+    # problem's units: what a table reports, never the solver's own gamma variable
+    gamma_certified: float = float("nan")
+    ellipsoid: float = float("nan")  # x'Q^-1 x (+ tr G'W^-1 G), <= 1 on a certified point
 
     @property
     def spectral_radius_max(self) -> float:
@@ -257,25 +262,44 @@ def certify(struct: LMIStructure, sol: LMISolution, data: LMIData,
         viol = max(viol, float(sol.X.diagonal().max()) - 1.0)
     if p.y_index.size and sol.Z is not None:
         viol = max(viol, float(sol.Z.diagonal().max()) - 1.0)
-    bounds_ok = viol <= tol
     q_ok = q_min > 0.0
-    ok = bool(min_rel >= -tol and min_scaled >= -scaled_tol and q_ok and bounds_ok)
+    cb = certified_bound(p, S, sol, data) if q_ok else None
+    if cb is not None:
+        viol = max(viol, cb.bound_excess)
+    bounds_ok = viol <= tol
+    gam_ok = cb is not None and math.isfinite(cb.gamma)
+    ok = bool(min_rel >= -tol and min_scaled >= -scaled_tol and q_ok and bounds_ok and gam_ok)
     rho: tuple[float, ...] = ()
-    if q_ok and (radii is True or (radii == "rejected" and not ok)):
+    # the method claims every vertex closed loop stable: a gain whose spectral radius is >= 1
+    # at some vertex is rejected whatever the eigenvalue checks say (they imply rho < 1 in
+    # exact arithmetic, not within a tolerance)
+    if q_ok and (ok or radii is True or radii == "rejected"):
         try:
             rho = closed_loop_radii(struct.vset, sol.F)
         except np.linalg.LinAlgError:
-            rho = ()
+            rho = (math.inf,)
+    stable = bool(rho) and max(rho) < 1.0
+    ok = ok and stable
+    rho_max = max(rho) if rho else float("nan")
+    if not (radii is True or (radii == "rejected" and not ok)):
+        rho = ()
+    g_cert = cb.gamma if cb is not None else math.inf
+    ell = cb.ellipsoid if cb is not None else math.inf
     if ok:
-        return Certificate(True, min_rel, worst, q_min, bounds_ok, viol, rho, "", min_scaled)
+        return Certificate(True, min_rel, worst, q_min, bounds_ok, viol, rho, "", min_scaled,
+                           g_cert, ell)
     reason = "; ".join(
         s for s, bad in ((f"block '{worst}' has relative eigenvalue {min_rel:.3g}",
                           min_rel < -tol),
                          (f"block '{worst}' has eigenvalue {min_scaled:.3g} in the scale of "
                           "Q and gamma", min_scaled < -scaled_tol and q_ok),
                          (f"Q is not positive definite (min eigenvalue {q_min:.3g})", not q_ok),
-                         (f"bounds exceeded by {viol:.3g} (relative)", not bounds_ok)) if bad)
-    return Certificate(ok, min_rel, worst, q_min, bounds_ok, viol, rho, reason, min_scaled)
+                         (cb.reason if cb is not None else "", q_ok and not gam_ok),
+                         (f"bounds exceeded by {viol:.3g} (relative)", not bounds_ok),
+                         (f"a vertex closed loop has spectral radius {rho_max:.6g} >= 1",
+                          rho_max >= 1.0)) if bad)
+    return Certificate(ok, min_rel, worst, q_min, bounds_ok, viol, rho, reason, min_scaled,
+                       g_cert, ell)
 
 
 __all__ = ["SCALED_TOL", "Certificate", "certify", "closed_loop_radii", "sym_part"]

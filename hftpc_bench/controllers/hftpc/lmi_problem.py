@@ -61,6 +61,17 @@ Form = str  # "split" | "kothare"
 BACKENDS = ("auto", "direct", "cvxpy")
 SOLVER_TIME_LIMIT_KEY = {"clarabel": TIME_LIMIT_SETTING, "scs": "time_limit_secs"}
 Y_BOUND2_CAP = 1e6  # cap of the squared scaled output bound of the L-K split form
+#: margin of the normalised constraints (docs/methods.md "What the certificate certifies"):
+#: the solve asks x'Q^-1 x (+ tr T) <= 1 - MARGIN and every normalised bound <= 1 - MARGIN.
+#: Those rows are 1 by construction in every problem (the state is scaled to unit norm,
+#: the bounds divided by their limit), so MARGIN is relative to the problem's scale; it is
+#: 100x Clarabel's feasibility tolerance (1e-8), so a returned point keeps x inside its
+#: ellipsoid and the bounds despite the solver's residual, and costs ~1e-6 of gamma.
+MARGIN = 1e-6
+#: margin of the vertex blocks in the scale of Q: [Q - S, .; ., Q] becomes
+#: [(1 - VERTEX_MARGIN) Q - S, .; ., (1 - VERTEX_MARGIN) Q], i.e. the block >= VERTEX_MARGIN
+#: diag(Q, Q), the scale the certificate checks in (certificate._scaled_min_eigs).
+VERTEX_MARGIN = 1e-5
 
 
 def _psd(M: Any) -> cp.Constraint:
@@ -206,7 +217,8 @@ class KothareProblem:
             T = self._sym("T", dm)
             G = cp.Parameter((nz, dm), name="G")
             self.W, self.T, self.G = W, T, G
-            cons.append(_psd(cp.bmat([[cp.reshape(1 - cp.trace(T), (1, 1), order="F"), x.T],
+            cons.append(_psd(cp.bmat([[cp.reshape(1 - MARGIN - cp.trace(T), (1, 1),
+                                                             order="F"), x.T],
                                       [x, Q]])))
             cons.append(_psd(cp.bmat([[T, G.T], [G, W]])))
             # With a rank-deficient Ad, W can grow without bound along ker Ad (S = gamma W^-1
@@ -215,7 +227,7 @@ class KothareProblem:
             # removes candidates) and costs < 1 % of gamma in the tests.
             cons.append(_psd(struct.lk_w_cap * vs.dbar * Q - W))
         else:
-            cons.append(_psd(cp.bmat([[np.ones((1, 1)), x.T], [x, Q]])))
+            cons.append(_psd(cp.bmat([[np.full((1, 1), 1.0 - MARGIN), x.T], [x, Q]])))
         if form == "split":
             S = self._sym("S", nz)
             self.S = S
@@ -229,11 +241,12 @@ class KothareProblem:
                 S2 = self._sym("S2", nz)
                 cons.append(_psd(cp.bmat([[S2, Q], [Q, W / vs.dbar]])))
                 S = S + S2
+            Qm = (1.0 - VERTEX_MARGIN) * Q
             for j in range(vs.size):
                 A, B, Ad = Avs[j], Bvs[j], Advs[j]
                 AQBY = A @ Q + B @ Y
-                low = Q - Ad @ W @ Ad.T if (struct.lk and not _zero(Ad)) else Q
-                cons.append(_psd(cp.bmat([[Q - S, AQBY.T], [AQBY, low]])))
+                low = Qm - Ad @ W @ Ad.T if (struct.lk and not _zero(Ad)) else Qm
+                cons.append(_psd(cp.bmat([[Qm - S, AQBY.T], [AQBY, low]])))
         else:
             for j in range(vs.size):
                 A, B, Ad = Avs[j], Bvs[j], Advs[j]
@@ -264,7 +277,7 @@ class KothareProblem:
             u_inv = cp.Parameter(mb, nonneg=True, name="u_inv")
             self.X, self.u_inv = X, u_inv
             DY = cp.diag(u_inv) @ Y[list(struct.u_rows), :]
-            cons += [_psd(cp.bmat([[X, DY], [DY.T, Q]])), cp.diag(X) <= 1]
+            cons += [_psd(cp.bmat([[X, DY], [DY.T, Q]])), cp.diag(X) <= 1.0 - MARGIN]
         self.y_bound2 = None
         self._z_unnormalized = bool(struct.y_rows and struct.lk and form == "split")
         if struct.y_rows:
@@ -303,7 +316,7 @@ class KothareProblem:
                     else:
                         M = cp.bmat([[Z, CAQBY], [CAQBY.T, Q]])
                     cons.append(_psd(M))
-                cons.append(cp.diag(Z) <= 1)
+                cons.append(cp.diag(Z) <= 1.0 - MARGIN)
         if struct.nested:
             Qp = cp.Parameter((nz, nz), name="Q_prev")
             self.Q_prev = Qp
@@ -365,7 +378,8 @@ class KothareProblem:
         if self.y_bound2 is not None:
             self._y_inv_s = np.asarray(data.y_inv, float) * s
             with np.errstate(divide="ignore"):
-                vals["y_bound2"] = np.minimum(1.0 / self._y_inv_s ** 2, Y_BOUND2_CAP)
+                vals["y_bound2"] = (1.0 - MARGIN) * np.minimum(1.0 / self._y_inv_s ** 2,
+                                                               Y_BOUND2_CAP)
         if self.G is not None:
             vals["G"] = G / s
         if self.Q_prev is not None:

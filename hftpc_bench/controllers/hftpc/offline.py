@@ -163,7 +163,7 @@ class HFTPCOffline:
             sol = out.solution
             Qs.append(sol.Q * s ** 2)
             Fs.append(sol.F)
-            gammas.append(sol.gamma * s ** 2)
+            gammas.append(cert.gamma_certified * s ** 2)  # what (Q, Y) certify
             points.append(lmi_state(self.vset, hist))
             solve_s.append(out.solve_time_s)
         Q = np.array(Qs)

@@ -193,7 +193,7 @@ class HFTPC:
             res = self.solve_certified(prob, data)
         out, cert = res.outcome, res.cert
         if res.accepted:
-            return True, "certified", out.solution.gamma * s ** 2
+            return True, "certified", cert.gamma_certified * s ** 2  # certified_bound.py
         if cert is not None and not cert.certified:
             return False, f"no certified solution ({cert.reason})", float("nan")
         if self.out_of_time(out):
@@ -412,6 +412,8 @@ class HFTPC:
         if cert is not None:
             info["min_eig_rel"] = cert.min_eig_rel
             info["spectral_radius_max"] = cert.spectral_radius_max
+            if out.solution is not None:  # the solver's own variable, beside the certified
+                info["gamma_solver"] = out.solution.gamma * s ** 2
             if not cert.certified:
                 info["certificate"] = cert.reason
         if res.accepted:
@@ -422,7 +424,7 @@ class HFTPC:
             status = ("fallback" if res.fell_back else "inaccurate_certified" if res.inaccurate
                       else "optimal")
             return result(self._apply(F, vs, dev, center), status, certified=True, failed=False,
-                          gamma=out.solution.gamma * s ** 2, solve_time=out.solve_time_s,
+                          gamma=cert.gamma_certified * s ** 2, solve_time=out.solve_time_s,
                           iterations=out.iterations, F=F)
         if out.solution is not None and cert is not None and cert.q_min_eig > 0:
             info["rejected_F"] = out.solution.F.ravel().tolist()

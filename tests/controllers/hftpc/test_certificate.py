@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hftpc_bench.controllers.hftpc.certificate import certify
+from hftpc_bench.controllers.hftpc.certificate import SCALED_TOL, certify
 from hftpc_bench.controllers.hftpc.lmi_problem import KothareProblem
 from hftpc_bench.controllers.hftpc.lmi_records import LMIData, LMISolution
 from hftpc_bench.controllers.hftpc.online import build
@@ -194,8 +194,10 @@ def test_cuzzola_cold_inaccurate_point_is_rejected_in_the_scale_of_q() -> None:
     assert cert.bounds_ok and cert.q_min_eig > 0  # nothing else is wrong with it
     assert cert.min_eig_scaled < -1e-3 and cert.worst_block.startswith("vertex")
     assert "in the scale of Q and gamma" in cert.reason
-    # without the scaled check the point would pass
-    assert certify(struct, bad, data, scaled_tol=np.inf).certified
+    # without the scaled check the certified bound still rejects it: with Y shrunk, a
+    # vertex closed loop no longer keeps the ellipsoid invariant, so no gamma certifies it
+    loose = certify(struct, bad, data, scaled_tol=np.inf)
+    assert not loose.certified and loose.gamma_certified == np.inf
 
 
 def test_cuzzola_point_outside_the_ellipsoid_is_rejected() -> None:
@@ -252,3 +254,101 @@ def test_cuzzola_design_and_first_step_land_on_the_boundary_certified(tmp_path) 
     row0 = pd.read_parquet(out / "steps.parquet").iloc[0]
     assert row0["certified"] == 1.0
     assert row0["gamma"] == pytest.approx(GAMMA_BOUNDARY, rel=5e-3)
+
+
+# --------------------------------------------------------------------------- issue 24
+# the certificate bounds the reported numbers: the certified gamma and the closed loop
+
+
+def _scalar_structure(a: float = 1.2, b: float = 1.0):
+    from hftpc_bench.controllers.hftpc.lmi_records import LMIStructure
+    from hftpc_bench.controllers.hftpc.polytope import VertexSet
+
+    vs = VertexSet("scalar", (np.array([[a]]),), (np.array([[b]]),), (np.zeros((1, 1)),),
+                   "none", 1, C=(np.eye(1),), mode_index=(0,), modes=(0,), n=1)
+    return LMIStructure(vs, np.eye(1), np.eye(1))
+
+
+def test_unstable_gain_is_rejected_whatever_gamma() -> None:
+    """A = 1.2, B = 1, F = -0.19991: A + BF = 1.00009, an unstable closed loop. With
+    gamma / Q = 3e5 the vertex block's violation is ~1e-4 in Q's scale, which the scaled
+    tolerance alone let through; the certified bound finds that no gamma certifies the gain
+    (the closed loop does not keep the ellipsoid invariant), and the spectral radius check
+    rejects it on its own."""
+    struct = _scalar_structure()
+    Q = np.array([[4.0]])
+    F = 1.00009 - 1.2
+    data = LMIData(np.array([1.0]))  # x'Q^-1 x = 0.25
+    sol = LMISolution(Q, F * Q, 3e5 * 4.0)
+    cert = certify(struct, sol, data)
+    assert cert.spectral_radius_max == pytest.approx(1.00009)
+    assert not cert.certified
+    assert cert.min_eig_scaled > -SCALED_TOL  # what the scaled check alone let through
+    assert cert.gamma_certified == np.inf
+    assert "spectral radius 1.00009 >= 1" in cert.reason
+    assert "no gamma certifies the gain" in cert.reason
+    # the same gain with a stable closed loop (A + BF = 0.9) is certified, and its gamma
+    # is the smallest one the matrices certify, not the solver's variable
+    ok = certify(struct, LMISolution(Q, (0.9 - 1.2) * Q, 1e3), data)
+    assert ok.certified and ok.spectral_radius_max == pytest.approx(0.9)
+    # vertex block [Q - (Q^2 + Y^2)/g, aQ; aQ, Q] >= 0 iff g >= (Q^2 + Y^2) / (Q (1 - a^2))
+    g_min = (16.0 + (0.3 * 4.0) ** 2) / (4.0 * (1 - 0.81))
+    assert ok.gamma_certified == pytest.approx(0.25 * g_min, rel=1e-12)  # times x'Q^-1 x
+
+
+def test_spectral_radius_at_one_is_rejected_even_if_blocks_pass() -> None:
+    """The stability check itself: a gain the eigenvalue checks accept (tolerances relaxed
+    to infinity) is still rejected when a vertex closed loop has spectral radius >= 1."""
+    struct = _scalar_structure()
+    data = LMIData(np.array([1.0]))
+    sol = LMISolution(np.array([[4.0]]), np.array([[(1.0 - 1.2) * 4.0]]), 1e6)
+    cert = certify(struct, sol, data, tol=np.inf, scaled_tol=np.inf)
+    assert not cert.certified and cert.spectral_radius_max == pytest.approx(1.0)
+    assert "spectral radius 1 >= 1" in cert.reason
+
+
+def test_certified_gamma_is_what_q_and_y_certify() -> None:
+    """Any accepted point reports the gamma its (Q, Y) certify: lowering the solver's gamma
+    variable changes nothing in the reported bound, and that bound makes every vertex block
+    positive semidefinite (smallest eigenvalue >= 0 to rounding), 1 % below it does not."""
+    ctrl, struct, data, s = _cuzzola_problem()
+    res = ctrl.solve_certified(ctrl.problem(False, None), data)
+    assert res.accepted
+    sol, cert = res.outcome.solution, res.cert
+    g = cert.gamma_certified
+    assert g * s ** 2 >= GAMMA_BOUNDARY  # never below the true optimum
+    lowered = certify(struct, dataclasses.replace(sol, gamma=0.98 * sol.gamma), data,
+                      scaled_tol=np.inf, tol=np.inf)
+    assert lowered.gamma_certified == pytest.approx(g, rel=1e-9)
+    c = cert.ellipsoid
+    assert c <= 1.0
+    at = dataclasses.replace(sol, Q=c * sol.Q, Y=c * sol.Y, gamma=g)
+    ref = _scaled_reference(struct, at, data)
+    assert min(v for k, v in ref.items() if k.startswith("vertex")) > -1e-9
+    below = dataclasses.replace(at, gamma=0.99 * g)
+    ref = _scaled_reference(struct, below, data)
+    assert min(v for k, v in ref.items() if k.startswith("vertex")) < -1e-6
+
+
+def test_cuzzola_gamma_never_below_the_true_optimum_over_a_run(tmp_path) -> None:
+    """Every step of the Cuzzola run reports a certified gamma; at k = 0 it is >= 279.65
+    (the margin bisection's lower bracket; a solver's 279.652 was certified only from
+    285.45 on), and a run with uncertified steps does not read plain ok."""
+    import json
+
+    import pandas as pd
+    from typer.testing import CliRunner
+
+    from hftpc_bench.cli import app
+
+    out = tmp_path / "cuz"
+    res = CliRunner().invoke(app, ["run", str(CUZZOLA), "--controller", "hftpc", "--steps",
+                                   "12", "--out", str(out), "--quiet", "--no-plots"])
+    assert res.exit_code == 0, res.output
+    c = json.loads((out / "summary.json").read_text())["controllers"]["hftpc"]
+    steps = pd.read_parquet(out / "steps.parquet")
+    assert c["design"]["design_gamma"] >= GAMMA_BOUNDARY
+    assert steps["gamma"].iloc[0] >= GAMMA_BOUNDARY
+    n_unc = int((steps["certified"] == 0).sum())
+    assert c["uncertified_steps"] == n_unc
+    assert (c["status"] == "ok") == (n_unc == 0)
