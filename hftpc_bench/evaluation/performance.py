@@ -19,6 +19,7 @@ from hftpc_bench.evaluation.signals import (
     bool_array,
     check_ts,
     convergence_index,
+    on_sample_grid,
     pair_signal,
     window_mask,
 )
@@ -74,7 +75,7 @@ def convergence_time(
     i = convergence_index(ew, eps)
     if i is None:
         return NAN
-    return max(0.0, float(tw[i]) - start_eff)
+    return on_sample_grid(max(0.0, float(tw[i]) - start_eff), t)
 
 
 def chattering_interval(
@@ -239,7 +240,7 @@ def detection_delay(t: Any, detected: Any, onset: float | None) -> float:
     idx = np.flatnonzero(mask & d)
     if idx.size == 0:
         return NAN
-    return max(0.0, float(t[idx[0]]) - onset)
+    return on_sample_grid(max(0.0, float(t[idx[0]]) - onset), t)
 
 
 def fault_estimation_rms(true: Any, est: Any, mask: Any = None) -> float:

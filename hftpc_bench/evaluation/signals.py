@@ -68,6 +68,21 @@ def time_tolerance(t: np.ndarray) -> float:
     return 1e-12
 
 
+def on_sample_grid(d: float, t: np.ndarray) -> float:
+    """A duration between two sample instants, snapped to a whole number of sample periods
+    when it is one to rounding (t = k Ts in floating point makes 6.0 - 5.999999999 read
+    4.4e-16 s instead of 0, or 0.30000000000000004 instead of 0.3); unchanged otherwise."""
+    if not math.isfinite(d) or t.size < 2:
+        return d
+    dt = np.diff(t)
+    dt = dt[np.isfinite(dt) & (dt > 0)]
+    if not dt.size:
+        return d
+    ts = float(np.median(dt))
+    k = round(d / ts)
+    return round(k * ts, 12) if abs(d - k * ts) <= 1e-6 * ts else d
+
+
 def window_mask(t: np.ndarray, start: float | None, end: float | None) -> tuple[np.ndarray, float]:
     """Boolean mask of the samples in [start, end) and the effective start time."""
     tol = time_tolerance(t)

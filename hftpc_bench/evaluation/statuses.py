@@ -25,3 +25,21 @@ def status_group(word: str) -> str:
     """The group of a status word; an unknown word is "failed" (never read as a success)."""
     return STATUS_GROUPS.get(str(word), "failed")
 
+
+
+#: The run statuses of a controller's summary (summary.json `status`): "ok" only when no step
+#: was left without a certified solution; "uncertified" when the run completed but some steps
+#: kept the previous gain because their LMI solution was not certified (the count is
+#: `uncertified_steps`; `run_status_text` prints it).
+RUN_STATUSES = ("ok", "uncertified", "growing", "diverged", "failed")
+
+
+def run_status_text(status: str, uncertified_steps: object) -> str:
+    """The status as printed: "uncertified" carries its count ("ok except 7 uncertified")."""
+    if status == "uncertified":
+        try:
+            n = int(uncertified_steps)  # type: ignore[call-overload]
+        except (TypeError, ValueError):
+            return "ok except uncertified steps"
+        return f"ok except {n} uncertified step{'s' if n != 1 else ''}"
+    return str(status)

@@ -354,7 +354,7 @@ def summarize_controller(
     elif stability.verdict == "growing":
         run_status = "growing"
     else:
-        run_status = "ok"
+        run_status = "uncertified" if uncertified else "ok"  # never plain ok (statuses.py)
 
     return ControllerSummary(
         status=run_status,

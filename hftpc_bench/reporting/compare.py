@@ -37,15 +37,44 @@ def _with_n(v, entry, path) -> str:
     return fmt_value(v) if v is None or n is None else f"{fmt_value(v)} (n={n})"
 
 
+#: below this magnitude a figure is float noise (IAE of a run at rest, a time of 4e-16 s):
+#: a ratio of two such figures, or of one to a real value, is not printed
+NOISE = 1e-12
+
+
+def _steps_of(s: dict) -> object:
+    meta = s.get("meta") if isinstance(s.get("meta"), dict) else {}
+    return meta.get("steps")
+
+
 def different_runs(a: dict, b: dict) -> list[str]:
-    """Why the two runs are not the same experiment (scenario name or content hash differ)."""
+    """Why the two runs are not the same experiment: scenario name or content hash, number
+    of steps or seed differ (a 400-step run against a 100-step one compares two horizons)."""
     out = []
     if a.get("scenario") != b.get("scenario"):
         out.append(f"the scenarios differ ({a.get('scenario')} vs {b.get('scenario')})")
     elif a.get("scenario_hash") != b.get("scenario_hash"):
         out.append(f"the scenario files differ (hash {a.get('scenario_hash')} vs "
                    f"{b.get('scenario_hash')})")
+    if _steps_of(a) != _steps_of(b):
+        out.append(f"the runs have different lengths ({_steps_of(a)} vs {_steps_of(b)} "
+                   "steps)")
+    if a.get("seed") != b.get("seed"):
+        out.append(f"the seeds differ ({a.get('seed')} vs {b.get('seed')})")
     return out
+
+
+def ratio_cell(va: object, vb: object) -> tuple[str, bool]:
+    """(B/A as printed, whether it is a ratio): "noise" when either figure is float noise
+    (|v| < NOISE) and they are not both exactly 0; "—" when a figure is missing."""
+    if not (isinstance(va, (int, float)) and isinstance(vb, (int, float))) or isinstance(
+            va, bool) or isinstance(vb, bool):
+        return fmt_value(None), False
+    if va == 0 and vb == 0:
+        return "same (0)", False
+    if abs(va) < NOISE or abs(vb) < NOISE:
+        return "noise", False
+    return fmt_value(vb / va), True
 
 
 def compare_runs(run_a: Path | str, run_b: Path | str) -> str:
@@ -64,11 +93,10 @@ def compare_runs(run_a: Path | str, run_b: Path | str) -> str:
         cells = [label]
         for n in names:
             va, vb = _get(a["controllers"][n], path), _get(b["controllers"][n], path)
-            ratio = (vb / va) if isinstance(va, (int, float)) and isinstance(vb, (int, float)) \
-                and va not in (0, None) else None
+            text, is_ratio = ratio_cell(va, vb)
             ea, eb = a["controllers"][n], b["controllers"][n]
             cells += [_with_n(va, ea, path), _with_n(vb, eb, path),
-                      fmt_value(ratio) + (mark if ratio is not None else "")]
+                      text + (mark if is_ratio else "")]
         lines.append("| " + " | ".join(cells) + " |")
     only = sorted(set(a["controllers"]) ^ set(b["controllers"]))
     if only:

@@ -12,6 +12,7 @@ from typing import Any
 
 from hftpc_bench.errors import InputError
 from hftpc_bench.evaluation.metrics import METRIC_DEFINITIONS
+from hftpc_bench.evaluation.statuses import run_status_text
 from hftpc_bench.evaluation.timing import step_time_ratio
 from hftpc_bench.evaluation.tracking import TRACKING_DEFINITIONS
 from hftpc_bench.reporting.cells import (
@@ -177,7 +178,7 @@ def _onsets_shown(ctrls: Mapping[str, Mapping]) -> str:
 
 def _status(c: Mapping) -> str:
     # the loop's own ending (interrupted, timeout, design_failed, ...) when it says more
-    status = c.get("status", DASH)
+    status = run_status_text(c.get("status", DASH), c.get("uncertified_steps"))
     run_status = c.get("run_status")
     if run_status and run_status not in ("ok", status):
         status = f"{status}, {run_status}"
@@ -454,7 +455,8 @@ def table_markdown(summary: Mapping, meta: Mapping) -> str:
         if value_at(ctrls[n], "stability", "verdict") == "growing":
             lines.append("")
             lines.append(_growing_sentence(n, ctrls[n]))
-    bad = [n for n in names if ctrls[n].get("status") not in ("ok", "growing", None)]
+    bad = [n for n in names if ctrls[n].get("status") not in ("ok", "growing", "uncertified",
+                                                                 None)]
     for n in bad:
         lines.append("")
         lines.append(

@@ -32,10 +32,11 @@ from typing import Any
 import numpy as np
 
 from hftpc_bench.errors import InputError, RunFailedError
-from hftpc_bench.evaluation.metrics import json_safe, shifted_geometric_mean
+from hftpc_bench.evaluation.metrics import json_safe
+from hftpc_bench.evaluation.success import VIOLATION_TOL, bound_scale, failure_reasons
 from hftpc_bench.spec.testsets import TestSet
+from hftpc_bench.studies import suite_scores as scores
 
-VIOLATION_TOL = 1e-6  # of max(1, |bound|): what counts as a constraint violation
 
 
 def _known_values(sc, log, summary: dict) -> dict[str, Any]:
@@ -77,26 +78,7 @@ def _closed_loop_cost(sc, log) -> tuple[float, str]:
 
 
 def _reasons(summary: dict, sc) -> list[str]:
-    why = []
-    rs = summary.get("run_status", "failed")
-    if rs != "ok":
-        why.append(f"run {rs}" + (f": {summary.get('message')}" if summary.get("message") else ""))
-    met = summary.get("metrics") or {}
-    if rs == "ok" and met.get("convergence_time_s") is None:
-        why.append("not converged into the band")
-    b = sc.model.bounds
-    finite = np.concatenate([np.asarray(v, float).ravel() for v in
-                             (b.u_min, b.u_max, b.y_min, b.y_max)])
-    finite = finite[np.isfinite(finite)]
-    scale = max(1.0, float(np.abs(finite).max())) if finite.size else 1.0
-    viol = met.get("max_violation")
-    if viol is not None and viol > VIOLATION_TOL * scale:
-        why.append(f"constraint violation {viol:.3g}")
-    if int(summary.get("failed_steps") or 0):
-        why.append(f"{summary['failed_steps']} failed step(s) (fallback applied)")
-    if int(summary.get("uncertified_steps") or 0):
-        why.append(f"{summary['uncertified_steps']} uncertified step(s)")
-    return why
+    return failure_reasons(summary, bound_scale(sc))
 
 
 MEMORY_LIMIT_GB = 4.0  # address space per worker process (HFTPC_SUITE_MEMORY_GB overrides)
@@ -147,7 +129,7 @@ def suite_task(spec: dict) -> dict:
         row.update({
             "run_status": summary.get("run_status"), "success": not why,
             "reasons": "; ".join(why), "steps_run": int(summary.get("steps_run") or 0),
-            "steps_total": sc.steps,
+            "steps_total": sc.steps, "Ts_ms": 1000.0 * float(sc.Ts),
             "step_ms_median": (timing.get("step_ms") or {}).get("median"),
             "solve_ms_median": (timing.get("solve_ms") or {}).get("median"),
             "cost": None if cost is None or not math.isfinite(float(cost)) else float(cost),
@@ -322,45 +304,11 @@ def run_suite(ts: TestSet, *, controllers: list[str] | None = None, workers: int
     return SuiteOutcome(out_dir, report, wall, desc)
 
 
-def _ratios(rows: list[dict], key: str) -> dict[str, dict[str, float]]:
-    """value / best value among the successful controllers of each problem (inf: failed)."""
-    by_p: dict[str, dict[str, dict]] = {}
-    for r in rows:
-        by_p.setdefault(r["problem"], {})[r["controller"]] = r
-    out: dict[str, dict[str, float]] = {}
-    for p, rs in by_p.items():
-        ok = {c: r.get(key) for c, r in rs.items()
-              if r.get("success") and r.get(key) is not None and math.isfinite(r[key])}
-        best = min(ok.values()) if ok else None
-        out[p] = {c: (ok[c] / best if best and best > 0 else (1.0 if c in ok else math.inf))
-                  if c in ok else math.inf for c in rs}
-    return out
-
-
 def build_report(ts: TestSet, rows: list[dict]) -> dict:
+    """The report's figures by qpbenchmark's rules (suite_scores.py); a task with a failed
+    known answer is marked a failure in `rows` (in place) before anything is scored."""
     ctrls = list(dict.fromkeys(r["controller"] for r in rows))
     problems = list(dict.fromkeys(r["problem"] for r in rows))
-    t_ratio, c_ratio = _ratios(rows, "step_ms_median"), _ratios(rows, "cost")
-    # like with like: the problems on which every controller that ran there succeeded
-    common = [p for p in problems if all(math.isfinite(v) for v in t_ratio[p].values())]
-    per_ctrl = {}
-    for c in ctrls:
-        rc = [r for r in rows if r["controller"] == c]
-        n_ok = sum(bool(r.get("success")) for r in rc)
-        per_ctrl[c] = {
-            "problems": len(rc), "successes": n_ok,
-            "success_rate": n_ok / len(rc) if rc else float("nan"),
-            "sgm_step_time_ratio": shifted_geometric_mean(
-                [t_ratio[p][c] for p in common if c in t_ratio[p]]),
-            "sgm_cost_ratio": shifted_geometric_mean(
-                [c_ratio[p][c] for p in common if math.isfinite(c_ratio[p].get(c, math.inf))]),
-            "sgm_problems": sum(c in t_ratio[p] for p in common),
-            "median_step_ms": float(np.median([r["step_ms_median"] for r in rc
-                                               if r.get("step_ms_median") is not None]))
-            if any(r.get("step_ms_median") is not None for r in rc) else float("nan"),
-        }
-    failures = [{"problem": r["problem"], "controller": r["controller"],
-                 "reasons": r.get("reasons", "")} for r in rows if not r.get("success")]
     checks = []
     pmap = {p.id: p for p in ts.problems}
     rmap = {(r["problem"], r["controller"]): r for r in rows}
@@ -373,23 +321,27 @@ def build_report(ts: TestSet, rows: list[dict]) -> dict:
                            "published": list(k.value), "rtol": k.rtol, "atol": k.atol,
                            "measured": got, "pass": ok, "text": text, "source": k.source,
                            "note": k.note})
+    scores.apply_known_answers(rows, checks)
+    t_ratio, t_sgm = scores.ratios(rows, problems, ctrls, "step_ms_median")
+    c_ratio, c_sgm = scores.ratios(rows, problems, ctrls, "cost")
+    per_ctrl = scores.per_controller(rows, problems, ctrls, t_sgm, c_sgm)
+    failures = [{"problem": r["problem"], "controller": r["controller"],
+                 "reasons": r.get("reasons", "")} for r in rows if not r.get("success")]
+    common = [p for p in problems if all(math.isfinite(v) for v in t_ratio[p].values())]
     return {"testset": ts.name, "description": ts.description, "file": ts.file,
             "controllers": ctrls, "n_problems": len(problems),
             "commonly_solved": len(common), "per_controller": per_ctrl,
+            "sgm_problems": len(problems), "sgm_warning": scores.sgm_warning(len(problems)),
             "step_time_ratios": t_ratio, "cost_ratios": c_ratio,
+            "step_time_ratios_at_budget": t_sgm, "cost_ratios_at_budget": c_sgm,
             "failures": failures, "known_answers": checks,
             "known_answers_passed": sum(c["pass"] for c in checks),
             "provenance": {p.id: p.provenance for p in ts.problems},
             "definitions": {
-                "success": "run ok (no divergence, no error), converged into the band, no "
-                           f"constraint violation beyond {VIOLATION_TOL:g} x max(1, |bound|), "
-                           "no failed and no uncertified step",
-                "sgm": "shifted geometric mean (shift 10) of value / best value on the "
-                       "problem, over the problems on which every controller run there "
-                       "succeeded (n per controller in the table)",
+                **scores.DEFINITIONS,
+                "violation": f"beyond {VIOLATION_TOL:g} x max(1, |bound|)",
                 "step_time": "median per-step controller time of the closed loop (ms)",
-                "cost": "sum_k x'Q0x + u'R0u over the run (regulation), else ISE",
-                "profile": "Dolan-More: share of problems with ratio <= tau (failure: never)"}}
+                "cost": "sum_k x'Q0x + u'R0u over the run (regulation), else ISE"}}
 
 
 def performance_profiles(report: dict, fig_dir: Path) -> list[Path]:
@@ -442,16 +394,20 @@ def markdown(rep: dict) -> str:
              f"({run.get('executor')}; load average {run.get('load_average_1min_at_start', 0):.2f}"
              f" at start, {run.get('load_average_1min_at_end', 0):.2f} at end; the tasks' own "
              f"CPU time {run.get('tasks_cpu_s', 0):.0f} s in all).", "",
-             "| controller | success rate | solved | SGM step-time ratio | SGM cost ratio | "
-             "SGM over | median step (ms) |", "|---|---:|---:|---:|---:|---:|---:|"]
+             "| controller | success rate | solved | not run | SGM step-time ratio (n) | "
+             "SGM cost ratio (n) | median step (ms) |", "|---|---:|---:|---:|---:|---:|---:|"]
     for c, s in rep["per_controller"].items():
+        n = s["sgm_problems"]
         lines.append(f"| {c} | {100 * s['success_rate']:.1f} % | {s['successes']} / "
-                     f"{s['problems']} | {_f(s['sgm_step_time_ratio'])} | "
-                     f"{_f(s['sgm_cost_ratio'])} | {s['sgm_problems']} | "
-                     f"{_f(s['median_step_ms'])} |")
+                     f"{s['problems']} | {s.get('not_run', 0)} | "
+                     f"{_f(s['sgm_step_time_ratio'])} (n = {n}) | "
+                     f"{_f(s['sgm_cost_ratio'])} (n = {n}) | {_f(s['median_step_ms'])} |")
     d = rep["definitions"]
-    lines += ["", f"SGM: {d['sgm']}; {rep['commonly_solved']} such problems. Step time: "
-              f"{d['step_time']}. Cost: {d['cost']}. Success: {d['success']}.", ""]
+    if rep.get("sgm_warning"):
+        lines += ["", rep["sgm_warning"]]
+    lines += ["", f"SGM: {d['sgm']}. Profiles: {d['profile']}. Step time: "
+              f"{d['step_time']}. Cost: {d['cost']}. Success: {d['success']}; a constraint "
+              f"violation is one {d['violation']}.", ""]
     if rep["known_answers"]:
         lines += [f"## Known answers: {rep['known_answers_passed']} of "
                   f"{len(rep['known_answers'])} pass", "",

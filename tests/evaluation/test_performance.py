@@ -158,3 +158,21 @@ def test_convergence_properties(values: list[float], eps: float) -> None:
         assert -eps <= lo <= hi <= eps
         elo, ehi = M.error_range(e)
         assert elo <= lo and hi <= ehi
+
+
+def test_times_are_on_the_sample_grid_not_float_noise() -> None:
+    """t accumulated in floating point (t(k+1) = t(k) + 0.1, as a loop's clock): the
+    convergence time from the sample nearest 6.0 s of a signal already in the band is 0
+    (not 8.9e-16 s), and 3 samples later 0.3 (not 0.30000000000000004); a detection 2
+    samples after the onset reads 0.2."""
+    from hftpc_bench.evaluation import performance as P
+
+    t = np.cumsum(np.full(120, 0.1)) - 0.1
+    assert t[63] - 6.0 != 0.3 and t[60] != 6.0  # the grid itself is not exact
+    e = np.zeros(120)
+    assert P.convergence_time(t, e, 0.05, start=6.0 - 1e-9) == 0.0
+    e[60:63] = 1.0
+    assert P.convergence_time(t, e, 0.05, start=6.0) == 0.3
+    det = t >= t[62]
+    assert P.detection_delay(t, det, 6.0) == 0.2
+    assert P.convergence_time(t, e, 0.05, start=6.05) == pytest.approx(0.25)  # off-grid kept

@@ -239,3 +239,44 @@ def test_servo_network_times_are_over_the_solver_steps(tmp_path: Path) -> None:
     assert f"Per solved step, {r['faster_per_solved_step']} is faster" in table
     assert "hftpc: 26 of 99 timed steps; qp-mpc: 99 of 99 timed steps" in table
     assert "26 / 26 / 65 / 8 (of 99)" in table
+
+
+@pytest.mark.parametrize(("factor_over_window", "verdict"),
+                         [(1.6, "bounded"), (1.9, "bounded"), (2.2, "converging"),
+                          (1 / 1.6, "bounded")])
+def test_converging_needs_the_stated_factor_over_the_window(factor_over_window, verdict):
+    """`converging` only when the fitted trend divides ||dx|| by GROWTH_FACTOR (2) over the
+    window: a decay by 1.6 or 1.9 is `bounded` (a threshold halved to log(2)/2 would call it
+    converging), by 2.2 `converging`; a growth by 1.6 is `bounded` too."""
+    n_win = 100  # the fitted window: the last half of 200 increments
+    r = factor_over_window ** (-1.0 / (n_win - 1))
+    d = r ** np.arange(200)  # constant ratio over the whole run: no start-up transient
+    x = np.cumsum(np.concatenate([[0.0], d]))[:, None]
+    g = M.closed_loop_growth(x)
+    assert g["window_steps"] == n_win
+    assert g["verdict"] == verdict
+
+
+def test_compare_warns_on_different_steps_and_seeds(nominal_run: Path, tmp_path: Path) -> None:
+    """A 400-step seed-0 run against a 100-step seed-1 run of the same scenario file: the
+    warning names both differences and every ratio is marked."""
+    other = tmp_path / "other"
+    other.mkdir()
+    s = json.loads((nominal_run / "summary.json").read_text())
+    s["meta"]["steps"] = 100
+    s["seed"] = int(s["seed"]) + 1
+    (other / "summary.json").write_text(json.dumps(s))
+    out = compare_runs(nominal_run, other)
+    assert "WARNING" in out and "different lengths (400 vs 100 steps)" in out
+    assert f"the seeds differ ({s['seed'] - 1} vs {s['seed']})" in out
+    assert "| 1 * |" in out
+
+
+def test_compare_calls_float_noise_noise() -> None:
+    from hftpc_bench.reporting.compare import ratio_cell
+
+    assert ratio_cell(4.4e-16, 0.3) == ("noise", False)
+    assert ratio_cell(1e-16, 2e-16) == ("noise", False)
+    assert ratio_cell(0.0, 0.0) == ("same (0)", False)
+    assert ratio_cell(2.0, 1.0)[1] is True
+    assert ratio_cell(None, 1.0)[1] is False

@@ -102,7 +102,7 @@ def test_summarize_controller_keys_and_values() -> None:
         "tight_band",
     }
     m = s["metrics"]
-    assert s["status"] == "ok"
+    assert s["status"] == "uncertified"  # step 9 is uncertified: never plain ok
     assert m["band"] == pytest.approx(0.02)  # A = |e(0)| = 1
     assert 0.1 * math.log(50) <= m["convergence_time_s"] <= 0.1 * math.log(50) + 0.01
     assert 0.05 * math.log(25) <= m["convergence_time_faulty_s"] <= 0.05 * math.log(25) + 0.01
@@ -193,3 +193,22 @@ def test_setpoint_steps_end_the_initial_phase() -> None:
                                steps_total=60)
     # converged 1.0 s after the start, judged before the set-point step at 3.0 s
     assert s["metrics"]["convergence_time_s"] == pytest.approx(1.0)
+
+
+def test_faulty_convergence_time_is_the_worst_of_two_fault_phases() -> None:
+    """Two fault phases: the error returns into the band 0.3 s after the first onset (2.0 s)
+    and 1.0 s after the second (5.0 s). The faulty-case convergence time is the worst phase
+    (1.0 s; the min would read 0.3 s), and each phase's own figure is kept."""
+    Ts = 0.1
+    t = np.arange(90) * Ts
+    r = np.ones_like(t)
+    y = np.ones_like(t)
+    y[(t > 1.95) & (t < 2.25)] = 0.5  # out of the band for 0.3 s after 2.0 s
+    y[(t > 4.95) & (t < 5.95)] = 0.5  # out of the band for 1.0 s after 5.0 s
+    df = pd.DataFrame({"k": np.arange(90), "t": t, "r_0": r, "ytrue_0": y, "u_0": 0.0})
+    s = summarize(df, Ts=Ts, band_abs=0.02, band_rel=0.0, fault_onsets=[2.0, 5.0],
+                  steps_total=90)
+    met = s["metrics"]
+    assert met["convergence_time_faulty_per_phase_s"] == [pytest.approx(0.3),
+                                                          pytest.approx(1.0)]
+    assert met["convergence_time_faulty_s"] == pytest.approx(1.0)

@@ -126,3 +126,25 @@ def test_a_failed_design_reads_as_failed_not_as_zero_counts() -> None:
     assert rows["Failed steps"] == ["—", "0"] and rows["Uncertified steps"] == ["—", "0"]
     assert rows["Deadline misses (step > Ts)"] == ["—", "0"]
     assert rows["Run status (steps run / total)"][0] == "failed, design_failed (0 / 10)"
+
+
+def test_table_intervals_read_low_then_high() -> None:
+    """Every interval row reads 'lo ~ hi' whatever order the numbers are stored in: the
+    chattering intervals from summary.json's [lo, hi], and the faulty-case convergence
+    time from the per-phase times (stored in phase order, here the slower phase first)."""
+    import copy
+
+    _, summary = synthetic_run()
+    s = copy.deepcopy(summary)
+    for c in s["controllers"].values():
+        c["metrics"]["convergence_time_faulty_per_phase_s"] = [1.0, 0.3]
+        c["metrics"]["chattering_interval"] = [-0.1, 1.8]
+        c["metrics"]["error_range"] = [-1.5, 0.6]
+    rows = dict(table_rows(s, s["meta"]))
+    assert rows["Convergence time, faulty case (s)"] == ["0.3 ~ 1.0"] * len(s["controllers"])
+    assert rows["Error dynamics (rad)"] == ["−1.5 ~ 0.6"] * len(s["controllers"])
+    for name, cells in rows.items():  # no interval anywhere reads high ~ low
+        for cell in cells:
+            if " ~ " in cell:
+                lo, hi = (float(v.replace("−", "-").split()[0]) for v in cell.split(" ~ "))
+                assert lo <= hi, (name, cell)

@@ -3,8 +3,9 @@
 docs/formulations.md section 2: after every solve, every LMI block is rebuilt from the returned
 numbers, symmetrized, and its smallest eigenvalue is taken relative to the block's norm. A
 gain is certified only if every block passes (relative eigenvalue >= -tol), Q is positive
-definite and the input/output bound inequalities hold. The closed-loop spectral radius per
-vertex is computed for the report only: it is not part of the proof.
+definite, the input/output bounds hold over the ellipsoid the matrices certify, some gamma
+certifies the vertex blocks (certified_bound.py: the gamma reported is that one, never the
+solver's variable) and every vertex closed loop has spectral radius < 1.
 
 The blocks are those of textbook_blocks.py (the readable reference), filled into one stack
 laid out by `CertifyPlan` (lmi_records.py).
@@ -216,8 +217,9 @@ def _scaled_min_eigs(p: CertifyPlan, S: np.ndarray, sol: LMISolution) -> np.ndar
 #: solver's feasibility residual (Clarabel 1e-8 in its own scaling), which reads up to
 #: 6e-5 after the congruence by a Q whose smallest eigenvalue is 5e-4 (Cuzzola spring-mass,
 #: pendulum); the infeasible points the check must reject read -4e-3 (x'Q^-1 x = 1.0087)
-#: and -5e-2 (the spring-mass vertex blocks at gamma 275.39). A violation of 1e-4 here means
-#: the cost bound and the invariant ellipsoid hold to a factor 1 +- 1e-4.
+#: and -5e-2 (the spring-mass vertex blocks at gamma 275.39). It screens for solver trouble;
+#: it is NOT a bound on the reported gamma (1e-4 in Q's scale can be ~2 % of gamma): the
+#: reported gamma and the bounds come from certified_bound.py, which is exact.
 SCALED_TOL = 1e-4
 
 

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from hftpc_bench.evaluation.success import bound_scale, failure_reasons
 from hftpc_bench.spec.yaml_source import SourceDoc
 from hftpc_bench.studies.sweep.spec import Sweep, Task, doc_with
 
@@ -102,6 +103,9 @@ def run_task(spec: dict) -> dict:
         row["run_status"] = summary.get("run_status", run.status)
         row["message"] = summary.get("message") or ""
         row["n_events"] = len(summary.get("events") or [])
+        why = failure_reasons(summary, bound_scale(sc))
+        row["success"] = not why
+        row["reasons"] = "; ".join(why)
         flat: dict[str, Any] = {}
         for key in ("metrics", "timing", "wall", "status_counts"):
             _flatten(summary.get(key) or {}, key, flat)
@@ -111,9 +115,11 @@ def run_task(spec: dict) -> dict:
         row["traceback"] = ""
     except Exception as exc:  # noqa: BLE001 - failure is a result, recorded in the row
         row.update({"steps": int(spec["steps"] or 0), "status": "error", "run_status": "error",
+                    "success": False,
                     "message": f"{type(exc).__name__}: {exc}",
                     "traceback": "".join(traceback.format_exception(exc)[-6:])})
-    row["success"] = row["status"] == "ok" and row["run_status"] == "ok"
+    row.setdefault("success", False)  # evaluation/success.py: the suite's meaning
+    row.setdefault("reasons", row.get("message", ""))
     row["warnings"] = " | ".join(caught)[:2000]
     row["task_wall_s"] = time.perf_counter() - t0
     row["worker"] = f"{os.uname().nodename}:{os.getpid()}" if hasattr(os, "uname") else str(

@@ -103,3 +103,15 @@ def test_tolerance_is_widened_only_when_the_environment_differs(own_baseline: Pa
         assert passes == line.startswith("deterministic: ok (")
     else:
         assert "(rtol 1e-06, atol 1e-08)" in definitions and "tolerance widened" not in definitions
+
+
+@pytest.mark.parametrize(("base", "cur", "same"),
+                         [(1.0, None, False), (None, 1.0, False), (None, None, True),
+                          (1.0, 1.0, True), (1.0, 2.0, False)])
+def test_a_metric_that_becomes_none_is_a_difference(base, cur, same) -> None:
+    """A headline metric that was a number and is now None (e.g. a run that stopped
+    converging) fails the gate, and so does the reverse; None against None passes."""
+    from hftpc_bench.studies.regress.deterministic import _metric_close, tolerances_for
+
+    for env_same in (True, False):
+        assert _metric_close(cur, base, tolerances_for(env_same)) is same
