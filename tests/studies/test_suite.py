@@ -140,3 +140,59 @@ def test_seed_set_references_the_shipped_scenarios():
     files = {p.file for p in seed.problems}
     assert files == {str((SCENARIOS / f"{n}.yaml").resolve()) for n in
                      ("fuzzy_pendulum", "hybrid_arm", "switched_process", "servo_network")}
+
+
+def _rows(**succ):
+    """Rows of two problems p, q for the controllers given as name=(p ok, q ok)."""
+    rows = []
+    for c, oks in succ.items():
+        for pid, ok, ms, cost in (("p", oks[0], 2.0, 4.0), ("q", oks[1], 1.0, 1.0)):
+            rows.append({"problem": pid, "controller": c, "success": ok, "Ts_ms": 100.0,
+                         "step_ms_median": ms * (1 + (c == "b")), "cost": cost,
+                         "reasons": "" if ok else "run diverged"})
+    return rows
+
+
+def test_sgm_is_over_every_problem_with_failures_at_the_budget():
+    """qpbenchmark's rule: the same problems for every controller, a failure at the budget
+    (step time at Ts = 100 ms, cost at 10 x the best success), one denominator (every
+    problem of the set) for the success rate and the profiles."""
+    from hftpc_bench.spec.testsets import Problem, TestSet
+
+    ts = TestSet("t", "", "t.yaml", ("a", "b"), (Problem("p", "", "f", "x", ("a", "b")),
+                                                 Problem("q", "", "f", "x", ("a",))))
+    rows = [r for r in _rows(a=(True, True), b=(True, False)) if not (
+        r["problem"] == "q" and r["controller"] == "b")]  # b was not run on q
+    rep = build_report(ts, rows)
+    a, b = rep["per_controller"]["a"], rep["per_controller"]["b"]
+    assert a["sgm_problems"] == b["sgm_problems"] == 2  # the same set for both
+    assert a["success_rate"] == 1.0 and b["success_rate"] == 0.5  # b: 1 of 2, not 1 of 1
+    assert b["not_run"] == 1 and b["sgm_failures_at_budget"] == 1
+    # b on q at the budget: 100 ms / 1 ms best, cost 10 x best
+    assert rep["step_time_ratios_at_budget"]["q"]["b"] == pytest.approx(100.0)
+    assert rep["cost_ratios_at_budget"]["q"]["b"] == pytest.approx(10.0)
+    assert rep["step_time_ratios"]["q"].get("b", math.inf) == math.inf  # profile: never
+    from hftpc_bench.evaluation.timing import shifted_geometric_mean
+    assert b["sgm_step_time_ratio"] == pytest.approx(shifted_geometric_mean([2.0, 100.0]))
+    assert "fewer than 10" in rep["sgm_warning"]
+    from hftpc_bench.studies.suite import markdown
+
+    md = markdown(rep)
+    assert "(n = 2)" in md and "fewer than 10" in md
+
+
+def test_a_wrong_known_answer_is_a_failure():
+    """A task whose known answer fails is not a success, whatever its closed loop did."""
+    from hftpc_bench.spec.testsets import Problem, TestSet
+
+    k = Known("gamma0", "a", (2.0,), 1e-3, 0.0, "", "")
+    ts = TestSet("t", "", "t.yaml", ("a", "b"),
+                 (Problem("p", "", "f", "x", ("a", "b"), known=(k,)),))
+    rows = [r for r in _rows(a=(True, True), b=(True, True)) if r["problem"] == "p"]
+    rows[0]["known_values"] = {"gamma0": 2.5}
+    rep = build_report(ts, rows)
+    assert rep["per_controller"]["a"]["success_rate"] == 0.0
+    assert rep["per_controller"]["b"]["success_rate"] == 1.0
+    assert rep["failures"][0]["controller"] == "a"
+    assert "known answer gamma0 wrong" in rep["failures"][0]["reasons"]
+    assert rep["step_time_ratios"]["p"] == {"a": math.inf, "b": 1.0}

@@ -70,8 +70,11 @@ Y_BOUND2_CAP = 1e6  # cap of the squared scaled output bound of the L-K split fo
 MARGIN = 1e-6
 #: margin of the vertex blocks in the scale of Q: [Q - S, .; ., Q] becomes
 #: [(1 - VERTEX_MARGIN) Q - S, .; ., (1 - VERTEX_MARGIN) Q], i.e. the block >= VERTEX_MARGIN
-#: diag(Q, Q), the scale the certificate checks in (certificate._scaled_min_eigs).
-VERTEX_MARGIN = 1e-5
+#: diag(Q, Q), the scale the certificate checks in (certificate._scaled_min_eigs). Measured
+#: (docs/methods.md): 3e-6 keeps the Cuzzola spring-mass points strictly inside (certified
+#: design gamma 279.714, no uncertified step) for ~2e-6 of gamma on Kothare ex. 1; 1e-5 made
+#: a delayed test plant's step "optimal_inaccurate", 3e-5 made Clarabel fail on Cuzzola.
+VERTEX_MARGIN = 3e-6
 
 
 def _psd(M: Any) -> cp.Constraint:
@@ -248,15 +251,16 @@ class KothareProblem:
                 low = Qm - Ad @ W @ Ad.T if (struct.lk and not _zero(Ad)) else Qm
                 cons.append(_psd(cp.bmat([[Qm - S, AQBY.T], [AQBY, low]])))
         else:
+            Qm = (1.0 - VERTEX_MARGIN) * Q
             for j in range(vs.size):
                 A, B, Ad = Avs[j], Bvs[j], Advs[j]
                 AQBY = A @ Q + B @ Y
                 if struct.lk:
                     n = nz
                     M = cp.bmat([
-                        [Q, z((n, n)), AQBY.T, om * (Q @ Wh.T), om * (Y.T @ Rh.T), Q],
+                        [Qm, z((n, n)), AQBY.T, om * (Q @ Wh.T), om * (Y.T @ Rh.T), Q],
                         [z((n, n)), W, W @ Ad.T, z((n, r)), z((n, m)), z((n, n))],
-                        [AQBY, Ad @ W, Q, z((n, r)), z((n, m)), z((n, n))],
+                        [AQBY, Ad @ W, Qm, z((n, r)), z((n, m)), z((n, n))],
                         [om * (Wh @ Q), z((r, n)), z((r, n)), g * np.eye(r), z((r, m)),
                          z((r, n))],
                         [om * (Rh @ Y), z((m, n)), z((m, n)), z((m, r)), g * np.eye(m),
@@ -265,8 +269,8 @@ class KothareProblem:
                     ])
                 else:
                     M = cp.bmat([
-                        [Q, AQBY.T, om * (Q @ Wh.T), om * (Y.T @ Rh.T)],
-                        [AQBY, Q, z((nz, r)), z((nz, m))],
+                        [Qm, AQBY.T, om * (Q @ Wh.T), om * (Y.T @ Rh.T)],
+                        [AQBY, Qm, z((nz, r)), z((nz, m))],
                         [om * (Wh @ Q), z((r, nz)), g * np.eye(r), z((r, m))],
                         [om * (Rh @ Y), z((m, nz)), z((m, r)), g * np.eye(m)],
                     ])

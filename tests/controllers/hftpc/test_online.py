@@ -96,10 +96,10 @@ def test_single_vertex_unconstrained_equals_lqr() -> None:
     P = solve_discrete_are(A, B, Wx, R)
     K = -np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
     # the reported gamma is the certified one (certified_bound.py): never below the optimum
-    # x'Px, and above it only by what the solve's margins cost (VERTEX_MARGIN = 1e-5 in Q's
+XX
     # scale: measured 2.2e-5 relative here)
     assert res.gamma >= float(x @ P @ x) * (1 - 1e-9)
-    assert res.gamma == pytest.approx(float(x @ P @ x), rel=5e-5)
+    assert res.gamma == pytest.approx(float(x @ P @ x), rel=2e-5)
     # gamma is flat in F near the optimum: at the solver's default 1e-8 gap F is ~4e-4 off
     # (it converges to K, 2e-7, at a 1e-12 gap), so F is held to the project's 1e-3
     assert np.array(res.info["F"]) == pytest.approx(K.ravel(), rel=1e-3)
