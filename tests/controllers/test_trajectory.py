@@ -84,3 +84,22 @@ def test_resolve_target() -> None:
     assert resolve_target("trajectory", steps) == "trajectory"
     with pytest.raises(ValueError):
         resolve_target("moving", smooth)
+
+
+def test_the_past_of_the_initial_history_is_held_at_x0() -> None:
+    """The initial history z(0) = [x(0); x(-1); x(-2)] of a delayed model: its past is held
+    at x(0) (the last least-squares term), with and without the fault, to 1e-8 of |x(0)|;
+    left free (or pulled to 0), the delayed term would shape the first samples with a past
+    no real motion had (measured then: |x(-j) - x(0)| = |x(0)| = 1.18)."""
+    sc = load_scenario(scenario_path("hybrid_arm"))
+    model, mode = sc.model, sc.model.modes[0]
+    tm = trajectory_map(model, mode, 21, with_fault=True)
+    assert model.delay.d_max == 2
+    r = 0.3 * (1 - np.cos(2 * np.pi * 0.25 * TS * (40 + np.arange(21))))[:, None]
+    n = mode.n
+    for f in (np.zeros(2), np.array([-0.7, 0.2])):
+        z0 = tm.at(r, f).z[0]
+        x0 = z0[:n]
+        assert np.abs(x0).max() > 0.5  # a real initial state, not the trivial one
+        for j in (1, 2):
+            assert np.abs(z0[j * n:(j + 1) * n] - x0).max() <= 1e-8 * np.abs(x0).max(), j

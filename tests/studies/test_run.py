@@ -156,3 +156,61 @@ def test_run_hftpc_constrained_kothare_case_settles_within_bounds(tmp_path):
     assert df["gamma"].iloc[0] == pytest.approx(33.887, rel=1e-3)
     outside = df.loc[df["x_0"].abs() >= 0.05, "t"]
     assert outside.max() == pytest.approx(3.7, abs=0.1 + 1e-9)  # |theta| < 0.05 from 3.8 s
+
+
+def test_a_run_flushes_its_rows_through_its_own_flusher(tmp_path, monkeypatch):
+    """run_scenario's own flusher (studies/run.py `_flusher`) writes each chunk the loop
+    hands over to steps.partial/; read back as the run wrote them, the chunks are the first
+    rows of the final steps.parquet, column for column."""
+    from benchmarks import hostile
+    from hftpc_bench.loop import closed_loop as simulate
+    from hftpc_bench.spec.scenario import load_scenario_text
+    from hftpc_bench.studies import run as runner
+
+    monkeypatch.setattr(simulate, "FLUSH_STEPS", 7)
+    monkeypatch.setattr(simulate, "FLUSH_MIN_SECONDS", 0.0)
+    monkeypatch.setattr(simulate, "FLUSH_SECONDS", 3600.0)
+    written: list[pd.DataFrame] = []
+    own = runner._flusher
+
+    def spy(run_dir, name):
+        flush = own(run_dir, name)
+
+        def recorded(start, stop, log):
+            flush(start, stop, log)  # the run's own write ...
+            path = run_dir / runner.PARTIAL_DIR / f"{name}-{start:09d}.parquet"
+            written.append(pd.read_parquet(path))  # ... read back before it is cleaned up
+
+        return recorded
+
+    monkeypatch.setattr(runner, "_flusher", spy)
+    sc = load_scenario_text(hostile.tiny(steps=30))
+    out = run_scenario(sc, ["qp-mpc"], out=tmp_path / "r", plots=False)
+    assert out.status == "complete"
+    assert [len(c) for c in written] == [7, 7, 7, 7]  # the last 2 rows come with the end
+    final = pd.read_parquet(tmp_path / "r" / "steps.parquet")
+    got = pd.concat(written, ignore_index=True)
+    pd.testing.assert_frame_equal(got, final.iloc[:28][got.columns].reset_index(drop=True),
+                                  check_dtype=False)
+    assert not (tmp_path / "r" / runner.PARTIAL_DIR).exists()  # removed once complete
+
+
+def test_a_second_writer_is_refused_in_process(tmp_path):
+    """The writer lock without a subprocess race: while a lock is held on the directory a
+    run into it is refused (InputError naming the other process) and writes nothing; once
+    released the run goes ahead."""
+    from benchmarks import hostile
+    from hftpc_bench.errors import InputError
+    from hftpc_bench.spec.scenario import load_scenario_text
+    from hftpc_bench.storage.run_dir import LOCK_NAME, DirLock
+
+    out = tmp_path / "r"
+    out.mkdir()
+    lock = DirLock(out / LOCK_NAME, "the run directory")
+    sc = load_scenario_text(hostile.tiny(steps=5))
+    with pytest.raises(InputError, match="another process"):
+        run_scenario(sc, ["qp-mpc"], out=out, plots=False)
+    assert sorted(p.name for p in out.iterdir()) == [LOCK_NAME]  # nothing written
+    lock.release()
+    assert run_scenario(sc, ["qp-mpc"], out=out, plots=False).status == "complete"
+    assert not (out / LOCK_NAME).exists()
