@@ -96,8 +96,8 @@ def test_single_vertex_unconstrained_equals_lqr() -> None:
     P = solve_discrete_are(A, B, Wx, R)
     K = -np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
     # the reported gamma is the certified one (certified_bound.py): never below the optimum
-XX
-    # scale: measured 2.2e-5 relative here)
+    # x'Px, and above it only by what the solve's margins cost (VERTEX_MARGIN = 3e-6 in Q's
+    # scale: measured 5.8e-6 relative here)
     assert res.gamma >= float(x @ P @ x) * (1 - 1e-9)
     assert res.gamma == pytest.approx(float(x @ P @ x), rel=2e-5)
     # gamma is flat in F near the optimum: at the solver's default 1e-8 gap F is ~4e-4 off
