@@ -113,8 +113,9 @@ METRIC_DEFINITIONS: dict[str, str] = {
     "the end of the phase, minus the phase start. 0 if |e| <= eps throughout; not converged "
     "(—) if |e| > eps at the last sample of the phase. A fault present from start-up belongs "
     "to this phase.",
-    "convergence_time_faulty_s": "For each fault onset after the start: the convergence time "
-    "measured from the onset within [onset, next onset or set-point step, or end); the figure "
+    "convergence_time_faulty_s": "For each fault phase (a fault onset after the start, or a "
+    "set-point step while a fault is still active; fault_phases): the convergence time "
+    "measured from its start within [start, next onset or set-point step, or end); the figure "
     "reported is the "
     "largest over the fault phases (not converged if any phase did not converge).",
     "chattering_interval": "[min e, max e] over the initial phase after its convergence instant.",

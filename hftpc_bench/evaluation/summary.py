@@ -36,6 +36,7 @@ from hftpc_bench.evaluation.timing import StepSetTiming, step_set_summary
 from hftpc_bench.evaluation.tracking import (
     TIGHT_BAND_FACTOR,
     fault_onset_table,
+    fault_phases,
     judged_end,
     output_interval,
     union_interval,
@@ -180,6 +181,7 @@ def summarize_controller(
     reference_index: int = 0,
     setpoint_times: Sequence[float] | None = None,
     anticipation_s: float = 0.0,
+    fault_windows: Sequence[Sequence[float | None]] | None = None,
 ) -> ControllerSummary:
     """All metrics of ONE controller's run from its step log (docs/methods.md).
 
@@ -196,7 +198,9 @@ def summarize_controller(
     (references.setpoint_steps); None falls back to jumps of r by more than the band in one
     sample. A phase ending at one of them whose error leaves the band only within
     `anticipation_s` (the preview lead) before it is judged up to that excursion
-    (tracking.judged_end).
+    (tracking.judged_end). `fault_windows`: (onset, end or None) of every fault event; the
+    fault phases are tracking.fault_phases (a fault still active at a set-point step is
+    judged in the phase after it too; None: each onset's phase only).
     """
     Ts = check_ts(Ts)
     n_rows = len(log)
@@ -252,12 +256,13 @@ def summarize_controller(
         oi = output_interval(t, y, e, eps, t0, first_end)
 
         per_phase: list[float] = []
-        fault_phases: list[tuple[float, float]] = []
+        fault_phases_: list[tuple[float, float]] = []
         lo_f, hi_f = math.inf, -math.inf
-        for on in onsets_in:
-            phase_end = _next_boundary(on, boundaries, t_end)
+        phases = fault_phases(t0, t_end, Ts, onsets_in, steps_in, fault_windows)
+        for ph in phases:
+            on, phase_end = ph.start, ph.end
             nxt = judged_end(t, e, eps, on, phase_end, steps_in, anticipation_s)
-            fault_phases.append((on, phase_end))
+            fault_phases_.append((on, phase_end))
             per_phase.append(convergence_time(t, e, eps, on, nxt))
             lo, hi = chattering_interval(t, e, eps, on, nxt)
             if not math.isnan(lo):
@@ -316,9 +321,12 @@ def summarize_controller(
             output_interval_faulty=list(union_interval(
                 [output_interval(t, y, e, eps, on,
                                  judged_end(t, e, eps, on, end, steps_in, anticipation_s))
-                 for on, end in fault_phases])),
-            fault_onsets=fault_onset_table(t, e, eps, fault_phases, TIGHT_BAND_FACTOR,
-                                              steps_in, anticipation_s),
+                 for on, end in fault_phases_])),
+            fault_onsets=[{**row, "fault_onset_s": ph.fault_onset_s,
+                           "setpoint_step_s": ph.setpoint_step_s}
+                          for row, ph in zip(fault_onset_table(
+                              t, e, eps, fault_phases_, TIGHT_BAND_FACTOR, steps_in,
+                              anticipation_s), phases, strict=True)],
             setpoint_steps_s=steps_in,
             tight_band=eps * TIGHT_BAND_FACTOR,
         )

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -29,10 +30,14 @@ from hftpc_bench.evaluation.signals import (
     window_mask,
 )
 
-__all__ = ["TIGHT_BAND_FACTOR", "TRACKING_DEFINITIONS", "fault_onset_table", "judged_end",
-           "output_interval", "peak_abs_error", "union_interval"]
+__all__ = ["MIN_PHASE_SAMPLES", "TIGHT_BAND_FACTOR", "TRACKING_DEFINITIONS", "FaultPhase",
+           "fault_onset_table", "fault_phases", "judged_end", "output_interval",
+           "peak_abs_error", "union_interval"]
 
 NAN = float("nan")
+#: a set-point step within this many samples after a fault onset belongs to the fault's phase
+#: (the phase is not cut to a few samples; its row names the step)
+MIN_PHASE_SAMPLES = 10
 #: the tighter second band of the recovery times: eps * TIGHT_BAND_FACTOR
 TIGHT_BAND_FACTOR = 0.25
 
@@ -43,6 +48,11 @@ TRACKING_DEFINITIONS: dict[str, str] = {
     "fault_onsets": "Per fault onset after the start, within its fault phase: the peak |e| "
     "and the recovery time from the onset until |e| is back in the band for good, in eps and "
     "in the tighter band eps/4 (— if it does not get back before the phase ends).",
+    "fault_phases": "A fault phase starts at a fault onset, or at a set-point step while a "
+    "fault is still active (a permanent fault is judged in every phase after it, each row "
+    "naming the fault's onset). A set-point step at the onset or within "
+    f"{MIN_PHASE_SAMPLES} samples after it stays in the onset's phase: that row's peak |e| "
+    "includes the set-point jump, and the row says so (`setpoint_step_s`).",
     "setpoint_steps": "Set-point steps are the instants the reference's specification jumps "
     "(step time, phase changes with a new value), not sample-to-sample differences. When |e| "
     "leaves the band only within the preview lead N Ts (the qp-mpc horizon: the preview both "
@@ -117,6 +127,62 @@ def fault_onset_table(t: Any, e: Any, eps: float, phases: Sequence[tuple[float, 
                     "recovery_s": convergence_time(t, e, eps, on, end_eps),
                     "recovery_tight_s": convergence_time(t, e, tight, on, end_tight),
                     "tight_band": tight})
+    return out
+
+
+@dataclass(frozen=True)
+class FaultPhase:
+    """One judged fault phase [start, end): begun by the fault at `fault_onset_s` (start ==
+    onset) or by a set-point step while that fault is active; `setpoint_step_s` is a
+    set-point step inside the phase's first samples (or at its start), else None."""
+
+    start: float
+    end: float
+    fault_onset_s: float
+    setpoint_step_s: float | None
+
+
+def fault_phases(t0: float, t_end: float, Ts: float, onsets: Sequence[float],
+                 steps: Sequence[float],
+                 windows: Sequence[Sequence[float | None]] | None = None) -> list[FaultPhase]:
+    """The fault phases of a run (TRACKING_DEFINITIONS["fault_phases"]).
+
+    onsets: fault onsets strictly inside (t0, t_end); steps: set-point steps; windows:
+    (onset, end or None for a permanent fault) of every fault event, None if unknown (then
+    a fault is judged only in the phase its onset starts)."""
+    tol = 1e-6 * Ts
+    onsets = sorted(float(o) for o in onsets)
+    steps = sorted(float(s) for s in steps if t0 < float(s) < t_end)
+    bounds = sorted(set(onsets) | set(steps))
+
+    def active_since(t: float) -> float | None:
+        """The latest onset of a fault active at t (None if none is)."""
+        best = None
+        for w in windows or ():
+            on, end = float(w[0]), (None if w[1] is None else float(w[1]))
+            if on <= t + tol and (end is None or t < end - tol) and t0 < on + tol:
+                best = on if best is None else max(best, on)
+        return best
+
+    def next_bound(after: float) -> float:
+        return next((b for b in bounds if b > after + tol), t_end)
+
+    out: list[FaultPhase] = []
+    taken: set[float] = set()
+    starts = sorted(set(onsets) | {s for s in steps if active_since(s) is not None})
+    for st in starts:
+        if st in taken:
+            continue
+        is_onset = any(abs(st - o) <= tol for o in onsets)
+        near = [s for s in steps if st - tol <= s < st + MIN_PHASE_SAMPLES * Ts - tol]
+        if is_onset:
+            taken.update(near)
+            last = max(near, default=st)
+            end = next_bound(last)
+            out.append(FaultPhase(st, end, st, near[0] if near else None))
+        else:
+            on = active_since(st)
+            out.append(FaultPhase(st, next_bound(st), st if on is None else on, st))
     return out
 
 

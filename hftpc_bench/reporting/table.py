@@ -168,11 +168,21 @@ def _per_onset(c: Mapping, key: str) -> str:
     return " / ".join(fixed(r.get(key) if isinstance(r, Mapping) else None) for r in rows)
 
 
+def _onset_words(r: Mapping) -> str:
+    """A phase's start, and what else began it (tracking.fault_phases)."""
+    on, fault, step = r.get("onset_s"), r.get("fault_onset_s"), r.get("setpoint_step_s")
+    if step is None or fault is None:
+        return fixed(on)
+    if fault != on:
+        return f"{fixed(on)} (set-point step under the fault since {fixed(fault)})"
+    return f"{fixed(on)} (with the set-point step at {fixed(step)}: its peak includes the jump)"
+
+
 def _onsets_shown(ctrls: Mapping[str, Mapping]) -> str:
     for c in ctrls.values():
         rows = value_at(c, "metrics", "fault_onsets")
         if isinstance(rows, (list, tuple)) and rows:
-            return ", ".join(fixed(r.get("onset_s")) for r in rows if isinstance(r, Mapping))
+            return ", ".join(_onset_words(r) for r in rows if isinstance(r, Mapping))
     return ""
 
 

@@ -67,6 +67,7 @@ def scenario_record(sc: Scenario, controllers: list[str]) -> ScenarioMeta:
         "tracked_output": int(sc.model.tracked[ti]),
         "reference_index": int(ti),
         "fault_onsets": FaultInjector(sc.faults, sc.model.m, sc.model.p).onsets,
+        "fault_windows": FaultInjector(sc.faults, sc.model.m, sc.model.p).windows,
         "band_abs": sc.metrics.band_abs, "band_rel": sc.metrics.band_rel,
         "controllers": controllers,
         "dissertation_table": sc.annotations.get("dissertation_table"),
@@ -115,7 +116,8 @@ def controller_summary(sc: Scenario, run: ControllerRun, meta: ScenarioMeta | No
             reference_index=meta.reference_index, band_abs=sc.metrics.band_abs,
             band_rel=sc.metrics.band_rel, fault_onsets=meta.fault_onsets,
             steps_total=steps_total, u_min=b.u_min, u_max=b.u_max, y_min=b.y_min, y_max=b.y_max,
-            setpoint_times=meta.setpoint_steps, anticipation_s=meta.anticipation_s or 0.0)
+            setpoint_times=meta.setpoint_steps, anticipation_s=meta.anticipation_s or 0.0,
+            fault_windows=meta.fault_windows)
         if out.stability is not None:
             radius = true_closed_loop_radius(sc, run.log.gain,
                                              int(out.stability.window_steps or 0))

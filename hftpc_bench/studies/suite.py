@@ -2,16 +2,16 @@
 
 A task is one (problem, controller) closed loop, run from plain data (the problem's YAML
 text) by `suite_task` in the sweep's executors (local processes or dask). Its outcome is a
-success when the run completed (no divergence, no error), the tracked output converged into
-the scenario's band, no constraint was violated, and every step applied a fresh solution:
-a certified LMI gain or a solved QP (no failed, no uncertified step). Otherwise the reasons
-are listed.
+success when its closed loop succeeded (evaluation/success.py: completed, converged into
+the band, no violation, no failed and no uncertified step) and every known answer of the
+problem for that controller passes. Otherwise the reasons are listed.
 
-Report (docs/benchmark-sets.md): per controller the success rate; the shifted geometric mean
-(shift 10, qpbenchmark's) of the per-step time ratio and of the closed-loop cost ratio to the
-best controller on each problem, over the problems that every controller solved (like with
-like); Dolan-More performance profiles over all problems (a failure never reaches tau); the
-failures with their reasons; each known answer pass/fail.
+Report (docs/benchmark-sets.md), scored by qpbenchmark's rules (suite_scores.py): per
+controller the success rate and the shifted geometric means (shift 10) of the per-step time
+and closed-loop cost ratios to the best on each problem, all over every problem of the set
+(a failure or a task not run at the budget), with n beside each and a warning below 10;
+Dolan-More performance profiles with the same denominator; the failures with their reasons;
+each known answer pass/fail.
 
 Closed-loop cost: sum_k x_k' Q0 x_k + u_k' R0 u_k over the run (regulation problems, zero
 reference), else the integral of the squared tracking error (metrics `ise`).

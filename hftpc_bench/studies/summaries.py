@@ -43,6 +43,9 @@ class ScenarioMeta:
     anticipation_s: float | None  # the preview lead before a set-point step
     mode_names: list[str]
     labels: dict[str, dict[str, list[str]]]
+    # [onset, end or None] of every fault event (tracking.fault_phases); None in a summary
+    # written before it was recorded
+    fault_windows: list[list[float | None]] | None = None
 
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> ScenarioMeta:

@@ -38,6 +38,12 @@ class FaultInjector:
     def onsets(self) -> list[float]:
         return sorted({f.onset for f in self.actuator_events + self.sensor_events})
 
+    @property
+    def windows(self) -> list[list[float | None]]:
+        """[onset, end] of every fault event (end None: permanent), by onset."""
+        evs = sorted(self.actuator_events + self.sensor_events, key=lambda f: f.onset)
+        return [[float(f.onset), None if f.end == float("inf") else float(f.end)] for f in evs]
+
     def effectiveness(self, t: float) -> np.ndarray:
         """diag(Lambda(t)): the multiplicative effectiveness of each actuator."""
         lam = np.ones(self.m)

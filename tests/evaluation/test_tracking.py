@@ -229,3 +229,20 @@ def test_measurement_cov_per_output_is_the_kalman_filters_v() -> None:
                           _filter_gain(*args[:2], both, *args[2:]))
     noisy = _filter_gain(*args[:2], sc.observer, *args[2:])
     assert np.abs(noisy[:, 1]).max() < np.abs(_filter_gain(*args[:2], same, *args[2:])[:, 1]).max()
+
+
+def test_fault_phases_attribute_setpoint_steps_and_follow_a_permanent_fault() -> None:
+    """switched_process's timeline: set-point steps every 3 s, a 1.5 s fault at 6.0 s (the
+    instant of a set-point step) and a permanent freeze at 11.7 s (0.3 s before one)."""
+    from hftpc_bench.evaluation.tracking import fault_phases
+
+    steps = [3.0, 6.0, 9.0, 12.0, 15.0]
+    windows = [[0.0, 1.5], [6.0, 7.5], [11.7, None]]
+    ph = fault_phases(0.0, 18.0, 0.1, [6.0, 11.7], steps, windows)
+    got = [(p.start, p.end, p.fault_onset_s, p.setpoint_step_s) for p in ph]
+    assert got == [(6.0, 9.0, 6.0, 6.0),  # the step at the onset: attributed, not hidden
+                   (11.7, 15.0, 11.7, 12.0),  # not cut to 3 samples before the 12.0 step
+                   (15.0, 18.0, 11.7, 15.0)]  # the frozen sensor is judged after 12 s too
+    # without the windows (a summary from before they were recorded): each onset's phase
+    ph = fault_phases(0.0, 18.0, 0.1, [6.0, 11.7], steps, None)
+    assert [(p.start, p.end) for p in ph] == [(6.0, 9.0), (11.7, 15.0)]

@@ -141,8 +141,10 @@ def test_table_intervals_read_low_then_high() -> None:
         c["metrics"]["chattering_interval"] = [-0.1, 1.8]
         c["metrics"]["error_range"] = [-1.5, 0.6]
     rows = dict(table_rows(s, s["meta"]))
-    assert rows["Convergence time, faulty case (s)"] == ["0.3 ~ 1.0"] * len(s["controllers"])
-    assert rows["Error dynamics (rad)"] == ["−1.5 ~ 0.6"] * len(s["controllers"])
+    assert rows["Convergence time, faulty case (s)"] == ["0.300 ~ 1.000"] * len(
+        s["controllers"])
+    err = next(v for k, v in rows.items() if k.startswith("Error dynamics"))
+    assert err == ["-1.500 ~ 0.600"] * len(s["controllers"])
     for name, cells in rows.items():  # no interval anywhere reads high ~ low
         for cell in cells:
             if " ~ " in cell:
