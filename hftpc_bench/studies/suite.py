@@ -38,7 +38,6 @@ from hftpc_bench.spec.testsets import TestSet
 from hftpc_bench.studies import suite_scores as scores
 
 
-
 def _known_values(sc, log, summary: dict) -> dict[str, Any]:
     """The measurable quantities known answers refer to (None where they do not apply), from
     the step log of the run."""
