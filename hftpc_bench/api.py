@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 from hftpc_bench.controllers.registry import entry
 from hftpc_bench.errors import InputError
+from hftpc_bench.evaluation.success import bound_scale, failure_reasons
 from hftpc_bench.evaluation.summary import ControllerSummary as RunControllerSummary
 from hftpc_bench.evaluation.timing import TimingStats
 from hftpc_bench.model.records import Scenario
@@ -72,16 +73,23 @@ class ControllerSummary:
     solve_ms: Stats
     metrics: Mapping[str, Any]
     message: str
+    # evaluation/success.py: the same meaning as in `suite` and `sweep` (known answers aside)
+    success: bool = False
+    failure_reasons: tuple[str, ...] = ()
 
     @classmethod
-    def of(cls, name: str, c: RunControllerSummary | SummaryFailure) -> ControllerSummary:
-        """From the run's typed summary of one controller (studies/summaries.py)."""
+    def of(cls, name: str, c: RunControllerSummary | SummaryFailure,
+           scale: float = 1.0) -> ControllerSummary:
+        """From the run's typed summary of one controller (studies/summaries.py); `scale`:
+        the bounds' scale a violation is measured against (success.bound_scale)."""
         if isinstance(c, SummaryFailure):
             return cls(name=name, status="failed", steps_run=c.steps_run,
                        steps_total=c.steps_total, failed_steps=0, uncertified_steps=0,
                        deadline_misses=None, step_ms=Stats.of(None), solve_ms=Stats.of(None),
-                       metrics=MappingProxyType({}), message=c.message)
+                       metrics=MappingProxyType({}), message=c.message,
+                       failure_reasons=(f"run failed: {c.message}",))
         timing = c.timing
+        why = tuple(failure_reasons(c.to_dict(), scale))
         return cls(name=name, status=c.status, steps_run=c.steps_run,
                    steps_total=c.steps_total, failed_steps=c.failed_steps,
                    uncertified_steps=c.uncertified_steps,
@@ -89,7 +97,7 @@ class ControllerSummary:
                    step_ms=Stats.of(None if timing is None else timing.step_ms),
                    solve_ms=Stats.of(None if timing is None else timing.solve_ms),
                    metrics=MappingProxyType(c.to_dict()["metrics"]),
-                   message=c.message or "")
+                   message=c.message or "", success=not why, failure_reasons=why)
 
 
 @dataclass(frozen=True)
@@ -173,6 +181,7 @@ def _result(sc: Scenario, summary: RunSummary, runs: list, status: str,
 
     frames = [r.frame() for r in runs]
     df = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
-    ctrls = {n: ControllerSummary.of(n, c) for n, c in summary.controllers.items()}
+    ctrls = {n: ControllerSummary.of(n, c, bound_scale(sc))
+             for n, c in summary.controllers.items()}
     return Result(scenario=sc, status=status, steps=df, controllers=MappingProxyType(ctrls),
                   summary=MappingProxyType(summary.to_dict()), run_dir=run_dir)

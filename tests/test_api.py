@@ -29,6 +29,12 @@ def test_run_without_writing_gives_frames_and_typed_summary(tmp_path, monkeypatc
         res.steps.query("controller == 'hftpc' and not warmup")["step_ms"].median())
     rows = dict(res.table)
     assert set(rows["Run status (steps run / total)"]) == set(res.controllers)
+    # success means what it means in suite and sweep (evaluation/success.py)
+    from hftpc_bench.evaluation.success import failure_reasons
+
+    for name, c in res.controllers.items():
+        why = failure_reasons(res.summary["controllers"][name])
+        assert c.failure_reasons == tuple(why) and c.success is (not why)
     assert res.table_markdown().startswith("# Comparison: kothare1996_angular")
 
 
