@@ -33,12 +33,13 @@ def _write(path: Path, text: str) -> Path:
 
 
 def _tiny(tmp_path: Path, name: str = "tiny", extra: str = "") -> Path:
-    """2 x 1 grid on the parameter range, both controllers, 15 steps: 4 short tasks."""
+    """2 x 1 grid on the parameter range, both controllers, 45 steps: 4 short tasks (4.5 s:
+    settled into the band, so a success in docs/benchmark-sets.md's meaning)."""
     return _write(tmp_path / f"{name}.yaml", f"""\
 name: {name}
 base: {KOTHARE}
 controllers: [hftpc, qp-mpc]
-steps: 15
+steps: 45
 seed: 11
 {extra}axes:
   - key: plant.parameter.range
@@ -197,7 +198,8 @@ axes:
     for name, stamp in before.items():
         assert after[name] == stamp, f"{name} was rewritten"
     df = pd.read_parquet(out / "tasks.parquet")
-    assert len(df) == 5 and df["success"].all()
+    # every task ran to its end (20 steps are too short to settle: not a "success")
+    assert len(df) == 5 and (df["run_status"] == "ok").all()
     sessions = json.loads((out / "manifest.json").read_text())["sessions"]
     assert [s["status"] for s in sessions] == ["interrupted", "complete"]
     assert sessions[1]["tasks_skipped"] == len(before)
