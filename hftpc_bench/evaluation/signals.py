@@ -68,6 +68,11 @@ def time_tolerance(t: np.ndarray) -> float:
     return 1e-12
 
 
+#: below this magnitude a figure is float noise (the IAE of a run at rest, a time of 4e-16 s):
+#: reports call it noise instead of printing it or a ratio of it (compare, sweep figures)
+FLOAT_NOISE = 1e-12
+
+
 def on_sample_grid(d: float, t: np.ndarray) -> float:
     """A duration between two sample instants, snapped to a whole number of sample periods
     when it is one to rounding (t = k Ts in floating point makes 6.0 - 5.999999999 read

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from hftpc_bench.evaluation.signals import FLOAT_NOISE
 from hftpc_bench.reporting.cells import fmt_value
 from hftpc_bench.storage.run_dir import read_json_object
 
@@ -37,9 +38,8 @@ def _with_n(v, entry, path) -> str:
     return fmt_value(v) if v is None or n is None else f"{fmt_value(v)} (n={n})"
 
 
-#: below this magnitude a figure is float noise (IAE of a run at rest, a time of 4e-16 s):
 #: a ratio of two such figures, or of one to a real value, is not printed
-NOISE = 1e-12
+NOISE = FLOAT_NOISE
 
 
 def _steps_of(s: dict) -> object:

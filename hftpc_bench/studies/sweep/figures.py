@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from hftpc_bench.evaluation.signals import FLOAT_NOISE as NOISE
 from hftpc_bench.studies.sweep.aggregate import dist
 from hftpc_bench.studies.sweep.spec import Axis, Scalar
 
@@ -89,7 +90,14 @@ def axis_figures(tasks: pd.DataFrame, plan: dict, fig_dir: Path) -> list[Path]:
                     hi.append(np.nan if s["p90"] is None else s["p90"])
                 a.plot(ux, med, marker="o", color=color, label=c)
                 a.fill_between(ux, lo, hi, color=color, alpha=0.15, linewidth=0)
-            if not np.isfinite(np.asarray(tasks[m], dtype=float)).any():
+            vals = np.asarray(tasks[m], dtype=float)
+            fin = vals[np.isfinite(vals)]
+            if fin.size and np.abs(fin).max() < NOISE:  # call noise noise, not a 1e-16 axis
+                a.text(0.5, 0.5, f"every value is 0 to float noise (|v| < {NOISE:g})",
+                       transform=a.transAxes, ha="center", va="center", fontsize=8,
+                       color="0.4")
+                a.set_ylim(-1.0, 1.0)
+            if not np.isfinite(vals).any():
                 a.text(0.5, 0.5, "no finite values (undefined, e.g. no fault phase in the run, "
                        "or never converged)", transform=a.transAxes, ha="center", va="center",
                        fontsize=8, color="0.4")
