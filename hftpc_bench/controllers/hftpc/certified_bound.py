@@ -52,20 +52,28 @@ def _quad_diag(M: np.ndarray, P: np.ndarray) -> np.ndarray | None:
     return None if Z is None else np.sum(Z * Z, axis=0)
 
 
-def vertex_gamma(S: np.ndarray, p, b: int) -> float:
-    """The smallest gamma with vertex block b of the stack S (its gamma rows set to 0 or
-    anything) positive semidefinite: lambda_max(K' M11^-1 K); inf when M11 is not > 0."""
-    kb = p.sizes[b]
-    g = [(r0, size) for r0, size, kind in p.congruence[b] if kind == "g"]
+def vertex_gamma(S: np.ndarray, p, blocks: list[int]) -> float:
+    """The smallest gamma with every vertex block b of the stack S (their gamma rows set to
+    anything) positive semidefinite: max_b lambda_max(K' M11^-1 K); inf when some M11 is
+    not > 0. The vertex blocks share one layout, so this is one batched factorisation."""
+    b0 = blocks[0]
+    kb = p.sizes[b0]
+    g = [(r0, size) for r0, size, kind in p.congruence[b0] if kind == "g"]
     gi = np.concatenate([np.arange(r0, r0 + size) for r0, size in g])
     mask = np.ones(kb, bool)
     mask[gi] = False
     oi = np.flatnonzero(mask)
-    M = S[b, :kb, :kb]
-    Z = _chol_solve(M[np.ix_(oi, oi)], M[np.ix_(oi, gi)])
-    if Z is None or not np.isfinite(Z).all():
+    M = S[blocks, :kb, :kb]
+    M11 = M[:, oi][:, :, oi]
+    K = M[:, oi][:, :, gi]
+    try:
+        L = np.linalg.cholesky(0.5 * (M11 + np.swapaxes(M11, 1, 2)))
+    except np.linalg.LinAlgError:
         return math.inf
-    return float(np.linalg.norm(Z, 2) ** 2)
+    Z = np.linalg.solve(L, K)
+    if not np.isfinite(Z).all():
+        return math.inf
+    return float(np.linalg.eigvalsh(np.swapaxes(Z, 1, 2) @ Z)[:, -1].max())
 
 
 def certified_bound(p, S: np.ndarray, sol, data) -> CertifiedBound:
@@ -88,17 +96,17 @@ def certified_bound(p, S: np.ndarray, sol, data) -> CertifiedBound:
         worst = max(worst, float(_quad_diag(sol.Q, DY).max()))
     if p.y_index.size:
         Cb = np.asarray(data.y_inv, float)[None, :, None] * p.Cy  # (L, pb, nz)
-        Phi = p.A @ sol.Q + p.B @ sol.Y
-        for j in range(Cb.shape[0]):
-            P = Cb[j] @ Phi[j]
-            v = _quad_diag(sol.Q, P)
-            if p.lk:
-                CA = Cb[j] @ p.Ad[j]
-                v = v + np.einsum("ij,jk,ik->i", CA, sol.W, CA)
-            worst = max(worst, float(v.max()))
+        P = Cb @ (p.A @ sol.Q + p.B @ sol.Y)  # every vertex's next output, (L, pb, nz)
+        LQ = np.linalg.cholesky(0.5 * (sol.Q + sol.Q.T))  # Q > 0: checked above
+        Z = np.linalg.solve(LQ[None], np.swapaxes(P, 1, 2))
+        v = np.sum(Z * Z, axis=1)  # (L, pb): diag(P Q^-1 P')
+        if p.lk:
+            CA = Cb @ p.Ad
+            v = v + np.einsum("lij,jk,lik->li", CA, sol.W, CA)
+        worst = max(worst, float(v.max()))
     excess = c * worst - 1.0 if worst > 0 else -1.0
-    gam = max(vertex_gamma(S, p, b) for b, name in enumerate(p.names[:p.n_check])
-              if name.startswith("vertex"))
+    gam = vertex_gamma(S, p, [b for b, name in enumerate(p.names[:p.n_check])
+                              if name.startswith("vertex")])
     if not math.isfinite(gam):
         return CertifiedBound(math.inf, c, excess,
                               "a vertex closed loop A_j + B_j F does not keep the ellipsoid "
