@@ -213,7 +213,7 @@ def test_resume_reruns_failed_tasks_only(tmp_path):
 name: two
 base: {KOTHARE}
 controllers: [qp-mpc]
-steps: 10
+steps: 45
 axes:
   - key: seed
     values: [1, 2]
