@@ -31,6 +31,8 @@ import numpy as np
 
 from hftpc_bench.controllers.hftpc.certificate import certify
 from hftpc_bench.controllers.hftpc.lmi_problem import (
+    MARGIN,
+    VERTEX_MARGIN,
     KothareProblem,
     scaled_vertices,
     state_scaling,
@@ -84,10 +86,12 @@ def naive_solve(struct: LMIStructure, data: LMIData, gamma_hint: float = 1.0,
         W = cp.Variable((nz, nz), symmetric=True)
         T = cp.Variable((dm, dm), symmetric=True)
         G = Gd / sn
-        cons += [_psd(cp.bmat([[cp.reshape(1 - cp.trace(T), (1, 1), order="F"), x.T], [x, Q]])),
+        cons += [_psd(cp.bmat([[cp.reshape(1 - MARGIN - cp.trace(T), (1, 1), order="F"), x.T],
+                               [x, Q]])),
                  _psd(cp.bmat([[T, G.T], [G, W]])), _psd(struct.lk_w_cap * vs.dbar * Q - W)]
     else:
-        cons.append(_psd(cp.bmat([[np.ones((1, 1)), x.T], [x, Q]])))
+        cons.append(_psd(cp.bmat([[np.full((1, 1), 1.0 - MARGIN), x.T], [x, Q]])))
+    Qm = (1.0 - VERTEX_MARGIN) * Q  # the same margins as hftpc's problem (lmi_problem.py)
     for j in range(vs.size):
         A, B, Ad = As[j], Bs[j], Ads[j]
         AQBY = A @ Q + B @ Y
@@ -95,15 +99,15 @@ def naive_solve(struct: LMIStructure, data: LMIData, gamma_hint: float = 1.0,
         QW, YR = om * (Q @ Wh.T), om * (Y.T @ Rh.T)
         if struct.lk:
             M = cp.bmat([
-                [Q, z((n, n)), AQBY.T, QW, YR, Q],
+                [Qm, z((n, n)), AQBY.T, QW, YR, Q],
                 [z((n, n)), W, W @ Ad.T, z((n, r)), z((n, m)), z((n, n))],
-                [AQBY, Ad @ W, Q, z((n, r)), z((n, m)), z((n, n))],
+                [AQBY, Ad @ W, Qm, z((n, r)), z((n, m)), z((n, n))],
                 [QW.T, z((r, n)), z((r, n)), g * np.eye(r), z((r, m)), z((r, n))],
                 [YR.T, z((m, n)), z((m, n)), z((m, r)), g * np.eye(m), z((m, n))],
                 [Q, z((n, n)), z((n, n)), z((n, r)), z((n, m)), W / vs.dbar]])
         else:
-            M = cp.bmat([[Q, AQBY.T, QW, YR],
-                         [AQBY, Q, z((n, r)), z((n, m))],
+            M = cp.bmat([[Qm, AQBY.T, QW, YR],
+                         [AQBY, Qm, z((n, r)), z((n, m))],
                          [QW.T, z((r, n)), g * np.eye(r), z((r, m))],
                          [YR.T, z((m, n)), z((m, r)), g * np.eye(m)]])
         cons.append(_psd(M))
@@ -111,7 +115,7 @@ def naive_solve(struct: LMIStructure, data: LMIData, gamma_hint: float = 1.0,
         mb = len(struct.u_rows)
         X = cp.Variable((mb, mb), symmetric=True)
         DY = np.diag(np.asarray(data.u_inv, float) * sn) @ Y[list(struct.u_rows), :]
-        cons += [_psd(cp.bmat([[X, DY], [DY.T, Q]])), cp.diag(X) <= 1]
+        cons += [_psd(cp.bmat([[X, DY], [DY.T, Q]])), cp.diag(X) <= 1.0 - MARGIN]
     if struct.y_rows:
         pb = len(struct.y_rows)
         Z = cp.Variable((pb, pb), symmetric=True)
@@ -126,7 +130,7 @@ def naive_solve(struct: LMIStructure, data: LMIData, gamma_hint: float = 1.0,
             else:
                 M = cp.bmat([[Z, CAQBY], [CAQBY.T, Q]])
             cons.append(_psd(M))
-        cons.append(cp.diag(Z) <= 1)
+        cons.append(cp.diag(Z) <= 1.0 - MARGIN)
     problem = cp.Problem(cp.Minimize(g), cons)
     try:
         with warnings.catch_warnings():

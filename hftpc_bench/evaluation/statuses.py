@@ -35,11 +35,11 @@ RUN_STATUSES = ("ok", "uncertified", "growing", "diverged", "failed")
 
 
 def run_status_text(status: str, uncertified_steps: object) -> str:
-    """The status as printed: "uncertified" carries its count ("ok except 7 uncertified")."""
+    """The status as printed: "uncertified" carries its count ("uncertified: 7 steps")."""
     if status == "uncertified":
         try:
             n = int(uncertified_steps)  # type: ignore[call-overload]
         except (TypeError, ValueError):
-            return "ok except uncertified steps"
-        return f"ok except {n} uncertified step{'s' if n != 1 else ''}"
+            return "uncertified"
+        return f"uncertified: {n} step{'s' if n != 1 else ''}"
     return str(status)
