@@ -12,6 +12,7 @@ from typing import Any
 
 from hftpc_bench.errors import InputError
 from hftpc_bench.evaluation.metrics import METRIC_DEFINITIONS
+from hftpc_bench.evaluation.statuses import run_status_text
 from hftpc_bench.evaluation.timing import step_time_ratio
 from hftpc_bench.evaluation.tracking import TRACKING_DEFINITIONS
 from hftpc_bench.reporting import cpu_rows
@@ -172,17 +173,27 @@ def _per_onset(c: Mapping, key: str) -> str:
     return " / ".join(fixed(r.get(key) if isinstance(r, Mapping) else None) for r in rows)
 
 
+def _onset_words(r: Mapping) -> str:
+    """A phase's start, and what else began it (tracking.fault_phases)."""
+    on, fault, step = r.get("onset_s"), r.get("fault_onset_s"), r.get("setpoint_step_s")
+    if step is None or fault is None:
+        return fixed(on)
+    if fault != on:
+        return f"{fixed(on)} (set-point step under the fault since {fixed(fault)})"
+    return f"{fixed(on)} (with the set-point step at {fixed(step)}: its peak includes the jump)"
+
+
 def _onsets_shown(ctrls: Mapping[str, Mapping]) -> str:
     for c in ctrls.values():
         rows = value_at(c, "metrics", "fault_onsets")
         if isinstance(rows, (list, tuple)) and rows:
-            return ", ".join(fixed(r.get("onset_s")) for r in rows if isinstance(r, Mapping))
+            return ", ".join(_onset_words(r) for r in rows if isinstance(r, Mapping))
     return ""
 
 
 def _status(c: Mapping) -> str:
     # the loop's own ending (interrupted, timeout, design_failed, ...) when it says more
-    status = c.get("status", DASH)
+    status = run_status_text(c.get("status", DASH), c.get("uncertified_steps"))
     run_status = c.get("run_status")
     if run_status and run_status not in ("ok", status):
         status = f"{status}, {run_status}"
@@ -469,7 +480,8 @@ def table_markdown(summary: Mapping, meta: Mapping) -> str:
         if value_at(ctrls[n], "stability", "verdict") == "growing":
             lines.append("")
             lines.append(_growing_sentence(n, ctrls[n]))
-    bad = [n for n in names if ctrls[n].get("status") not in ("ok", "growing", None)]
+    bad = [n for n in names if ctrls[n].get("status") not in ("ok", "growing", "uncertified",
+                                                                 None)]
     for n in bad:
         lines.append("")
         lines.append(

@@ -47,6 +47,9 @@ class ScenarioMeta:
     # other settings (reporting/ablation.py pairs the variants that differ only in that)
     designs: dict[str, dict[str, str]] = field(default_factory=dict)
     figures: dict[str, Any] | None = None  # what only the figures need (reporting/figure_meta.py)
+    # [onset, end or None] of every fault event (tracking.fault_phases); None in a summary
+    # written before it was recorded
+    fault_windows: list[list[float | None]] | None = None
 
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> ScenarioMeta:

@@ -3,8 +3,9 @@
 docs/formulations.md section 2: after every solve, every LMI block is rebuilt from the returned
 numbers, symmetrized, and its smallest eigenvalue is taken relative to the block's norm. A
 gain is certified only if every block passes (relative eigenvalue >= -tol), Q is positive
-definite and the input/output bound inequalities hold. The closed-loop spectral radius per
-vertex is computed for the report only: it is not part of the proof.
+definite, the input/output bounds hold over the ellipsoid the matrices certify, some gamma
+certifies the vertex blocks (certified_bound.py: the gamma reported is that one, never the
+solver's variable) and every vertex closed loop has spectral radius < 1.
 
 The blocks are those of textbook_blocks.py (the readable reference), filled into one stack
 laid out by `CertifyPlan` (lmi_records.py).
@@ -17,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hftpc_bench.controllers.hftpc.certified_bound import certified_bound
 from hftpc_bench.controllers.hftpc.lmi_records import (
     CertifyPlan,
     LMIData,
@@ -39,6 +41,10 @@ class Certificate:
     # min over blocks of lambda_min after the congruence that brings Q, W and gamma I to the
     # identity (`_scaled_min_eigs`): the figure the check is made on
     min_eig_scaled: float = float("nan")
+    # the smallest cost bound the returned matrices certify (certified_bound.py), in the
+    # problem's units: what a table reports, never the solver's own gamma variable
+    gamma_certified: float = float("nan")
+    ellipsoid: float = float("nan")  # x'Q^-1 x (+ tr G'W^-1 G), <= 1 on a certified point
 
     @property
     def spectral_radius_max(self) -> float:
@@ -211,8 +217,9 @@ def _scaled_min_eigs(p: CertifyPlan, S: np.ndarray, sol: LMISolution) -> np.ndar
 #: solver's feasibility residual (Clarabel 1e-8 in its own scaling), which reads up to
 #: 6e-5 after the congruence by a Q whose smallest eigenvalue is 5e-4 (Cuzzola spring-mass,
 #: pendulum); the infeasible points the check must reject read -4e-3 (x'Q^-1 x = 1.0087)
-#: and -5e-2 (the spring-mass vertex blocks at gamma 275.39). A violation of 1e-4 here means
-#: the cost bound and the invariant ellipsoid hold to a factor 1 +- 1e-4.
+#: and -5e-2 (the spring-mass vertex blocks at gamma 275.39). It screens for solver trouble;
+#: it is NOT a bound on the reported gamma (1e-4 in Q's scale can be ~2 % of gamma): the
+#: reported gamma and the bounds come from certified_bound.py, which is exact.
 SCALED_TOL = 1e-4
 
 
@@ -257,25 +264,44 @@ def certify(struct: LMIStructure, sol: LMISolution, data: LMIData,
         viol = max(viol, float(sol.X.diagonal().max()) - 1.0)
     if p.y_index.size and sol.Z is not None:
         viol = max(viol, float(sol.Z.diagonal().max()) - 1.0)
-    bounds_ok = viol <= tol
     q_ok = q_min > 0.0
-    ok = bool(min_rel >= -tol and min_scaled >= -scaled_tol and q_ok and bounds_ok)
+    cb = certified_bound(p, S, sol, data) if q_ok else None
+    if cb is not None:
+        viol = max(viol, cb.bound_excess)
+    bounds_ok = viol <= tol
+    gam_ok = cb is not None and math.isfinite(cb.gamma)
+    ok = bool(min_rel >= -tol and min_scaled >= -scaled_tol and q_ok and bounds_ok and gam_ok)
     rho: tuple[float, ...] = ()
-    if q_ok and (radii is True or (radii == "rejected" and not ok)):
+    # the method claims every vertex closed loop stable: a gain whose spectral radius is >= 1
+    # at some vertex is rejected whatever the eigenvalue checks say (they imply rho < 1 in
+    # exact arithmetic, not within a tolerance)
+    if q_ok and (ok or radii is True or radii == "rejected"):
         try:
             rho = closed_loop_radii(struct.vset, sol.F)
         except np.linalg.LinAlgError:
-            rho = ()
+            rho = (math.inf,)
+    stable = bool(rho) and max(rho) < 1.0
+    ok = ok and stable
+    rho_max = max(rho) if rho else float("nan")
+    if not (radii is True or (radii == "rejected" and not ok)):
+        rho = ()
+    g_cert = cb.gamma if cb is not None else math.inf
+    ell = cb.ellipsoid if cb is not None else math.inf
     if ok:
-        return Certificate(True, min_rel, worst, q_min, bounds_ok, viol, rho, "", min_scaled)
+        return Certificate(True, min_rel, worst, q_min, bounds_ok, viol, rho, "", min_scaled,
+                           g_cert, ell)
     reason = "; ".join(
         s for s, bad in ((f"block '{worst}' has relative eigenvalue {min_rel:.3g}",
                           min_rel < -tol),
                          (f"block '{worst}' has eigenvalue {min_scaled:.3g} in the scale of "
                           "Q and gamma", min_scaled < -scaled_tol and q_ok),
                          (f"Q is not positive definite (min eigenvalue {q_min:.3g})", not q_ok),
-                         (f"bounds exceeded by {viol:.3g} (relative)", not bounds_ok)) if bad)
-    return Certificate(ok, min_rel, worst, q_min, bounds_ok, viol, rho, reason, min_scaled)
+                         (cb.reason if cb is not None else "", q_ok and not gam_ok),
+                         (f"bounds exceeded by {viol:.3g} (relative)", not bounds_ok),
+                         (f"a vertex closed loop has spectral radius {rho_max:.6g} >= 1",
+                          rho_max >= 1.0)) if bad)
+    return Certificate(ok, min_rel, worst, q_min, bounds_ok, viol, rho, reason, min_scaled,
+                       g_cert, ell)
 
 
 __all__ = ["SCALED_TOL", "Certificate", "certify", "closed_loop_radii", "sym_part"]

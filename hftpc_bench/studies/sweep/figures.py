@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from hftpc_bench.evaluation.signals import FLOAT_NOISE as NOISE
 from hftpc_bench.studies.sweep.aggregate import dist
 from hftpc_bench.studies.sweep.spec import Axis, Scalar
 
@@ -118,7 +119,13 @@ def axis_figures(tasks: pd.DataFrame, plan: dict, fig_dir: Path) -> list[Path]:
                 elif max(n, default=0) > 1:  # too few for a band: every task as a dot
                     a.scatter(x[~nan], y[~nan], s=8, color=color, alpha=0.5)
             allv = np.asarray(tasks[m], dtype=float)
-            if _constant(allv):
+            fin = allv[np.isfinite(allv)]
+            if fin.size and np.abs(fin).max() < NOISE:  # call noise noise, not a 1e-16 axis
+                a.text(0.5, 0.5, f"every value is 0 to float noise (|v| < {NOISE:g})",
+                       transform=a.transAxes, ha="center", va="center", fontsize=8,
+                       color="0.4")
+                a.set_ylim(-1.0, 1.0)
+            elif _constant(allv):
                 a.text(0.5, 0.5, f"the same for every point: {np.nanmedian(allv):.4g}",
                        transform=a.transAxes, ha="center", va="center", fontsize=8,
                        color="0.3", bbox={"fc": "white", "ec": "0.8"})
