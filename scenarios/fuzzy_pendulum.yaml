@@ -7,9 +7,10 @@ name: fuzzy_pendulum
 description: >
   Two-rule T-S fuzzy model (theta near 0, theta near +-pi/4) of the nonlinear cart-pendulum
   (4.1)-(4.3), ZOH at 30 ms, time-varying state delay of 1..3 samples and a 40 % loss of
-  effectiveness of the (pneumatic-dominant) actuator at t = 21 s. Regulation of theta to 0.
+  effectiveness of the (pneumatic-dominant) actuator at t = 2 s (stand-in instant, during the
+  swing; the dissertation's 21 s hits at rest). Regulation of theta to 0.
 Ts: 0.03                     # dissertation
-steps: 1000                  # stand-in: 30 s, so the fault at 21 s is seen
+steps: 1000                  # stand-in: 30 s (chosen when the fault was at 21 s)
 seed: 0
 model:
   time: continuous           # dissertation gives continuous A_i, B_i; ZOH at Ts (derived check in tests)
@@ -78,7 +79,11 @@ plant:
     eps: 0.07                              # stand-in
 delay: {kind: random, range: [1, 3]}       # stand-in
 faults:
-  - {target: actuator, index: 0, kind: loe, onset: 21.0, magnitude: 0.4}   # dissertation
+  # dissertation: the 40 % loss; its instant (21 s) hits the balanced pole at rest, where u = 0
+  # and a loss of effectiveness has nothing to act on (the run was identical without it).
+  # stand-in (issue 23): the loss at t = 2.0 s, while the pole swings up from 0.73 rad, so
+  # that the recovery rows measure something; not chosen from the dissertation's figures.
+  - {target: actuator, index: 0, kind: loe, onset: 2.0, magnitude: 0.4}
 reference: {kind: constant, value: 0.0}    # dissertation: balance theta at 0
 initial:
   x0: [0.73, 0.0, 0.0, 0.0]                # dissertation: theta(0) = 0.73 rad

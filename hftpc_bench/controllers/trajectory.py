@@ -32,8 +32,8 @@ import scipy.linalg as sla
 from hftpc_bench.model.records import ControllerModel, Mode, ReferenceSpec
 from hftpc_bench.model.systems import delay_augment, steady_state_target
 
-__all__ = ["RHO", "SMOOTH_KINDS", "TRACKING_WEIGHT", "Trajectory", "TrajectoryMap",
-           "resolve_target", "trajectory_map"]
+__all__ = ["RHO", "SMOOTH_KINDS", "TRACKING_WEIGHT", "Trajectory", "TrajectoryLS", "TrajectoryMap",
+           "resolve_target", "trajectory_ls", "trajectory_map"]
 
 #: weight of the tracked outputs against the reference (the input term has weight R0). The
 #: initial state is free, so a weight too small lets the trajectory start with whatever
@@ -178,9 +178,36 @@ def static_target_map(model: ControllerModel, mode: Mode) -> StaticTargetMap:
     return StaticTargetMap(affine, x0, u0, Lxr, Lur, Lxf, Luf)
 
 
-def trajectory_map(model: ControllerModel, mode: Mode, L: int, *, with_fault: bool,
-                   weight: float = TRACKING_WEIGHT, rho: float = RHO) -> TrajectoryMap:
-    """The least-squares trajectory of the module docstring as an affine map (one mode)."""
+@dataclass(frozen=True, eq=False)
+class TrajectoryLS:
+    """The least-squares problem of the module docstring for one mode and preview length:
+    min |M theta - (Pr r + Pf f + p0)|^2 over theta = [z(0); u(0..L-1)], and how theta
+    gives the trajectory: z(0..L) = Sz theta + Se e, e = ebar0 + Ebar f (f only with the
+    fault), u(0..L-1) = Su theta. fault_targets.py adds the input bounds to it."""
+
+    L: int
+    n: int
+    m: int
+    q: int
+    nz: int
+    d_nom: int
+    with_fault: bool
+    Abar: np.ndarray
+    Bbar: np.ndarray
+    ebar0: np.ndarray
+    Ebar: np.ndarray
+    M: np.ndarray
+    Pr: np.ndarray
+    Pf: np.ndarray
+    p0: np.ndarray
+    Sz: np.ndarray
+    Se: np.ndarray
+    Su: np.ndarray
+
+
+def trajectory_ls(model: ControllerModel, mode: Mode, L: int, *, with_fault: bool,
+                  weight: float = TRACKING_WEIGHT, rho: float = RHO) -> TrajectoryLS:
+    """The least-squares problem whose solution `trajectory_map` maps (one mode)."""
     L = int(L)
     if L < 1:
         raise ValueError(f"the preview needs at least one sample; found L = {L}")
@@ -243,15 +270,25 @@ def trajectory_map(model: ControllerModel, mode: Mode, L: int, *, with_fault: bo
     Pr = np.vstack(rows_r)
     Pf = np.vstack(rows_f) - (Me @ Ebar if with_fault else 0.0)
     p0 = np.concatenate(rows_0) - Me @ ebar0
-    sol, *_ = sla.lstsq(M, np.hstack([Pr, Pf, p0[:, None]]))
+    return TrajectoryLS(L, n, m, q, nz, d_nom, with_fault, Abar, Bbar, ebar0, Ebar, M, Pr,
+                        Pf, p0, Sz, Se, Su)
+
+
+def trajectory_map(model: ControllerModel, mode: Mode, L: int, *, with_fault: bool,
+                   weight: float = TRACKING_WEIGHT, rho: float = RHO) -> TrajectoryMap:
+    """The least-squares trajectory of the module docstring as an affine map (one mode)."""
+    ls = trajectory_ls(model, mode, L, with_fault=with_fault, weight=weight, rho=rho)
+    L, m, q = ls.L, ls.m, ls.q
+    sol, *_ = sla.lstsq(ls.M, np.hstack([ls.Pr, ls.Pf, ls.p0[:, None]]))
     Tr, Tf, t0 = sol[:, :L * q], sol[:, L * q:L * q + m], sol[:, -1]
+    Sz, Se, Su, Ebar = ls.Sz, ls.Se, ls.Su, ls.Ebar
     Kr = np.vstack([Sz @ Tr, Su @ Tr])
     Kf = np.vstack([Sz @ Tf + (Se @ Ebar if with_fault else 0.0), Su @ Tf])
     if not with_fault:
         Kf = np.zeros_like(Kf)
-    k0 = np.concatenate([Sz @ t0 + Se @ ebar0, Su @ t0])
-    return TrajectoryMap(L, n, m, q, nz, d_nom, with_fault, Abar, Bbar, ebar0, Ebar,
-                         Kr, Kf, k0)
+    k0 = np.concatenate([Sz @ t0 + Se @ ls.ebar0, Su @ t0])
+    return TrajectoryMap(L, ls.n, m, q, ls.nz, ls.d_nom, with_fault, ls.Abar, ls.Bbar,
+                         ls.ebar0, Ebar, Kr, Kf, k0)
 
 
 class TrajectoryMaps:

@@ -253,12 +253,14 @@ class FaultEvent:
     kind: loe (u_eff = (1-mag) u), bias (u_eff = u + mag), drift (u + mag (t - onset)),
     loss_of_accuracy (y = (1-mag) y), freeze (y held at onset value), intermittent
     (pulses of `mag` loss, and `overshoot` gain, with `period` and `duty`),
-    sensor bias (y + mag), sensor drift.
+    sensor bias (y + mag), sensor drift, stuck (an actuator whose output stays at the value
+    it delivered at the onset, whatever is commanded, until `end`).
     """
 
     target: Literal["actuator", "sensor"]
     index: int
-    kind: Literal["loe", "bias", "drift", "loss_of_accuracy", "freeze", "intermittent"]
+    kind: Literal["loe", "bias", "drift", "loss_of_accuracy", "freeze", "intermittent",
+                  "stuck"]
     onset: float
     magnitude: float
     end: float = float("inf")

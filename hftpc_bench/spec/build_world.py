@@ -181,6 +181,9 @@ def faults_of(doc, sc: ScenarioIn, m: int, p: int) -> tuple[FaultEvent, ...]:
                             f"{what} (numbered from 0)", fp + ("index",))
         if f.target == "actuator" and f.kind in ("loss_of_accuracy", "freeze"):
             raise doc.error(f"fault kind '{f.kind}' applies to sensors", fp + ("kind",))
+        if f.target == "sensor" and f.kind == "stuck":
+            raise doc.error("fault kind 'stuck' applies to actuators; a sensor that holds its "
+                            "value is 'freeze'", fp + ("kind",))
         if f.target == "sensor" and f.kind == "loe":
             raise doc.error("a sensor's loss is 'loss_of_accuracy'; 'loe' is for actuators",
                             fp + ("kind",))

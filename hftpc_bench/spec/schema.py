@@ -207,7 +207,8 @@ class DelayIn(_Strict):
 class FaultIn(_Strict):
     target: Literal["actuator", "sensor"]
     index: int = Field(0, ge=0)
-    kind: Literal["loe", "bias", "drift", "loss_of_accuracy", "freeze", "intermittent"]
+    kind: Literal["loe", "bias", "drift", "loss_of_accuracy", "freeze", "intermittent",
+                  "stuck"]
     onset: FiniteFloat = Field(ge=0)
     magnitude: FiniteFloat = 0.0
     end: FiniteFloat | None = None

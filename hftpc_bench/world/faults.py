@@ -20,7 +20,9 @@ class FaultInjector:
     """Applies the fault schedule: `actuate(u, t)` and `sense(y, t)`.
 
     Several events on one channel compose in order of onset (two LOEs multiply their
-    effectiveness). A frozen sensor holds the measured value at its onset instant.
+    effectiveness). A frozen sensor holds the measured value at its onset instant; a stuck
+    actuator holds the value it delivered at the first step of its fault (the other events
+    on that channel applied before it), whatever is commanded afterwards.
     """
 
     def __init__(self, faults: tuple[FaultEvent, ...], m: int, p: int) -> None:
@@ -30,9 +32,11 @@ class FaultInjector:
                                     key=lambda f: f.onset)
         self.m, self.p = m, p
         self._frozen: dict[int, float] = {}
+        self._stuck: dict[int, float] = {}
 
     def reset(self) -> None:
         self._frozen.clear()
+        self._stuck.clear()
 
     @property
     def onsets(self) -> list[float]:
@@ -59,6 +63,17 @@ class FaultInjector:
                 u_eff[ev.index] += ev.magnitude
             elif ev.kind == "drift":
                 u_eff[ev.index] += ev.magnitude * (t - ev.onset)
+        for ev in self.actuator_events:
+            if ev.kind != "stuck":
+                continue
+            j = ev.index
+            if not _active(ev, t):
+                if t >= ev.end - 1e-12:
+                    self._stuck.pop(j, None)
+                continue
+            if j not in self._stuck:
+                self._stuck[j] = float(u_eff[j])
+            u_eff[j] = self._stuck[j]
         return u_eff
 
     def sense(self, y: np.ndarray, t: float) -> np.ndarray:

@@ -70,3 +70,20 @@ def test_faults_never_touch_other_channels():
     np.testing.assert_allclose(f.actuate(np.array([5.0, 5.0]), 1.0), [0.0, 5.0])
     np.testing.assert_allclose(f.sense(np.array([5.0, 5.0]), 1.0)[0], 5.0)
     assert f.onsets == [0.0]
+
+
+def test_stuck_actuator_holds_its_onset_output_until_end_whatever_is_commanded():
+    f = inj(FaultEvent("actuator", 1, "stuck", onset=1.0, magnitude=0.0, end=3.0))
+    np.testing.assert_allclose(f.actuate(np.array([1.0, 0.5]), 0.5), [1.0, 0.5])
+    np.testing.assert_allclose(f.actuate(np.array([1.0, 0.7]), 1.0), [1.0, 0.7])  # onset
+    np.testing.assert_allclose(f.actuate(np.array([-2.0, -5.0]), 2.0), [-2.0, 0.7])
+    np.testing.assert_allclose(f.actuate(np.array([0.0, 4.0]), 3.0), [0.0, 4.0])  # released
+    f.reset()
+    np.testing.assert_allclose(f.actuate(np.array([0.0, 9.0]), 1.5), [0.0, 9.0])  # new run
+
+
+def test_stuck_holds_the_output_of_the_channel_after_its_other_faults():
+    f = inj(FaultEvent("actuator", 0, "loe", 0.0, 0.5),
+            FaultEvent("actuator", 0, "stuck", 1.0, 0.0))
+    assert f.actuate(np.array([4.0, 0.0]), 1.0)[0] == pytest.approx(2.0)
+    assert f.actuate(np.array([8.0, 0.0]), 1.5)[0] == pytest.approx(2.0)

@@ -26,6 +26,7 @@ import numpy as np
 
 from hftpc_bench.backends.sdp import check_sdp_solver
 from hftpc_bench.controllers.base import ControlContext, ControllerInfo, ControlResult
+from hftpc_bench.controllers.fault_targets import FaultTargets
 from hftpc_bench.controllers.hftpc.lmi_problem import KothareProblem, settle_gc
 from hftpc_bench.controllers.hftpc.lmi_records import LMIData, LMIStructure, SolveOutcome
 from hftpc_bench.controllers.hftpc.polytope import (
@@ -100,6 +101,8 @@ class HFTPC:
         self.target = resolve_target(st.target, scenario.references)
         self._trajectory = TrajectoryTargets(self.model) if self.target == "trajectory" else None
         self._ref_past: list[np.ndarray] = []  # x_r(0) of the last d_max steps, newest first
+        # §7c: a loss of effectiveness moves the target (inside the bounds), not u_comp
+        self._loe = (FaultTargets(self.model) if st.loe_target and st.compensate else None)
         self._one_hot = self.model.switching.kind != "fuzzy" or len(self.model.modes) == 1
         if design:
             self.design_check()
@@ -118,6 +121,8 @@ class HFTPC:
         self.counts = dict.fromkeys(self.counts, 0)
         self.max_over_budget_s = 0.0
         self._ref_past = []
+        if self._loe is not None:
+            self._loe.reset()
         self._targets = TargetCache(self.model, self.settings.reblend_tolerance)
         self._trajectory = TrajectoryTargets(self.model) if self.target == "trajectory" else None
         for key in [k for k in self._problems if k not in self._designed]:
@@ -316,14 +321,20 @@ class HFTPC:
             return np.zeros(self.model.m)
         return -self._targets.pinv_B(mode) @ (mode.E @ fa)
 
-    def _deviation_history(self, ctx: ControlContext, x_ss: np.ndarray) -> np.ndarray:
-        """Rows x_hat(k-j) - target(k-j), j = 0..d_max: a static target is the same for
-        every row; a trajectory's is x_r(0) of step k-j (its past, as it was followed)."""
+    def _padded_history(self, ctx: ControlContext) -> np.ndarray:
+        """x_hat(k-j), j = 0..d_max, as rows (padded with the oldest known estimate)."""
         d = self.model.delay.d_max
         hist = np.asarray(ctx.x_hist, float).reshape(-1, self.model.n)
         if hist.shape[0] < d + 1:  # pad with the oldest known estimate
             base = hist if hist.size else np.asarray(ctx.x_hat, float)[None]
             hist = np.vstack([base, np.repeat(base[-1:], d + 1 - base.shape[0], axis=0)])
+        return hist
+
+    def _deviation_history(self, ctx: ControlContext, x_ss: np.ndarray) -> np.ndarray:
+        """Rows x_hat(k-j) - target(k-j), j = 0..d_max: a static target is the same for
+        every row; a trajectory's is x_r(0) of step k-j (its past, as it was followed)."""
+        d = self.model.delay.d_max
+        hist = self._padded_history(ctx)
         if self._trajectory is None:
             return hist[:d + 1] - x_ss
         past = [x_ss] + self._ref_past
@@ -358,11 +369,23 @@ class HFTPC:
         # switched systems: one-hot weights name the mode (what blend_modes would return)
         mode = (self.model.modes[mode_i] if self._one_hot
                 else self._targets.mode_for(ctx.mode_weights))
-        if self._trajectory is None:
+        loe = self._loe
+        if loe is not None:
+            ev = loe.update(ctx.fa_hat, ctx.u_prev)
+            if ev:
+                info["event"] = f"{info['event']}; {ev}" if "event" in info else ev
+        if loe is not None and loe.active:  # §7c: the fault is in the target, counted once
+            x_ss, u_ss = (loe.static(mode, np.asarray(ctx.reference, float))
+                          if self._trajectory is None else
+                          loe.trajectory0(mode, self._preview(ctx), self._padded_history(ctx)))
+            u_comp = np.zeros(self.model.m)
+            info["alpha_hat"] = loe.alpha.tolist()
+        elif self._trajectory is None:
             x_ss, u_ss = self._targets(mode, np.asarray(ctx.reference, float))
+            u_comp = self._compensation(mode, ctx)
         else:  # x_ss, u_ss: the trajectory's x_r(0), u_r(0) from here on
             x_ss, u_ss = self._trajectory(mode, self._preview(ctx))
-        u_comp = self._compensation(mode, ctx)
+            u_comp = self._compensation(mode, ctx)
         center = u_ss + u_comp
         info["u_comp"] = u_comp.tolist()
         dev = self._deviation_history(ctx, x_ss)
@@ -475,6 +498,7 @@ class HFTPC:
             "target": self.target,
             "target_setting": self.settings.target,
             "trajectory_maps_built": 0 if self._trajectory is None else self._trajectory.built,
+            "loe_target": None if self._loe is None else self._loe.describe(),
         }
 
 

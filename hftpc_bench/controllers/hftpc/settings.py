@@ -50,6 +50,9 @@ class HFTPCSettings(ReblendSettings):
     accept_certified_inaccurate: bool = True
     fault_corners: bool = True  # add LOE corners once a fault is detected (Algorithm 3.2)
     compensate: bool = True  # add u_comp from the fault estimate
+    # a loss of effectiveness: the target of B (I - diag(alpha_hat)) inside the input bounds,
+    # u_comp dropped (docs/formulations.md §7c); false: the fault-free target and u_comp
+    loe_target: bool = True
     certificate_tol: FiniteFloat = Field(1e-6, gt=0)  # relative smallest eigenvalue accepted
     per_mode_remedy: bool = True  # if the all-modes set is infeasible, solve per active mode
     time_limit_s: FiniteFloat | None = Field(None, gt=0)  # the step's solve budget

@@ -48,7 +48,7 @@ from hftpc_bench.controllers.trajectory import TrajectoryMaps, resolve_target, s
 from hftpc_bench.model.records import ControllerModel, Mode, Scenario
 from hftpc_bench.model.systems import augment_cols, delay_augment
 
-__all__ = ["Branch", "RobustQPMPC", "Tree", "build", "build_tree"]
+__all__ = ["Branch", "RobustQPMPC", "Tree", "build", "build_tree", "deviation_offsets"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,6 +89,8 @@ class Tree:
     G: np.ndarray | None  # normalised rows: mixed input bounds, outputs of every scenario
     h_parts: tuple = ()  # what forms each block of rows' right-hand side h (see _rhs)
     du: float = 0.0
+    A_seq: np.ndarray | None = None  # (S, N, nz, nz) the vertex of each scenario's stage
+    B_seq: np.ndarray | None = None  # (S, N, nz, m)
 
 
 def branches_of(model: ControllerModel, modes: tuple[Mode, ...],
@@ -209,24 +211,49 @@ def build_tree(model: ControllerModel, branches: list[Branch],
             keep = norm > 0
             g_rows.append(g[keep] / norm[keep, None])
             parts.append(("out", s, (CN @ Phi[s])[idx], (CN @ Go[s])[idx], bound, sign, norm,
-                          keep))
+                          keep, CN[idx]))
     G = np.concatenate(g_rows) if g_rows and sum(len(g) for g in g_rows) else None
     E = np.array([branches[scen_branch[s, 0]].E for s in range(S)])
     c = np.array([branches[scen_branch[s, 0]].c for s in range(S)])
     T0 = T[0]
+    A_seq = np.array([[branches[b].Abar for b in row] for row in scen_branch])
+    B_seq = np.array([[branches[b].Bbar for b in row] for row in scen_branch])
     return Tree(N, n, m, nz, S, n_theta, scen_branch, H * scale, scale, Phi, Go, M1 * scale,
-                RT * scale, Qb, R0, T0, E, c, lb, ub, G, tuple(parts), du)
+                RT * scale, Qb, R0, T0, E, c, lb, ub, G, tuple(parts), du, A_seq, B_seq)
 
 
-def _rhs(tree: Tree, z: np.ndarray, e: np.ndarray) -> tuple[np.ndarray | None, float]:
-    """h of the rows of G for this step, and the largest violation of a row no input moves."""
+def deviation_offsets(tree: Tree, Abar: np.ndarray, Bbar: np.ndarray, Zr: np.ndarray,
+                      Ur: np.ndarray) -> np.ndarray:
+    """(S, N nz): each scenario's response at stages 1..N to the offsets
+    d_s(i) = (Abar - A_s(i)) z_r(i) + (Bbar - B_s(i)) u_r(i), i = 0..N-1.
+
+    Added to the scenario's prediction, the nominal reference trajectory (z_r, u_r), which
+    satisfies z_r(i+1) = Abar z_r(i) + Bbar u_r(i) + e, satisfies every scenario's
+    prediction too: a vertex only changes how deviations from it grow (docs/methods.md,
+    "robust-qp-mpc")."""
+    N, nz = tree.N, tree.nz
+    nominal = Zr @ Abar.T + Ur @ Bbar.T  # (N, nz)
+    d = nominal[None] - (np.einsum("snij,nj->sni", tree.A_seq, Zr)
+                         + np.einsum("snij,nj->sni", tree.B_seq, Ur))  # (S, N, nz)
+    out = np.empty((tree.S, N, nz))
+    o = np.zeros((tree.S, nz))
+    for i in range(N):
+        o = np.einsum("sij,sj->si", tree.A_seq[:, i], o) + d[:, i]
+        out[:, i] = o
+    return out.reshape(tree.S, N * nz)
+
+
+def _rhs(tree: Tree, z: np.ndarray, e: np.ndarray, dev: np.ndarray | None = None
+         ) -> tuple[np.ndarray | None, float]:
+    """h of the rows of G for this step, and the largest violation of a row no input moves
+    (`dev`: the scenarios' deviation-offset responses, `deviation_offsets`)."""
     hs, fixed = [], 0.0
     for part in tree.h_parts:
         if part[0] == "box":
             hs.append(part[1])
             continue
-        _, s, Cz, Ce, bound, sign, norm, keep = part
-        r = sign * (bound - Cz @ z - Ce @ e[s])
+        _, s, Cz, Ce, bound, sign, norm, keep, CN = part
+        r = sign * (bound - Cz @ z - Ce @ e[s] - (0.0 if dev is None else CN @ dev[s]))
         if np.any(~keep):
             fixed = max(fixed, float(np.max(-r[~keep], initial=0.0)))
         hs.append(r[keep] / norm[keep])
@@ -271,26 +298,28 @@ class RobustQPMPC:
         self._theta: np.ndarray | None = None
         self._target_cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
         self._target_mode: Mode | None = None
+        self._nominal_of: tuple[Mode, np.ndarray, np.ndarray] | None = None
 
     def _trajectory_targets(self, mode: Mode, preview: np.ndarray, fa_hat: np.ndarray,
-                            N: int, nz: int) -> tuple[np.ndarray, np.ndarray]:
-        """Zs (N, nz), Us (N m,): z_r(1..N) and u_r(0..N-1) of the nominal model's reference
-        trajectory (trajectory.py, the fault in its dynamics as in qp-mpc), for the preview
-        r(k..k+N) (a shorter preview holds its last row). The map is built once per mode and
-        preview length; the delayed copies are the trajectory's own past when the tree's
-        augmented state is the trajectory's, else x_r repeated."""
+                            N: int, nz: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Zs (N, nz), Us (N m,), Zr (N, nz): z_r(1..N), u_r(0..N-1) and z_r(0..N-1) of the
+        nominal model's reference trajectory (trajectory.py, the fault in its dynamics as in
+        qp-mpc), for the preview r(k..k+N) (a shorter preview holds its last row). The map is
+        built once per mode and preview length; the delayed copies are the trajectory's own
+        past when the tree's augmented state is the trajectory's, else x_r repeated."""
         if preview.shape[0] < N + 1:
             preview = np.vstack([preview, np.repeat(preview[-1:], N + 1 - preview.shape[0], 0)])
         L = preview.shape[0]
         tm = self._trajectories.get(mode, L)
         tr = tm.at(preview, fa_hat)
-        Z = tr.z[1:N + 1] if tm.nz == nz else np.tile(tr.x[1:N + 1], (1, nz // tm.n))
-        return Z, tr.u[:N].ravel()
+        Z = tr.z[:N + 1] if tm.nz == nz else np.tile(tr.x[:N + 1], (1, nz // tm.n))
+        return Z[1:], tr.u[:N].ravel(), Z[:N]
 
     def _targets(self, mode: Mode, preview: np.ndarray, fa_hat: np.ndarray, N: int):
-        """Xs (N, n), Us (N m,): the nominal model's static targets at the preview rows
-        (through trajectory.static_target_map, probed once per kept mode, where it is
-        affine)."""
+        """Xs (N, n), Us (N m,), Xr (N, n): the nominal model's static targets at the preview
+        rows of the states x_1..x_N, of the inputs u_0..u_{N-1}, and of the states at the
+        inputs' stages (through trajectory.static_target_map, probed once per kept mode,
+        where it is affine)."""
         if mode is not self._target_mode:
             self._target_cache, self._target_mode = {}, mode
             self._affine = static_target_map(self.model, mode)
@@ -300,7 +329,7 @@ class RobustQPMPC:
         if t.affine:
             xs = t.x0 + preview @ t.Lxr.T + t.Lxf @ fa_hat  # (L, n)
             us = t.u0 + preview @ t.Lur.T + t.Luf @ fa_hat  # (L, m)
-            return xs[ix], us[iu].ravel()
+            return xs[ix], us[iu].ravel(), xs[iu]
         fkey = fa_hat.tobytes()
         got = []
         for r in preview:
@@ -311,7 +340,19 @@ class RobustQPMPC:
                     self._target_cache.clear()
                 t = self._target_cache[key] = tracking_target(self.model, mode, r, fa_hat)
             got.append(t)
-        return (np.array([got[j][0] for j in ix]), np.concatenate([got[j][1] for j in iu]))
+        return (np.array([got[j][0] for j in ix]), np.concatenate([got[j][1] for j in iu]),
+                np.array([got[j][0] for j in iu]))
+
+    def _nominal(self, mode: Mode) -> tuple[np.ndarray, np.ndarray]:
+        """(Abar, Bbar) of the nominal (blended) model at the nominal delay, kept per mode."""
+        got = self._nominal_of
+        if got is None or got[0] is not mode:
+            d_max = int(self.model.delay.d_max)
+            d_nom = int(self.model.delay.nominal) if d_max > 0 else 0
+            got = self._nominal_of = (mode, *delay_augment(
+                np.asarray(mode.A, float), np.asarray(mode.Ad, float), np.asarray(mode.B, float),
+                d_nom, d_max))
+        return got[1], got[2]
 
     def _clip(self, u: np.ndarray) -> np.ndarray:
         return np.minimum(np.maximum(u, self._u_lo), self._u_hi)
@@ -331,19 +372,22 @@ class RobustQPMPC:
         z = ctx.x_hist.ravel() if self._delayed else ctx.x_hat
         fa = np.asarray(ctx.fa_hat, float)
         if self.target == "trajectory":
-            Z, Us = self._trajectory_targets(mode, np.atleast_2d(preview), fa, N, nz)
+            Z, Us, Zr = self._trajectory_targets(mode, np.atleast_2d(preview), fa, N, nz)
             Zs = Z.ravel()
         else:
-            Xs, Us = self._targets(mode, np.atleast_2d(preview), fa, N)
+            Xs, Us, Xr = self._targets(mode, np.atleast_2d(preview), fa, N)
             Zs = np.tile(Xs, (1, nz // tree.n)).ravel()
+            Zr = np.tile(Xr, (1, nz // tree.n))
         e = np.einsum("snm,m->sn", tree.E, fa) + tree.c  # (S, n)
-        free = tree.Phi @ z + np.einsum("sij,sj->si", tree.Go, e) - Zs  # (S, N nz)
+        Abar, Bbar = self._nominal(mode)
+        dev = deviation_offsets(tree, Abar, Bbar, Zr, Us.reshape(N, m))
+        free = tree.Phi @ z + np.einsum("sij,sj->si", tree.Go, e) + dev - Zs  # (S, N nz)
         f = tree.M1 @ free.ravel() - tree.RT @ Us
         const = _weighted(free, tree) / S + float(Us @ np.kron(np.eye(N), tree.R0) @ Us)
         if tree.du > 0:
             f[:m] -= tree.scale * tree.du * np.asarray(ctx.u_prev, float)
             const += tree.du * float(ctx.u_prev @ ctx.u_prev)
-        h, fixed = _rhs(tree, z, e)
+        h, fixed = _rhs(tree, z, e, dev)
         P = spa.csc_matrix(tree.H) if self.sparse else tree.H
         G = None if tree.G is None else (spa.csc_matrix(tree.G) if self.sparse else tree.G)
         initvals = None

@@ -1,0 +1,317 @@
+"""Fault-aware, bounded tracking targets for a loss of effectiveness (docs/formulations.md §7c).
+
+The observer estimates a loss of effectiveness (LOE) of actuator j as its additive
+equivalent: with E = B, B diag(1 - alpha) u = B u + E f, so f_j = -alpha_j u_j. Compensating
+it by commanding *more* of the failed actuator (u_comp = -B^+ E f) fails as soon as that
+actuator saturates; the sound version re-allocates the load to the healthy actuators:
+
+* `LOEEstimate`: alpha_j from the estimate the controller receives and the input applied
+  at k-1 (the estimate at k follows f(k-1) = -alpha u(k-1)), on the channels the model
+  declares able to lose effectiveness (loe_max_j > 0, E_j = B_j), as a least-squares fit
+  with forgetting, alpha_j = sum_i lam^i (-f_j u_j)(k-i) / sum_i lam^i u_j(k-i)^2 over the
+  steps where |u_j| is at least `U_FLOOR` of its bound: there the ratio says nothing, so at
+  u ~ 0 the last estimate is held. It is clipped to [0, `ALPHA_CAP`]: a total loss cannot be
+  told from an actuator that is not used, and an estimate of 1 would never use it again, so
+  never measure it again. The value used (`alpha`) is kept while the fit stays within
+  `ALPHA_TOLERANCE` of it, so the targets below are rebuilt only when the loss has changed,
+  not every step; 0 until a loss is seen.
+* `FaultTargets`: the reference trajectory (trajectory.py) or the static target of the model
+  with B_f = B (I - diag(alpha)) and the rest of the estimate, f_add = f + alpha u_prev (what
+  the loss does not explain), in its dynamics, *inside the input bounds* shrunk by
+  `TARGET_MARGIN` (a target on a bound leaves the feedback no room). The trajectory's least
+  squares |M theta - b|^2 is solved as the least-distance problem min |v - v0|^2 s.t.
+  lo <= (R^-1 v)_u <= hi (M = QR, theta = R^-1 v, v0 = Q'b; unit Hessian, so DAQP is
+  well conditioned); the QP is solved only when the unconstrained solution leaves the bounds.
+  The fault then enters the target once: the controller drops u_comp.
+
+The LMI's fault corners (alpha in [0, loe_max]) and its certificate are unchanged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+import qpsolvers
+import scipy.linalg as sla
+
+from hftpc_bench.backends.qp_solve import solve_qp
+from hftpc_bench.controllers.trajectory import (
+    RHO,
+    TRACKING_WEIGHT,
+    Trajectory,
+    static_target,
+    trajectory_ls,
+)
+from hftpc_bench.model.records import ControllerModel, Mode
+
+__all__ = ["ALPHA_CAP", "ALPHA_TOLERANCE", "FORGET", "TARGET_MARGIN", "U_FLOOR", "FaultTargets", "LOEEstimate",
+           "faulty_mode"]
+
+#: below this fraction of max(|u_min|, |u_max|) an input is "near zero": -f/u is not used
+U_FLOOR = 0.05
+#: forgetting factor of the fit (a memory of ~1 / (1 - lam) = 5 steps)
+FORGET = 0.8
+#: the largest loss estimated (docs above)
+ALPHA_CAP = 0.99
+#: the kept alpha moves only when the raw estimate differs from it by more than this
+ALPHA_TOLERANCE = 0.02
+#: the target's inputs stay this fraction of each half-range inside the bounds
+TARGET_MARGIN = 0.05
+QP_BACKEND = "daqp"  # the project's default active-set QP solver (backends/qp.py)
+
+
+def faulty_mode(mode: Mode, alpha: np.ndarray) -> Mode:
+    """The mode with B_f = B (I - diag(alpha)); E (the additive fault's entry) unchanged."""
+    return replace(mode, B=np.asarray(mode.B, float) * (1.0 - np.asarray(alpha, float)))
+
+
+class LOEEstimate:
+    """alpha_hat from the additive-equivalent estimate (module docstring)."""
+
+    def __init__(self, model: ControllerModel, tolerance: float = ALPHA_TOLERANCE) -> None:
+        loe = np.asarray(model.loe_max, float).reshape(-1)
+        md = model.modes[0]
+        same = np.array([all(np.allclose(m.E[:, j], m.B[:, j]) for m in model.modes)
+                         if j < md.E.shape[1] else False for j in range(model.m)])
+        self.channels = np.flatnonzero((loe > 0) & same)
+        self.loe_max = loe
+        b = model.bounds
+        span = np.maximum(np.abs(np.asarray(b.u_min, float)), np.abs(np.asarray(b.u_max, float)))
+        self.floor = np.where(np.isfinite(span), U_FLOOR * span, 0.0)
+        self.tolerance = float(tolerance)
+        self.m = model.m
+        self.reset()
+
+    def reset(self) -> None:
+        self.raw = np.zeros(self.m)  # last estimate where the input was away from zero
+        self._num = np.zeros(self.m)  # sum lam^i (-f u)
+        self._den = np.zeros(self.m)  # sum lam^i u^2
+        self.alpha = np.zeros(self.m)  # the kept value the targets use
+        self._beyond = np.zeros(self.m, bool)
+
+    @property
+    def active(self) -> bool:
+        return bool(self.alpha.any())
+
+    def update(self, fa_hat: np.ndarray, u_prev: np.ndarray) -> tuple[bool, str | None]:
+        """(alpha changed, event): update from this step's estimate and the input at k-1."""
+        if not self.channels.size:
+            return False, None
+        f = np.asarray(fa_hat, float).reshape(-1)
+        u = np.asarray(u_prev, float).reshape(-1)
+        if f.size != self.m or u.size != self.m:
+            return False, None
+        for j in self.channels:
+            if abs(u[j]) >= self.floor[j] and abs(u[j]) > 0:
+                self._num[j] = FORGET * self._num[j] - f[j] * u[j]
+                self._den[j] = FORGET * self._den[j] + u[j] * u[j]
+                self.raw[j] = min(max(self._num[j] / self._den[j], 0.0), ALPHA_CAP)
+        changed = bool(np.any(np.abs(self.raw - self.alpha) > self.tolerance))
+        if changed:
+            self.alpha = self.raw.copy()
+            self.alpha[self.alpha <= self.tolerance] = 0.0  # noise around no loss is no loss
+        beyond = self.alpha > self.loe_max + self.tolerance
+        event = None
+        if np.any(beyond & ~self._beyond):
+            j = int(np.flatnonzero(beyond & ~self._beyond)[0])
+            event = (f"loe_beyond_design: actuator {j + 1} loss {self.alpha[j]:.2f} > designed "
+                     f"loe_max {self.loe_max[j]:.2f}")
+        self._beyond = beyond
+        return changed, event
+
+    def additive_rest(self, fa_hat: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
+        """f_add = f + alpha u_prev: the part of the estimate the kept loss does not explain."""
+        return np.asarray(fa_hat, float).reshape(-1) + self.alpha * np.asarray(u_prev, float)
+
+
+@dataclass(frozen=True, eq=False)
+class _BoundedLS:
+    """One mode's bounded trajectory problem at one alpha (module docstring)."""
+
+    nz: int
+    n: int
+    m: int
+    L: int
+    QtP: np.ndarray  # v0 = QtP [vec(r); f; 1] - QtMz z0
+    QtMz: np.ndarray
+    Rinv: np.ndarray  # u(0..L-1) = Rinv v
+    G: np.ndarray | None  # normalised rows of lo <= u <= hi in v
+    h: np.ndarray | None
+    lo: np.ndarray
+    hi: np.ndarray
+    Sz: np.ndarray
+    Se: np.ndarray
+    e0: np.ndarray  # ebar0
+    Ebar: np.ndarray
+
+
+def _input_box(model: ControllerModel, L: int, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    b = model.bounds
+    lo, hi = np.asarray(b.u_min, float), np.asarray(b.u_max, float)
+    both = np.isfinite(lo) & np.isfinite(hi)
+    half = np.where(both, 0.5 * (hi - lo), 0.0)
+    return (np.tile(np.where(both, lo + margin * half, lo), L),
+            np.tile(np.where(both, hi - margin * half, hi), L))
+
+
+def _bounded_ls(model: ControllerModel, mode: Mode, L: int, margin: float) -> _BoundedLS:
+    """The trajectory's least squares with its initial history z(0) = z0 given and the
+    inputs u(0..L-1) bounded, as the least-distance problem of the module docstring."""
+    ls = trajectory_ls(model, mode, L, with_fault=True, weight=TRACKING_WEIGHT, rho=RHO)
+    Mz, Mu = ls.M[:, :ls.nz], ls.M[:, ls.nz:]
+    Q, R = np.linalg.qr(Mu)
+    Rinv = sla.solve_triangular(R, np.eye(R.shape[0]))
+    QtP = Q.T @ np.hstack([ls.Pr, ls.Pf, ls.p0[:, None]])
+    QtMz = Q.T @ Mz
+    lo, hi = _input_box(model, L, margin)
+    rows, rhs = [], []
+    for sign, bound in ((1.0, hi), (-1.0, lo)):
+        idx = np.flatnonzero(np.isfinite(bound))
+        g = sign * Rinv[idx]
+        nrm = np.linalg.norm(g, axis=1)
+        keep = nrm > 0
+        rows.append(g[keep] / nrm[keep, None])
+        rhs.append(sign * bound[idx][keep] / nrm[keep])
+    G = np.vstack(rows) if sum(len(r) for r in rows) else None
+    h = np.concatenate(rhs) if G is not None else None
+    return _BoundedLS(ls.nz, ls.n, ls.m, L, QtP, QtMz, Rinv, G, h, lo, hi, ls.Sz, ls.Se,
+                      ls.ebar0, ls.Ebar)
+
+
+class FaultTargets:
+    """The fault-aware, bounded targets of one controller (module docstring).
+
+    `update(fa_hat, u_prev)` each step; while `active` (a loss is estimated) the controller
+    takes its target from `trajectory(mode, preview)` or `static(mode, r)` and drops u_comp.
+    `qp_solves` / `qp_failures` count the bounded solves (a failed one keeps the
+    unconstrained target and is counted)."""
+
+    MAX_PROBLEMS = 16
+
+    def __init__(self, model: ControllerModel, margin: float = TARGET_MARGIN,
+                 tolerance: float = ALPHA_TOLERANCE) -> None:
+        self.model = model
+        self.margin = float(margin)
+        self.loe = LOEEstimate(model, tolerance)
+        self._problems: dict[tuple[int, int], tuple[Mode, _BoundedLS]] = {}
+        self._modes: dict[int, tuple[Mode, Mode]] = {}
+        self.f_add = np.zeros(model.m)
+        self._z_next: np.ndarray | None = None  # z_r(1) of the last trajectory
+        self.qp_solves = self.qp_failures = self.rebuilds = 0
+
+    def reset(self) -> None:
+        self.loe.reset()
+        self._z_next = None
+        self._problems.clear()
+        self._modes.clear()
+        self.qp_solves = self.qp_failures = self.rebuilds = 0
+
+    @property
+    def active(self) -> bool:
+        return self.loe.active
+
+    @property
+    def alpha(self) -> np.ndarray:
+        return self.loe.alpha
+
+    def update(self, fa_hat: np.ndarray, u_prev: np.ndarray) -> str | None:
+        """Update alpha_hat and f_add from this step's estimate; returns an event or None."""
+        changed, event = self.loe.update(fa_hat, u_prev)
+        if changed:
+            self._problems.clear()
+            self._modes.clear()
+        if self.loe.active:
+            self.f_add = self.loe.additive_rest(fa_hat, u_prev)
+        else:
+            self._z_next = None  # the next activation starts from the estimate
+        return event
+
+    def _faulty(self, mode: Mode) -> Mode:
+        got = self._modes.get(id(mode))
+        if got is None or got[0] is not mode:
+            if len(self._modes) >= self.MAX_PROBLEMS:
+                self._modes.clear()
+            got = self._modes[id(mode)] = (mode, faulty_mode(mode, self.loe.alpha))
+        return got[1]
+
+    def _problem(self, mode: Mode, L: int) -> _BoundedLS:
+        key = (id(mode), int(L))
+        got = self._problems.get(key)
+        if got is None or got[0] is not mode:
+            if len(self._problems) >= self.MAX_PROBLEMS:
+                self._problems.clear()
+            got = self._problems[key] = (mode, _bounded_ls(self.model, self._faulty(mode), L,
+                                                           self.margin))
+            self.rebuilds += 1
+        return got[1]
+
+    def trajectory(self, mode: Mode, preview: np.ndarray, z_hat: np.ndarray) -> Trajectory:
+        """The bounded reference trajectory of B_f with f_add in its dynamics, from the
+        previous step's z_r(1) (from `z_hat`, the estimate's history [x(k); ...; x(k-d)],
+        when there is none): a trajectory whose start is free could start from a state the
+        faulty inputs cannot reach (measured on the arm at a 95 % loss: a muscle torque the
+        muscle could no longer make, carrying the load the motor then did not)."""
+        preview = np.atleast_2d(np.asarray(preview, float))
+        bp = self._problem(mode, preview.shape[0])
+        z0 = self._z_next
+        if z0 is None or z0.shape[0] != bp.nz:
+            z0 = np.asarray(z_hat, float).ravel()[:bp.nz]
+        w = np.concatenate([preview.ravel(), self.f_add, [1.0]])
+        v = bp.QtP @ w - bp.QtMz @ z0
+        u = bp.Rinv @ v
+        tol = 1e-9 * (1.0 + float(np.abs(u).max(initial=0.0)))
+        if bp.G is not None and (np.any(u > bp.hi + tol) or np.any(u < bp.lo - tol)):
+            self.qp_solves += 1
+            k = v.size
+            out = solve_qp(qpsolvers.Problem(np.eye(k), -v, bp.G, bp.h), QP_BACKEND)
+            if out.x is not None:
+                u = bp.Rinv @ out.x
+            else:
+                self.qp_failures += 1  # keep the unconstrained target, counted
+        e = bp.e0 + bp.Ebar @ self.f_add
+        z = (bp.Sz @ np.concatenate([z0, u]) + bp.Se @ e).reshape(bp.L + 1, bp.nz)
+        self._z_next = z[1].copy()
+        return Trajectory(z, u.reshape(bp.L, bp.m), bp.n)
+
+    def trajectory0(self, mode: Mode, preview: np.ndarray, z_hat: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """(x_r(0), u_r(0)) of `trajectory` (what hftpc regulates around)."""
+        tr = self.trajectory(mode, preview, z_hat)
+        return tr.z[0, :tr.n].copy(), tr.u[0].copy()
+
+    def static(self, mode: Mode, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(x_ss, u_ss): the equilibrium of B_f with f_add whose tracked outputs are r, inside
+        the shrunk bounds; if the least-effort one leaves them, the QP
+        min W|C_t x - r|^2 + u'R0 u + rho |x|^2 s.t. equilibrium, bounds."""
+        fm = self._faulty(mode)
+        x, u = static_target(self.model, fm, r, self.f_add)
+        lo, hi = _input_box(self.model, 1, self.margin)
+        tol = 1e-9 * (1.0 + float(np.abs(u).max(initial=0.0)))
+        if not (np.any(u > hi + tol) or np.any(u < lo - tol)):
+            return x, u
+        self.qp_solves += 1
+        n, m = fm.n, fm.m
+        C_t = np.asarray(fm.C, float)[list(self.model.tracked)]
+        P = np.zeros((n + m, n + m))
+        P[:n, :n] = TRACKING_WEIGHT * C_t.T @ C_t + RHO * np.eye(n)
+        P[n:, n:] = np.asarray(self.model.R0, float)
+        q = np.concatenate([-TRACKING_WEIGHT * C_t.T @ np.asarray(r, float), np.zeros(m)])
+        A_eq = np.hstack([np.asarray(fm.A + fm.Ad, float) - np.eye(n), np.asarray(fm.B, float)])
+        b_eq = -(np.asarray(fm.c, float) + np.asarray(fm.E, float) @ self.f_add)
+        sel = np.hstack([np.zeros((m, n)), np.eye(m)])
+        fin_hi, fin_lo = np.isfinite(hi), np.isfinite(lo)
+        G = np.vstack([sel[fin_hi], -sel[fin_lo]])
+        h = np.concatenate([hi[fin_hi], -lo[fin_lo]])
+        prob = qpsolvers.Problem(P, q, G, h, A_eq, b_eq)
+        out = solve_qp(prob, QP_BACKEND)
+        if out.x is None:
+            self.qp_failures += 1
+            return x, u
+        return out.x[:n], out.x[n:]
+
+    def describe(self) -> dict:
+        return {"loe_channels": [int(j) + 1 for j in self.loe.channels],
+                "alpha_hat_last": self.loe.alpha.tolist(), "target_margin": self.margin,
+                "alpha_tolerance": self.loe.tolerance, "bounded_qp_solves": self.qp_solves,
+                "bounded_qp_failures": self.qp_failures, "bounded_problems_built": self.rebuilds}
