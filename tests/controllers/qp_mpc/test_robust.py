@@ -199,3 +199,50 @@ def test_plant_vertices_without_uncertainty_are_refused():
     ok = load_scenario_text(text.replace("plant:\n", "plant:\n  uncertainty: {kind: random}\n"))
     assert ok.plant.uncertainty.source == "plant"
     assert len(ok.plant.uncertainty.vertices[0]) == 1
+
+
+def _simulate(A_seq, B_seq, z0, U, offsets=None):
+    """z(1..N) of one scenario's prediction, stage by stage."""
+    z, out = z0, []
+    for i in range(A_seq.shape[0]):
+        z = A_seq[i] @ z + B_seq[i] @ U[i] + (0.0 if offsets is None else offsets[i])
+        out.append(z)
+    return np.concatenate(out)
+
+
+def test_nominal_reference_trajectory_satisfies_every_scenarios_prediction():
+    """With the deviation offsets (Abar - A_s) z_r + (Bbar - B_s) u_r, the nominal model's
+    reference trajectory solves the prediction of every vertex scenario (docs/methods.md,
+    robust-qp-mpc): a vertex only changes how deviations from it grow. Without them it
+    solves none but the nominal one (the issue-23 drift)."""
+    from hftpc_bench.controllers.qp_mpc.robust import RobustQPMPC, deviation_offsets
+    from hftpc_bench.spec.scenario import load_scenario
+
+    from ...conftest import scenario_path
+
+    sc = load_scenario(scenario_path("hybrid_arm"))
+    ctl = RobustQPMPC(sc)
+    tree, mode = ctl._trees[0], sc.model.modes[0]
+    N, nz, m = tree.N, tree.nz, tree.m
+    fa = np.array([-0.6, 0.1])
+    t = 0.02 * (37 + np.arange(N + 1))
+    preview = (0.3 * (1 - np.cos(2 * np.pi * 0.25 * t)))[:, None]
+    Z, Us, Zr = ctl._trajectory_targets(mode, preview, fa, N, nz)
+    Ur = Us.reshape(N, m)
+    Abar, Bbar = ctl._nominal(mode)
+    dev = deviation_offsets(tree, Abar, Bbar, Zr, Ur)
+    e = tree.E[0] @ fa + tree.c[0]
+    ebar = np.zeros(nz)
+    ebar[:sc.model.n] = e
+    assert tree.S > 1
+    missed = []
+    for s in range(tree.S):
+        free = tree.Phi[s] @ Zr[0] + tree.Go[s] @ e + dev[s]
+        forced = _simulate(tree.A_seq[s], tree.B_seq[s], np.zeros(nz), Ur)
+        pred = free + forced
+        scale = 1.0 + np.abs(Z).max()
+        assert np.abs(pred - Z.ravel()).max() <= 1e-9 * scale, s
+        # and the same scenario without the offsets misses the trajectory (except nominal)
+        plain = _simulate(tree.A_seq[s], tree.B_seq[s], Zr[0], Ur, [ebar] * N)
+        missed.append(float(np.abs(plain - Z.ravel()).max()))
+    assert max(missed) > 1e-3
