@@ -15,14 +15,23 @@ actuator saturates; the sound version re-allocates the load to the healthy actua
   never measure it again. The value used (`alpha`) is kept while the fit stays within
   `ALPHA_TOLERANCE` of it, so the targets below are rebuilt only when the loss has changed,
   not every step; 0 until a loss is seen.
-* `FaultTargets`: the reference trajectory (trajectory.py) or the static target of the model
-  with B_f = B (I - diag(alpha)) and the rest of the estimate, f_add = f + alpha u_prev (what
-  the loss does not explain), in its dynamics, *inside the input bounds* shrunk by
-  `TARGET_MARGIN` (a target on a bound leaves the feedback no room). The trajectory's least
-  squares |M theta - b|^2 is solved as the least-distance problem min |v - v0|^2 s.t.
-  lo <= (R^-1 v)_u <= hi (M = QR, theta = R^-1 v, v0 = Q'b; unit Hessian, so DAQP is
-  well conditioned); the QP is solved only when the unconstrained solution leaves the bounds.
-  The fault then enters the target once: the controller drops u_comp.
+* `FaultTargets`: the reference trajectory (trajectory.py) or the static target in the
+  *delivered* inputs v = (I - diag(alpha)) u, with the rest of the estimate,
+  f_add = f + alpha u_prev (what the loss does not explain), in its dynamics: B_f u = B v,
+  so the model, its least squares and their factorisation are the fault-free ones, built once
+  per mode, and the load is split between the actuators as the fault-free target splits it
+  (the cost weighs the torque delivered, not the command). The loss enters through the
+  bounds: (1 - alpha) u_min <= v <= (1 - alpha) u_max, shrunk by `TARGET_MARGIN` of each
+  half-range (a target on a bound leaves the feedback no room), and the command is
+  u = v / (1 - alpha). Where the unconstrained trajectory stays inside them it is the one
+  used (its start z(0) free, as trajectory.py's). Where it does not, the load has to move: the
+  least squares |M theta - b|^2 is solved with the start given, z(0) = the previous
+  trajectory's z(1) (the estimate's history at the first such step), as the least-distance
+  problem min |w - w0|^2 s.t. the bounds on R^-1 w (M_u = QR, v = R^-1 w, w0 = Q'(b - M_z z0);
+  unit Hessian, so DAQP is well conditioned), a QP solved only when the bounds bind. A free
+  start there would begin from a state the faulty inputs cannot reach (measured on the arm
+  at a 95 % loss: a muscle torque the muscle could no longer make, carrying the load the
+  motor then did not). The fault enters the target once: the controller drops u_comp.
 
 The LMI's fault corners (alpha in [0, loe_max]) and its certificate are unchanged.
 """
@@ -127,44 +136,48 @@ class LOEEstimate:
 
 @dataclass(frozen=True, eq=False)
 class _BoundedLS:
-    """One mode's bounded trajectory problem at one alpha (module docstring)."""
+    """One mode's trajectory least squares, factorised for bounded solves (module docstring)."""
 
     nz: int
     n: int
     m: int
     L: int
-    QtP: np.ndarray  # v0 = QtP [vec(r); f; 1] - QtMz z0
+    QtP: np.ndarray  # w0 = QtP [vec(r); f; 1] - QtMz z0
     QtMz: np.ndarray
-    Rinv: np.ndarray  # u(0..L-1) = Rinv v
-    G: np.ndarray | None  # normalised rows of lo <= u <= hi in v
-    h: np.ndarray | None
-    lo: np.ndarray
-    hi: np.ndarray
+    Rinv: np.ndarray  # v(0..L-1) = Rinv w
+    free: np.ndarray  # theta = [z(0); v(0..L-1)] = free [vec(r); f; 1] with z(0) free
     Sz: np.ndarray
     Se: np.ndarray
     e0: np.ndarray  # ebar0
     Ebar: np.ndarray
 
 
-def _input_box(model: ControllerModel, L: int, margin: float) -> tuple[np.ndarray, np.ndarray]:
+def _input_box(model: ControllerModel, margin: float, scale: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """The delivered inputs' bounds: scale * [u_min, u_max] shrunk by margin * half-range."""
     b = model.bounds
     lo, hi = np.asarray(b.u_min, float), np.asarray(b.u_max, float)
     both = np.isfinite(lo) & np.isfinite(hi)
     half = np.where(both, 0.5 * (hi - lo), 0.0)
-    return (np.tile(np.where(both, lo + margin * half, lo), L),
-            np.tile(np.where(both, hi - margin * half, hi), L))
+    lo = np.where(both, lo + margin * half, lo)
+    hi = np.where(both, hi - margin * half, hi)
+    return scale * lo, scale * hi
 
 
-def _bounded_ls(model: ControllerModel, mode: Mode, L: int, margin: float) -> _BoundedLS:
-    """The trajectory's least squares with its initial history z(0) = z0 given and the
-    inputs u(0..L-1) bounded, as the least-distance problem of the module docstring."""
+def _bounded_ls(model: ControllerModel, mode: Mode, L: int) -> _BoundedLS:
+    """The trajectory's least squares with its start z(0) = z0 given, factorised."""
     ls = trajectory_ls(model, mode, L, with_fault=True, weight=TRACKING_WEIGHT, rho=RHO)
     Mz, Mu = ls.M[:, :ls.nz], ls.M[:, ls.nz:]
     Q, R = np.linalg.qr(Mu)
     Rinv = sla.solve_triangular(R, np.eye(R.shape[0]))
-    QtP = Q.T @ np.hstack([ls.Pr, ls.Pf, ls.p0[:, None]])
-    QtMz = Q.T @ Mz
-    lo, hi = _input_box(model, L, margin)
+    P = np.hstack([ls.Pr, ls.Pf, ls.p0[:, None]])
+    free, *_ = sla.lstsq(ls.M, P)
+    return _BoundedLS(ls.nz, ls.n, ls.m, L, Q.T @ P, Q.T @ Mz, Rinv, free, ls.Sz, ls.Se,
+                      ls.ebar0, ls.Ebar)
+
+
+def _rows(Rinv: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """G w <= h for lo <= Rinv w <= hi (finite bounds only), rows normalised."""
     rows, rhs = [], []
     for sign, bound in ((1.0, hi), (-1.0, lo)):
         idx = np.flatnonzero(np.isfinite(bound))
@@ -173,10 +186,12 @@ def _bounded_ls(model: ControllerModel, mode: Mode, L: int, margin: float) -> _B
         keep = nrm > 0
         rows.append(g[keep] / nrm[keep, None])
         rhs.append(sign * bound[idx][keep] / nrm[keep])
-    G = np.vstack(rows) if sum(len(r) for r in rows) else None
-    h = np.concatenate(rhs) if G is not None else None
-    return _BoundedLS(ls.nz, ls.n, ls.m, L, QtP, QtMz, Rinv, G, h, lo, hi, ls.Sz, ls.Se,
-                      ls.ebar0, ls.Ebar)
+    return np.vstack(rows), np.concatenate(rhs)
+
+
+def _outside(v: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    tol = 1e-9 * (1.0 + float(np.abs(v).max(initial=0.0)))
+    return bool(np.any(v > hi + tol) or np.any(v < lo - tol))
 
 
 class FaultTargets:
@@ -195,17 +210,14 @@ class FaultTargets:
         self.margin = float(margin)
         self.loe = LOEEstimate(model, tolerance)
         self._problems: dict[tuple[int, int], tuple[Mode, _BoundedLS]] = {}
-        self._modes: dict[int, tuple[Mode, Mode]] = {}
         self.f_add = np.zeros(model.m)
         self._z_next: np.ndarray | None = None  # z_r(1) of the last trajectory
-        self.qp_solves = self.qp_failures = self.rebuilds = 0
+        self.qp_solves = self.qp_failures = self.rebuilds = self.pinned = 0
 
     def reset(self) -> None:
         self.loe.reset()
         self._z_next = None
-        self._problems.clear()
-        self._modes.clear()
-        self.qp_solves = self.qp_failures = self.rebuilds = 0
+        self.qp_solves = self.qp_failures = self.pinned = 0
 
     @property
     def active(self) -> bool:
@@ -215,25 +227,18 @@ class FaultTargets:
     def alpha(self) -> np.ndarray:
         return self.loe.alpha
 
+    @property
+    def _scale(self) -> np.ndarray:
+        return 1.0 - self.loe.alpha
+
     def update(self, fa_hat: np.ndarray, u_prev: np.ndarray) -> str | None:
         """Update alpha_hat and f_add from this step's estimate; returns an event or None."""
-        changed, event = self.loe.update(fa_hat, u_prev)
-        if changed:
-            self._problems.clear()
-            self._modes.clear()
+        _, event = self.loe.update(fa_hat, u_prev)
         if self.loe.active:
             self.f_add = self.loe.additive_rest(fa_hat, u_prev)
         else:
             self._z_next = None  # the next activation starts from the estimate
         return event
-
-    def _faulty(self, mode: Mode) -> Mode:
-        got = self._modes.get(id(mode))
-        if got is None or got[0] is not mode:
-            if len(self._modes) >= self.MAX_PROBLEMS:
-                self._modes.clear()
-            got = self._modes[id(mode)] = (mode, faulty_mode(mode, self.loe.alpha))
-        return got[1]
 
     def _problem(self, mode: Mode, L: int) -> _BoundedLS:
         key = (id(mode), int(L))
@@ -241,38 +246,41 @@ class FaultTargets:
         if got is None or got[0] is not mode:
             if len(self._problems) >= self.MAX_PROBLEMS:
                 self._problems.clear()
-            got = self._problems[key] = (mode, _bounded_ls(self.model, self._faulty(mode), L,
-                                                           self.margin))
+            got = self._problems[key] = (mode, _bounded_ls(self.model, mode, L))
             self.rebuilds += 1
         return got[1]
 
     def trajectory(self, mode: Mode, preview: np.ndarray, z_hat: np.ndarray) -> Trajectory:
-        """The bounded reference trajectory of B_f with f_add in its dynamics, from the
-        previous step's z_r(1) (from `z_hat`, the estimate's history [x(k); ...; x(k-d)],
-        when there is none): a trajectory whose start is free could start from a state the
-        faulty inputs cannot reach (measured on the arm at a 95 % loss: a muscle torque the
-        muscle could no longer make, carrying the load the motor then did not)."""
+        """The fault-aware trajectory (module docstring): z(0..L) and the commands u(0..L-1);
+        `z_hat` is the estimate's history [x(k); ...; x(k-d)], the start when the bounds
+        first bind."""
         preview = np.atleast_2d(np.asarray(preview, float))
         bp = self._problem(mode, preview.shape[0])
-        z0 = self._z_next
-        if z0 is None or z0.shape[0] != bp.nz:
-            z0 = np.asarray(z_hat, float).ravel()[:bp.nz]
+        sc = self._scale
+        lo, hi = _input_box(self.model, self.margin, sc)
+        lo, hi = np.tile(lo, bp.L), np.tile(hi, bp.L)
         w = np.concatenate([preview.ravel(), self.f_add, [1.0]])
-        v = bp.QtP @ w - bp.QtMz @ z0
-        u = bp.Rinv @ v
-        tol = 1e-9 * (1.0 + float(np.abs(u).max(initial=0.0)))
-        if bp.G is not None and (np.any(u > bp.hi + tol) or np.any(u < bp.lo - tol)):
-            self.qp_solves += 1
-            k = v.size
-            out = solve_qp(qpsolvers.Problem(np.eye(k), -v, bp.G, bp.h), QP_BACKEND)
-            if out.x is not None:
-                u = bp.Rinv @ out.x
-            else:
-                self.qp_failures += 1  # keep the unconstrained target, counted
+        theta = bp.free @ w  # z(0) free, as trajectory.py's, where it stays in bounds
+        z0, v = theta[:bp.nz], theta[bp.nz:]
+        if _outside(v, lo, hi):
+            self.pinned += 1
+            z0 = self._z_next
+            if z0 is None or z0.shape[0] != bp.nz:
+                z0 = np.asarray(z_hat, float).ravel()[:bp.nz]
+            w0 = bp.QtP @ w - bp.QtMz @ z0
+            v = bp.Rinv @ w0
+            if _outside(v, lo, hi):
+                self.qp_solves += 1
+                G, h = _rows(bp.Rinv, lo, hi)
+                out = solve_qp(qpsolvers.Problem(np.eye(w0.size), -w0, G, h), QP_BACKEND)
+                if out.x is not None:
+                    v = bp.Rinv @ out.x
+                else:
+                    self.qp_failures += 1  # keep the unconstrained target, counted
         e = bp.e0 + bp.Ebar @ self.f_add
-        z = (bp.Sz @ np.concatenate([z0, u]) + bp.Se @ e).reshape(bp.L + 1, bp.nz)
+        z = (bp.Sz @ np.concatenate([z0, v]) + bp.Se @ e).reshape(bp.L + 1, bp.nz)
         self._z_next = z[1].copy()
-        return Trajectory(z, u.reshape(bp.L, bp.m), bp.n)
+        return Trajectory(z, v.reshape(bp.L, bp.m) / sc, bp.n)
 
     def trajectory0(self, mode: Mode, preview: np.ndarray, z_hat: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray]:
@@ -281,37 +289,38 @@ class FaultTargets:
         return tr.z[0, :tr.n].copy(), tr.u[0].copy()
 
     def static(self, mode: Mode, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(x_ss, u_ss): the equilibrium of B_f with f_add whose tracked outputs are r, inside
-        the shrunk bounds; if the least-effort one leaves them, the QP
-        min W|C_t x - r|^2 + u'R0 u + rho |x|^2 s.t. equilibrium, bounds."""
-        fm = self._faulty(mode)
-        x, u = static_target(self.model, fm, r, self.f_add)
-        lo, hi = _input_box(self.model, 1, self.margin)
-        tol = 1e-9 * (1.0 + float(np.abs(u).max(initial=0.0)))
-        if not (np.any(u > hi + tol) or np.any(u < lo - tol)):
-            return x, u
+        """(x_ss, u_ss): the equilibrium with f_add whose tracked outputs are r, in the
+        delivered inputs v (the fault-free target's), inside their bounds; where the
+        least-effort one leaves them, the QP min W|C_t x - r|^2 + v'R0 v + rho |x|^2 s.t.
+        equilibrium, bounds. The command is u = v / (1 - alpha)."""
+        sc = self._scale
+        x, v = static_target(self.model, mode, r, self.f_add)
+        lo, hi = _input_box(self.model, self.margin, sc)
+        if not _outside(v, lo, hi):
+            return x, v / sc
         self.qp_solves += 1
-        n, m = fm.n, fm.m
-        C_t = np.asarray(fm.C, float)[list(self.model.tracked)]
+        n, m = mode.n, mode.m
+        C_t = np.asarray(mode.C, float)[list(self.model.tracked)]
         P = np.zeros((n + m, n + m))
         P[:n, :n] = TRACKING_WEIGHT * C_t.T @ C_t + RHO * np.eye(n)
         P[n:, n:] = np.asarray(self.model.R0, float)
         q = np.concatenate([-TRACKING_WEIGHT * C_t.T @ np.asarray(r, float), np.zeros(m)])
-        A_eq = np.hstack([np.asarray(fm.A + fm.Ad, float) - np.eye(n), np.asarray(fm.B, float)])
-        b_eq = -(np.asarray(fm.c, float) + np.asarray(fm.E, float) @ self.f_add)
+        A_eq = np.hstack([np.asarray(mode.A + mode.Ad, float) - np.eye(n),
+                          np.asarray(mode.B, float)])
+        b_eq = -(np.asarray(mode.c, float) + np.asarray(mode.E, float) @ self.f_add)
         sel = np.hstack([np.zeros((m, n)), np.eye(m)])
         fin_hi, fin_lo = np.isfinite(hi), np.isfinite(lo)
         G = np.vstack([sel[fin_hi], -sel[fin_lo]])
         h = np.concatenate([hi[fin_hi], -lo[fin_lo]])
-        prob = qpsolvers.Problem(P, q, G, h, A_eq, b_eq)
-        out = solve_qp(prob, QP_BACKEND)
+        out = solve_qp(qpsolvers.Problem(P, q, G, h, A_eq, b_eq), QP_BACKEND)
         if out.x is None:
             self.qp_failures += 1
-            return x, u
-        return out.x[:n], out.x[n:]
+            return x, v / sc
+        return out.x[:n], out.x[n:] / sc
 
     def describe(self) -> dict:
         return {"loe_channels": [int(j) + 1 for j in self.loe.channels],
                 "alpha_hat_last": self.loe.alpha.tolist(), "target_margin": self.margin,
                 "alpha_tolerance": self.loe.tolerance, "bounded_qp_solves": self.qp_solves,
-                "bounded_qp_failures": self.qp_failures, "bounded_problems_built": self.rebuilds}
+                "bounded_qp_failures": self.qp_failures, "pinned_start_steps": self.pinned,
+                "least_squares_built": self.rebuilds}

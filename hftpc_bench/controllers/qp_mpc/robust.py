@@ -41,6 +41,7 @@ from hftpc_bench.backends.qp import check_qp_solver, qp_backend
 from hftpc_bench.backends.qp_solve import FEAS_TOL, QPOutcome, solve_qp
 from hftpc_bench.controllers.base import ControlContext, ControllerInfo, ControlResult
 from hftpc_bench.controllers.common import BlendKeeper, tracking_target
+from hftpc_bench.controllers.fault_targets import FaultTargets, faulty_mode
 from hftpc_bench.controllers.qp_mpc.condensing import stage_rows, terminal_weight
 from hftpc_bench.controllers.qp_mpc.settings import RobustQPSettings
 from hftpc_bench.controllers.registry import register
@@ -299,6 +300,7 @@ class RobustQPMPC:
         self._target_cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
         self._target_mode: Mode | None = None
         self._nominal_of: tuple[Mode, np.ndarray, np.ndarray] | None = None
+        self._loe = FaultTargets(self.model) if self.settings.loe_target else None
 
     def _trajectory_targets(self, mode: Mode, preview: np.ndarray, fa_hat: np.ndarray,
                             N: int, nz: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -354,6 +356,29 @@ class RobustQPMPC:
                 d_nom, d_max))
         return got[1], got[2]
 
+    def _loe_targets(self, loe: FaultTargets, mode: Mode, preview: np.ndarray, z: np.ndarray,
+                     N: int, nz: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Zs (N nz,), Us (N m,), Zr (N, nz) of the fault-aware, bounded targets (§7c)."""
+        if self.target == "trajectory":
+            if preview.shape[0] < N + 1:
+                preview = np.vstack([preview, np.repeat(preview[-1:], N + 1 - preview.shape[0],
+                                                        0)])
+            tr = loe.trajectory(mode, preview, z)
+            Z = tr.z[:N + 1] if tr.z.shape[1] == nz else np.tile(tr.x[:N + 1], (1, nz // tr.n))
+            return Z[1:].ravel(), tr.u[:N].ravel(), Z[:N]
+        ix, iu = stage_rows(preview.shape[0], N)
+        got: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+        rows = []
+        for r in preview:
+            key = r.tobytes()
+            if key not in got:
+                got[key] = loe.static(mode, r)
+            rows.append(got[key])
+        reps = nz // self.model.n
+        Xs = np.array([rows[j][0] for j in ix])
+        return (np.tile(Xs, (1, reps)).ravel(), np.concatenate([rows[j][1] for j in iu]),
+                np.tile(np.array([rows[j][0] for j in iu]), (1, reps)))
+
     def _clip(self, u: np.ndarray) -> np.ndarray:
         return np.minimum(np.maximum(u, self._u_lo), self._u_hi)
 
@@ -371,15 +396,27 @@ class RobustQPMPC:
             preview = np.atleast_2d(ctx.reference)
         z = ctx.x_hist.ravel() if self._delayed else ctx.x_hat
         fa = np.asarray(ctx.fa_hat, float)
-        if self.target == "trajectory":
+        info: dict[str, Any] = {}
+        loe = self._loe
+        if loe is not None:
+            ev = loe.update(fa, ctx.u_prev)
+            if ev:
+                info["event"] = ev
+        if loe is not None and loe.active:  # §7c: the loss in the targets, counted once
+            Zs, Us, Zr = self._loe_targets(loe, mode, np.atleast_2d(preview), z, N, nz)
+            fa = loe.f_add
+            Abar, Bbar = self._nominal(faulty_mode(mode, loe.alpha))
+            info["alpha_hat"] = loe.alpha.tolist()
+        elif self.target == "trajectory":
             Z, Us, Zr = self._trajectory_targets(mode, np.atleast_2d(preview), fa, N, nz)
             Zs = Z.ravel()
+            Abar, Bbar = self._nominal(mode)
         else:
             Xs, Us, Xr = self._targets(mode, np.atleast_2d(preview), fa, N)
             Zs = np.tile(Xs, (1, nz // tree.n)).ravel()
             Zr = np.tile(Xr, (1, nz // tree.n))
+            Abar, Bbar = self._nominal(mode)
         e = np.einsum("snm,m->sn", tree.E, fa) + tree.c  # (S, n)
-        Abar, Bbar = self._nominal(mode)
         dev = deviation_offsets(tree, Abar, Bbar, Zr, Us.reshape(N, m))
         free = tree.Phi @ z + np.einsum("sij,sj->si", tree.Go, e) + dev - Zs  # (S, N nz)
         f = tree.M1 @ free.ravel() - tree.RT @ Us
@@ -399,8 +436,8 @@ class RobustQPMPC:
         else:
             problem = qpsolvers.Problem(P, f, G, h, None, None, tree.lb, tree.ub)
             out = solve_qp(problem, self.backend, initvals, self.options)
-        info: dict[str, Any] = {"scenarios": S, "tree_inputs": tree.n_theta,
-                                "warm_started": initvals is not None}
+        info.update({"scenarios": S, "tree_inputs": tree.n_theta,
+                     "warm_started": initvals is not None})
         if out.x is not None:
             theta = out.x
             self._theta = theta
@@ -410,7 +447,7 @@ class RobustQPMPC:
                          + const, "fallback": None})
             return ControlResult(self._clip(theta[:m]), "optimal", out.solve_time_s,
                                  out.iterations, None, failed=False, vertex_set=mode.name,
-                                 info=info)
+                                 info=info, event=info.get("event"))
         self._theta = None
         if self._plan is not None and self._age < N - 1:
             self._plan = np.concatenate([self._plan[m:], self._plan[-m:]])
@@ -423,11 +460,13 @@ class RobustQPMPC:
                      "backend_status": out.backend_status})
         return ControlResult(u, out.status, out.solve_time_s, out.iterations, None, failed=True,
                              vertex_set=mode.name, info=info, error=out.error,
-                             solver_status=out.backend_status)
+                             solver_status=out.backend_status, event=info.get("event"))
 
     def reset(self) -> None:
         self._plan, self._age, self._theta = None, 0, None
         self._keeper.reset()
+        if self._loe is not None:
+            self._loe.reset()
 
     def info(self) -> ControllerInfo:
         return ControllerInfo(solver=self.backend, route="qpsolvers")
@@ -447,6 +486,7 @@ class RobustQPMPC:
                           "vertices",
             "fault_corners": bool(s.fault_corners), "terminal": s.terminal,
             "target": self.target, "target_setting": self.target_setting,
+            "loe_target": None if self._loe is None else self._loe.describe(),
             "du_weight": float(s.du_weight), "warm_start": self.warm_start,
             "delay_model": {"kind": "augmented (nominal delay)", "state_dim": t.nz}
             if self._delayed else {"kind": "none"},

@@ -44,6 +44,9 @@ class RobustQPSettings(ControllerSettings):
     warm_start: bool = True
     max_scenarios: int = Field(512, ge=1, le=100_000)  # L**robust_horizon above: refused
     fault_corners: bool = True  # branch on B diag(1 - loe_max) too (where loe_max > 0)
+    # a loss of effectiveness: stage targets of B (I - diag(alpha_hat)) inside the input
+    # bounds (docs/formulations.md §7c), carried by every scenario's deviation offsets
+    loe_target: bool = True
     # the stage targets: qp-mpc's reference trajectory (trajectory.py) or static targets
     target: Literal["trajectory", "static", "auto"] = "auto"
     # T-S models: keep the blended model within this membership change (was read from
