@@ -64,51 +64,53 @@ def test_no_loss_keeps_alpha_zero_and_a_loss_beyond_the_design_is_an_event():
     assert len(said) == 1 and "loe_beyond_design" in said[0] and "0.50" in said[0]
 
 
-def test_static_target_moves_the_load_to_the_healthy_actuator():
-    model, mode = two_input()
+def test_static_target_keeps_the_delivered_split_while_the_faulty_actuator_can_give_it():
+    model, mode = two_input()  # |u| <= 20: 5 % of the first still delivers up to 0.95
     ft = FaultTargets(model)
     estimate(ft, 0.95, np.array([3.0, 1.0]))
     assert ft.active
     x, u = ft.static(mode, np.array([1.0]))
-    # known answer: 0.05 u1 + u2 = 0.7 with the least effort u'u: u = 0.7 [0.05, 1] / 1.0025
-    assert x == pytest.approx([1.0], abs=1e-9)
-    assert u == pytest.approx(0.7 * np.array([0.05, 1.0]) / 1.0025, abs=1e-9)
-    # the fault-free target with u_comp (the old law) splits the load equally and asks the
-    # failed actuator for more: u1 = 0.35 + 0.95 * u1 ... far from where the load can go
+    # the fault-free target splits the load 0.7 equally (least effort); the delivered
+    # torque keeps that split, so the failed actuator is commanded 0.35 / 0.05 = 7
     _, u_free = static_target(model, mode, np.array([1.0]))
     assert u_free == pytest.approx([0.35, 0.35], abs=1e-9)
+    assert x == pytest.approx([1.0], abs=1e-9)
+    assert u == pytest.approx([0.35 / 0.05, 0.35], abs=1e-9)
+    assert ft.qp_solves == 0
 
 
-def test_static_target_stays_inside_the_bounds_when_the_healthy_actuator_is_short():
-    # the healthy actuator can give 0.4 (0.38 inside the target's margin): the rest, 0.32,
-    # has to come from the 5 % left of the other, u1 = 0.32 / 0.05 = 6.4
-    model, mode = two_input(u_max=(20.0, 0.4))
+def test_static_target_moves_the_load_to_the_healthy_actuator_within_the_bounds():
+    # known answer: |u| <= 2, so the failed actuator can deliver at most 5 % of 1.9 (its
+    # bound less the target's margin) = 0.095; the healthy one carries the rest, 0.605
+    model, mode = two_input(u_max=(2.0, 2.0))
     ft = FaultTargets(model)
-    estimate(ft, 0.95, np.array([3.0, 0.3]))
+    estimate(ft, 0.95, np.array([1.5, 0.5]))
     x, u = ft.static(mode, np.array([1.0]))
-    hi2 = 0.4 - TARGET_MARGIN * 0.4
-    assert u[1] == pytest.approx(hi2, abs=1e-7)
-    # (the tracking weight is finite: x misses r by ~3e-5, u1 by ~1e-4 relative)
-    assert u[0] == pytest.approx((0.7 - hi2) / 0.05, rel=1e-3)
-    assert x == pytest.approx([1.0], abs=1e-4)
+    hi = 2.0 - TARGET_MARGIN * 2.0
+    # (the tracking weight is finite: x misses r by ~1e-7)
+    assert u[0] == pytest.approx(hi, abs=1e-6)
+    assert u[1] == pytest.approx(0.7 - 0.05 * hi, abs=1e-5)
+    assert abs(u[1]) <= hi and x == pytest.approx([1.0], abs=1e-5)
     assert ft.qp_solves == 1
 
 
-def test_trajectory_is_the_bounded_target_from_a_state_at_rest():
-    model, mode = two_input(u_max=(20.0, 0.4))
+def test_trajectory_moves_the_load_from_a_state_at_rest_and_obeys_the_faulty_model():
+    model, mode = two_input(u_max=(2.0, 2.0))
     ft = FaultTargets(model)
-    estimate(ft, 0.95, np.array([3.0, 0.3]))
+    estimate(ft, 0.95, np.array([1.5, 0.5]))
     preview = np.ones((15, 1))
     tr = ft.trajectory(mode, preview, np.array([1.0]))  # starts at rest at r
-    lo, hi = -0.4 + TARGET_MARGIN * 0.4, 0.4 - TARGET_MARGIN * 0.4
-    assert tr.u[:, 1].max() <= hi + 1e-7 and tr.u[:, 1].min() >= lo - 1e-7
+    hi = 2.0 - TARGET_MARGIN * 2.0
+    assert np.abs(tr.u).max() <= hi + 1e-7
     assert np.abs(tr.x[:15, 0] - 1.0).max() < 1e-3  # the bounded target still tracks r
-    assert tr.u[0] == pytest.approx([(0.7 - hi) / 0.05, hi], rel=1e-3)
+    assert tr.u[0] == pytest.approx([hi, 0.7 - 0.05 * hi], abs=1e-3)
+    assert ft.pinned == 1 and ft.qp_solves == 1
     # the trajectory obeys the faulty model: x+ = 0.5 x + 0.05 u1 + u2 + c
     for i in range(15):
         nxt = A * tr.x[i, 0] + 0.05 * tr.u[i, 0] + tr.u[i, 1] + C_OFF
         assert tr.x[i + 1, 0] == pytest.approx(nxt, abs=1e-9)
-    # the next step starts from this trajectory's x(1), not from a state chosen freely
+    # while the bounds bind, the next step starts from this trajectory's x(1), not from a
+    # state chosen freely (nor from the estimate)
     tr2 = ft.trajectory(mode, preview, np.array([5.0]))
     assert tr2.x[0, 0] == pytest.approx(tr.x[1, 0], abs=1e-12)
 
