@@ -58,8 +58,12 @@ faults:                       # stand-in; unknown to the controllers
   - {target: actuator, index: 1, kind: bias, onset: 2.0, magnitude: -0.3}
 reference: {kind: raised_cosine, offset: 0.0, amplitude: 0.3, frequency: 0.25}  # stand-in shape; dissertation: 0.25 Hz
 initial:
-  x0: [0.0, 0.0, 2.2]        # stand-in: at rest, pressure holding the arm's weight
-  x0_hat: [0.0, 0.0, 2.2]
+  # stand-in (issue 23): the arm starts at rest 0.1 rad (five band widths) above its reference,
+  # the pressure holding its weight there, so that the convergence row measures a transient;
+  # starting on the reference (x0 = [0, 0, 2.2]) made the convergence time 0 by construction.
+  # The dissertation prints no initial offset: 0.1 rad is not chosen from its figures.
+  x0: [0.1, 0.0, 2.2]
+  x0_hat: [0.1, 0.0, 2.2]    # stand-in: the initial angle is measured, so known
 noise:
   measurement_std: [0.0005, 0.005]     # stand-in
 observer:
