@@ -13,8 +13,8 @@ actuator saturates; the sound version re-allocates the load to the healthy actua
   u ~ 0 the last estimate is held. It is clipped to [0, `ALPHA_CAP`]: a total loss cannot be
   told from an actuator that is not used, and an estimate of 1 would never use it again, so
   never measure it again. The value used (`alpha`) is kept while the fit stays within
-  `ALPHA_TOLERANCE` of it, so the targets below are rebuilt only when the loss has changed,
-  not every step; 0 until a loss is seen.
+  `ALPHA_TOLERANCE` of it (the target does not follow the fit's noise); 0 until a loss is
+  seen.
 * `FaultTargets`: the reference trajectory (trajectory.py) or the static target in the
   *delivered* inputs v = (I - diag(alpha)) u, with the rest of the estimate,
   f_add = f + alpha u_prev (what the loss does not explain), in its dynamics: B_f u = B v,
@@ -54,8 +54,8 @@ from hftpc_bench.controllers.trajectory import (
 )
 from hftpc_bench.model.records import ControllerModel, Mode
 
-__all__ = ["ALPHA_CAP", "ALPHA_TOLERANCE", "FORGET", "TARGET_MARGIN", "U_FLOOR", "FaultTargets", "LOEEstimate",
-           "faulty_mode"]
+__all__ = ["ALPHA_CAP", "ALPHA_TOLERANCE", "FORGET", "TARGET_MARGIN", "U_FLOOR", "FaultTargets",
+           "LOEEstimate", "faulty_mode"]
 
 #: below this fraction of max(|u_min|, |u_max|) an input is "near zero": -f/u is not used
 U_FLOOR = 0.05
@@ -198,7 +198,8 @@ class FaultTargets:
     """The fault-aware, bounded targets of one controller (module docstring).
 
     `update(fa_hat, u_prev)` each step; while `active` (a loss is estimated) the controller
-    takes its target from `trajectory(mode, preview)` or `static(mode, r)` and drops u_comp.
+    takes its target from `trajectory(mode, preview, z_hat)` or `static(mode, r)` and drops
+    u_comp.
     `qp_solves` / `qp_failures` count the bounded solves (a failed one keeps the
     unconstrained target and is counted)."""
 

@@ -5,7 +5,9 @@ infinite-horizon cost over the current vertex set (polytope.py) at the current d
 the tracking target, and applies u = u_ss + F (x_hat - x_ss) + u_comp with F = Y Q^-1. Before
 the fault detector fires the healthy set is used; afterwards the set with the LOE corners and
 the estimated-fault compensation u_comp = -B^+ E f_a_hat (Algorithm 3.2, soundly). Every solve
-is checked in numpy (certificate.py) and an uncertified gain is never applied.
+is checked in numpy (certificate.py) and an uncertified gain is never applied. While a loss
+of effectiveness is estimated, the target is the fault-aware, bounded one of
+controllers/fault_targets.py (docs/formulations.md §7c) and u_comp is dropped.
 
 One problem is built per vertex set with cvxpy Parameters (DPP) and re-solved each step
 (lmi_problem.py): with Clarabel directly from its prebuilt cone program (backend "direct", the

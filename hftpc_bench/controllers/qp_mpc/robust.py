@@ -20,7 +20,12 @@ rule's vertices (T-S models, whose blend lies in their hull); with `fault_corner
 vertex with B diag(1 - loe_max). The delay is the nominal one of the augmented state, as in
 qp-mpc (no delay branches); the estimated fault E fa_hat + c is held over the horizon and the
 tracking target is the nominal (blended) model's, as in qp-mpc: its reference trajectory
-(`target: trajectory`, the default `auto` for smooth references) or static targets.
+(`target: trajectory`, the default `auto` for smooth references) or static targets. Each
+scenario's prediction adds, per stage, the deviation offset (Abar - A_s) z_r(i) +
+(Bbar - B_s) u_r(i) (`deviation_offsets`): the nominal reference trajectory then solves every
+scenario's prediction and a vertex only changes how deviations from it grow. While a loss
+of effectiveness is estimated (`loe_target`), the targets are fault_targets.py's, and Bbar is
+the nominal B (I - diag(alpha_hat)).
 
 Every solution is checked independently (backends/qp_solve.py) before it is applied; otherwise the
 previous plan along the first scenario is shifted, else the previous input saturated.
