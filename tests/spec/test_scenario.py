@@ -107,6 +107,14 @@ def test_fault_onset_past_end():
     assert e.key == "faults[0].onset" and "past the end" in str(e)
 
 
+def test_stuck_applies_to_actuators_only():
+    ok = MINIMAL + ("faults:\n"
+                    "  - {target: actuator, index: 0, kind: stuck, onset: 0.5, end: 1.0}\n")
+    assert load_scenario_text(ok, file="x.yaml").faults[0].kind == "stuck"
+    e = _err(MINIMAL + "faults:\n  - {target: sensor, index: 0, kind: stuck, onset: 0.5}\n")
+    assert e.key == "faults[0].kind" and "freeze" in str(e)
+
+
 def test_missing_required_key():
     e = _err(MINIMAL.replace("Ts: 0.1\n", ""))
     assert e.key == "Ts" and "missing" in str(e)
