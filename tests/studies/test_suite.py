@@ -34,6 +34,28 @@ def test_shipped_sets_load():
     assert len(load_testset("seed").problems) == 4
 
 
+def test_fault_set_covers_the_fault_kinds_on_the_three_systems():
+    """scenarios/sets/faults (docs/benchmark-sets.md): >= 12 problems, each with what it tests
+    and its source; every kind of fault the issue names, on the arm, pendulum and process."""
+    from hftpc_bench.spec.scenario import load_scenario_text
+
+    fs = load_testset("faults")
+    assert len(fs.problems) >= 12
+    kinds, plants = set(), set()
+    for p in fs.problems:
+        assert p.provenance and p.note
+        sc = load_scenario_text(p.text, file=p.id)
+        plants.add(sc.plant.kind)
+        for f in sc.faults:
+            kinds.add((f.target, f.kind))
+            loe_max = float(sc.model.loe_max[f.index]) if f.target == "actuator" else 0.0
+            if f.kind == "loe" and f.magnitude > loe_max + 1e-9:
+                kinds.add(("actuator", "beyond_loe_max"))
+    assert {("actuator", k) for k in ("loe", "intermittent", "bias", "stuck")} <= kinds
+    assert {("sensor", "drift"), ("sensor", "freeze"), ("actuator", "beyond_loe_max")} <= kinds
+    assert {"hybrid_actuator_arm", "cart_pendulum", "linear"} <= plants
+
+
 def test_random_problems_are_open_loop_unstable():
     from hftpc_bench.spec.scenario import load_scenario_text
 
