@@ -6,7 +6,7 @@ description: >
   fuzzy_pendulum.yaml with one fault:
   a -3 N bias of the actuator force at t = 1.5 s, during the swing.
 Ts: 0.03                     # dissertation
-steps: 400                   # stand-in: 12 s, the swing-up and the fault's recovery
+steps: 800                   # stand-in: 24 s, the swing-up (12-16 s into the band) and the recovery
 seed: 0
 model:
   time: continuous           # dissertation gives continuous A_i, B_i; ZOH at Ts (derived check in tests)

@@ -8,7 +8,7 @@ description: >
   the dissertation's 40 % loss, at t = 1.0 s while the pole swings up from 0.73 rad (the
   dissertation's 21 s hits at rest, where u = 0 and a loss has nothing to act on).
 Ts: 0.03                     # dissertation
-steps: 400                   # stand-in: 12 s, the swing-up and the fault's recovery
+steps: 800                   # stand-in: 24 s, the swing-up (12-16 s into the band) and the recovery
 seed: 0
 model:
   time: continuous           # dissertation gives continuous A_i, B_i; ZOH at Ts (derived check in tests)
