@@ -82,7 +82,9 @@ def _reasons(summary: dict, sc) -> list[str]:
     if rs != "ok":
         why.append(f"run {rs}" + (f": {summary.get('message')}" if summary.get("message") else ""))
     met = summary.get("metrics") or {}
-    if rs == "ok" and met.get("convergence_time_s") is None:
+    # a fault during the initial transient ends its phase: converging after it counts
+    if (rs == "ok" and met.get("convergence_time_s") is None
+            and met.get("convergence_time_faulty_s") is None):
         why.append("not converged into the band")
     b = sc.model.bounds
     finite = np.concatenate([np.asarray(v, float).ravel() for v in

@@ -162,3 +162,19 @@ def test_seed_set_references_the_shipped_scenarios():
     files = {p.file for p in seed.problems}
     assert files == {str((SCENARIOS / f"{n}.yaml").resolve()) for n in
                      ("fuzzy_pendulum", "hybrid_arm", "switched_process", "servo_network")}
+
+
+def test_converging_after_a_fault_in_the_initial_transient_counts_as_converged():
+    """A fault during the swing-up ends the initial phase (convergence_time_s is None): the
+    run converged if it entered the band for good after the fault (the faults set's
+    pendulum problems, the seed pendulum)."""
+    from hftpc_bench.spec.scenario import load_scenario
+    from hftpc_bench.studies.suite import _reasons
+
+    sc = load_scenario(SCENARIOS / "fuzzy_pendulum.yaml")
+    base = {"run_status": "ok", "metrics": {"convergence_time_s": None, "max_violation": 0.0}}
+    assert "not converged into the band" in _reasons(base, sc)
+    after = {"run_status": "ok",
+             "metrics": {"convergence_time_s": None, "convergence_time_faulty_s": 8.5,
+                         "max_violation": 0.0}}
+    assert "not converged into the band" not in _reasons(after, sc)
