@@ -34,7 +34,9 @@ def failure_reasons(summary: Mapping, scale: float = 1.0) -> list[str]:
         why.append(f"run {rs if rs not in ('ok', None) else summary.get('status')}" +
                    (f": {summary.get('message')}" if summary.get("message") else ""))
     met = summary.get("metrics") or {}
-    if not why and met.get("convergence_time_s") is None:
+    # a fault during the initial transient ends its phase: converging after it counts
+    if (not why and met.get("convergence_time_s") is None
+            and met.get("convergence_time_faulty_s") is None):
         why.append("not converged into the band")
     viol = met.get("max_violation")
     if viol is not None and viol > VIOLATION_TOL * scale:

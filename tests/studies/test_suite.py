@@ -35,6 +35,28 @@ def test_shipped_sets_load():
     assert len(load_testset("seed").problems) == 4
 
 
+def test_fault_set_covers_the_fault_kinds_on_the_three_systems():
+    """scenarios/sets/faults (docs/benchmark-sets.md): >= 12 problems, each with what it tests
+    and its source; every kind of fault the issue names, on the arm, pendulum and process."""
+    from hftpc_bench.spec.scenario import load_scenario_text
+
+    fs = load_testset("faults")
+    assert len(fs.problems) >= 12
+    kinds, plants = set(), set()
+    for p in fs.problems:
+        assert p.provenance and p.note
+        sc = load_scenario_text(p.text, file=p.id)
+        plants.add(sc.plant.kind)
+        for f in sc.faults:
+            kinds.add((f.target, f.kind))
+            loe_max = float(sc.model.loe_max[f.index]) if f.target == "actuator" else 0.0
+            if f.kind == "loe" and f.magnitude > loe_max + 1e-9:
+                kinds.add(("actuator", "beyond_loe_max"))
+    assert {("actuator", k) for k in ("loe", "intermittent", "bias", "stuck")} <= kinds
+    assert {("sensor", "drift"), ("sensor", "freeze"), ("actuator", "beyond_loe_max")} <= kinds
+    assert {"hybrid_actuator_arm", "cart_pendulum", "linear"} <= plants
+
+
 @pytest.mark.slow
 def test_random_problems_are_open_loop_unstable():
     from hftpc_bench.spec.scenario import load_scenario_text
@@ -200,3 +222,19 @@ def test_a_wrong_known_answer_is_a_failure():
     assert rep["failures"][0]["controller"] == "a"
     assert "known answer gamma0 wrong" in rep["failures"][0]["reasons"]
     assert rep["step_time_ratios"]["p"] == {"a": math.inf, "b": 1.0}
+
+
+def test_converging_after_a_fault_in_the_initial_transient_counts_as_converged():
+    """A fault during the swing-up ends the initial phase (convergence_time_s is None): the
+    run converged if it entered the band for good after the fault (the faults set's
+    pendulum problems, the seed pendulum)."""
+    from hftpc_bench.spec.scenario import load_scenario
+    from hftpc_bench.studies.suite import _reasons
+
+    sc = load_scenario(SCENARIOS / "fuzzy_pendulum.yaml")
+    base = {"run_status": "ok", "metrics": {"convergence_time_s": None, "max_violation": 0.0}}
+    assert "not converged into the band" in _reasons(base, sc)
+    after = {"run_status": "ok",
+             "metrics": {"convergence_time_s": None, "convergence_time_faulty_s": 8.5,
+                         "max_violation": 0.0}}
+    assert "not converged into the band" not in _reasons(after, sc)
