@@ -84,6 +84,9 @@ observer:
   detection_hold: 3
 controllers:
   run: [hftpc, qp-mpc]
+  # the dissertation's "MPC approach": qp-mpc without fault accommodation (a labelled
+  # variant, docs/scenario-format.md); the suite's rows compare it with both controllers
+  qp-mpc-plain: {base: qp-mpc, fault_accommodation: none}
   # Controller-design choice, not plant tuning: the dry-friction delay (1..2 samples) enters
   # through the Lyapunov-Krasovskii LMI (docs/formulations.md 4(b)) instead of the augmented state
   # (4(a)). Measured on hybrid_arm (clarabel 0.11, 1 thread): step median 7.7 ms (L-K) vs

@@ -92,6 +92,9 @@ observer:
   detection_hold: 5
 controllers:
   run: [hftpc, qp-mpc]
+  # the dissertation's "MPC approach": qp-mpc without fault accommodation (a labelled
+  # variant, docs/scenario-format.md); the suite's rows compare it with both controllers
+  qp-mpc-plain: {base: qp-mpc, fault_accommodation: none}
   # Controller-design choice, not plant tuning: the delay d_k in 1..3 enters through the
   # Lyapunov-Krasovskii LMI (docs/formulations.md 4(b)) rather than the exact augmented state
   # (4(a)). Measured here (clarabel 0.11, 1 thread, full run): step median 19.7 ms (L-K) vs

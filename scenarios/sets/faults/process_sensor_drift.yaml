@@ -55,5 +55,8 @@ observer:
   detection_hold: 3
 controllers:
   run: [hftpc, qp-mpc]
+  # the dissertation's "MPC approach": qp-mpc without fault accommodation (a labelled
+  # variant, docs/scenario-format.md); the suite's rows compare it with both controllers
+  qp-mpc-plain: {base: qp-mpc, fault_accommodation: none}
   hftpc: {compensate: true}
 metrics: {band_abs: 0.02, band_rel: 0.02}

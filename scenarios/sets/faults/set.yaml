@@ -9,7 +9,7 @@ description: >
   actuator bias, a stuck actuator, sensor drift and freeze, faults beyond the designed
   loe_max and faults the observer's model does not match. No known answers: the suite
   reports each controller's success and metrics.
-controllers: [hftpc, qp-mpc, robust-qp-mpc]
+controllers: [hftpc, qp-mpc, robust-qp-mpc, qp-mpc-plain]
 problems:
   - id: arm_loe_saturating
     file: arm_loe_saturating.yaml
