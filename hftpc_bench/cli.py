@@ -334,9 +334,10 @@ def regress(
     update: bool = typer.Option(False, "--update", help="record a new baseline instead"),
     fail_on_timing: bool = typer.Option(False, "--fail-on-timing",
                                         help="let the timing verdict fail the exit code"),
-    timing_threshold: float = typer.Option(0.25, help="the floor of every pair's timing "
-                                                      "threshold (a relative move of the "
-                                                      "median per-step ratio)"),
+    timing_threshold: float | None = typer.Option(
+        None, help="the smallest relative slowdown flagged (default: 0.15 against the "
+                   "reference timed in this job; 0.25, the floor of each pair's threshold, "
+                   "against the baseline's timings)"),
     alpha: float = typer.Option(0.01, help="significance level of the Mann-Whitney U test"),
     steps: int | None = typer.Option(None, help="steps per scenario (default: the "
                                                    "baseline's; with --update: the set's)"),
@@ -357,12 +358,17 @@ def regress(
     reason: str | None = typer.Option(None, help="with --update: why (e.g. the intended "
                                                  "slowdown being accepted), stored in the "
                                                  "baseline's manifest"),
+    reference: Path | None = typer.Option(
+        None, "--reference", help="a checkout of the reference code to time against (default: "
+                                  "the baseline's reference commit, checked out in a "
+                                  "temporary git worktree)"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="print the verdict line only"),
     verbose: bool = typer.Option(False, "--verbose", "-v",
                                  help="per-run progress lines and the gates' full definitions"),
     plugin: list[Path] | None = _plugin_option(),
 ) -> None:
-    """CI regression gate: deterministic signals vs the baseline, and same-run timing ratios."""
+    """CI regression gate: deterministic signals vs the baseline, and timing A/B against the
+    reference commit in this job."""
     _use_plugins(plugin)
     from hftpc_bench.errors import RegressionFound
     from hftpc_bench.studies.regress.command import run_regress
@@ -374,7 +380,7 @@ def regress(
                           alpha=alpha, steps=steps, repeats=repeats,
                           min_cpu_share=min_cpu_share, max_passes=max_passes,
                           noise_passes=noise_passes, timing_only=timing_only, reason=reason,
-                          progress=progress)
+                          reference=reference, progress=progress)
     except HftpcError as exc:
         _fail(exc)
         return

@@ -180,8 +180,9 @@ def load_baseline(path: Path | str) -> dict:
     """The baseline, or NoBaselineError (exit 2) saying what is wrong with it."""
     path = Path(path)
     if not path.exists():
-        raise NoBaselineError("no baseline; record one with `hftpc-bench regress --update`",
-                              file=str(path))
+        raise NoBaselineError("no baseline; record one with `hftpc-bench regress --update "
+                              "--reason \"first\"` (runs the set, a few minutes, and writes "
+                              "this file; `--baseline FILE` names another)", file=str(path))
     try:
         doc = read_json(path)
     except InputError as exc:
@@ -238,8 +239,12 @@ def writable_target(path: Path) -> None:
     if path.is_dir():
         raise NoBaselineError("is a directory; name the baseline file", file=str(path))
     parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise NoBaselineError(f"the directory {parent} does not exist", file=str(path))
+    if not parent.is_dir():  # results/ in a fresh directory (an installed wheel's user)
+        try:
+            parent.mkdir(parents=True)
+        except OSError as exc:
+            raise NoBaselineError(f"the directory {parent} does not exist and cannot be "
+                                  f"created ({exc.strerror or exc})", file=str(path)) from None
     import tempfile
 
     try:  # a real probe: os.access says yes to root on a read-only mount

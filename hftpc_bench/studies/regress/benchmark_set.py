@@ -14,7 +14,8 @@ from hftpc_bench.errors import InputError
 CONTROLLERS: tuple[str, ...] = ("hftpc", "qp-mpc")
 
 #: the benchmark set: name -> (file relative to the checkout, default steps). Short runs, but
-#: long enough that switched_process and hybrid_arm cross a fault onset after the start.
+#: long enough that switched_process and hybrid_arm cross a fault onset after the start. The
+#: files are the shipped scenarios (`scenario_file`), so an installed wheel finds them too.
 BENCHMARK_SET: dict[str, tuple[str, int]] = {
     "servo_network": ("scenarios/servo_network.yaml", 60),
     "switched_process": ("scenarios/switched_process.yaml", 70),
@@ -28,6 +29,18 @@ DEFAULT_REPEATS = 3
 #: wall-clock budget (s) for the extra repeats of one (scenario, controller) pair: a slow
 #: pair (fuzzy_pendulum's hftpc) is repeated only as often as fits, so the gate stays short
 REPEAT_BUDGET_S = 12.0
+
+
+def scenario_file(name: str, checkout: Path | None = None) -> Path:
+    """The file of set member `name`: in `checkout` (a source tree, such as the reference's),
+    else the shipped scenario of that name, found as `run` finds it (spec/shipped.py: the
+    checkout's scenarios/ folder, or the copy inside an installed wheel)."""
+    rel = Path(BENCHMARK_SET[name][0])
+    if checkout is not None:
+        return checkout / rel
+    from hftpc_bench.spec.shipped import shipped_root
+
+    return shipped_root("scenarios") / rel.relative_to("scenarios")
 
 
 def select_scenarios(scenarios: Sequence[str] | None) -> list[str]:

@@ -15,6 +15,13 @@ from pathlib import Path
 from hftpc_bench.errors import InputError, NoBaselineError, RunFailedError
 from hftpc_bench.storage.environment import environment
 from hftpc_bench.studies.regress import timing_gate as tg
+from hftpc_bench.studies.regress.ab import (
+    AB_QUICK_REPEATS,
+    AB_QUICK_RUN_S,
+    AB_THRESHOLD,
+    ReferenceUnusable,
+    ab_gate,
+)
 from hftpc_bench.studies.regress.baseline import (
     DEFAULT_BASELINE,
     baseline_document,
@@ -55,6 +62,13 @@ from hftpc_bench.studies.regress.measure import (
     run_set,
     single_threaded_blas,
 )
+from hftpc_bench.studies.regress.reference import (
+    Reference,
+    dependency_changes,
+    package_state,
+    recorded_reference,
+    reference_code,
+)
 from hftpc_bench.studies.regress.render import RegressReport
 from hftpc_bench.studies.regress.timing import (
     DEFAULT_ALPHA,
@@ -68,9 +82,10 @@ from hftpc_bench.studies.regress.timing import (
 )
 
 
-def _validate(timing_threshold: float, alpha: float, steps: int | None,
+def _validate(timing_threshold: float | None, alpha: float, steps: int | None,
               repeats: int | None) -> None:
-    if not (math.isfinite(timing_threshold) and timing_threshold > 0):
+    if timing_threshold is not None and not (math.isfinite(timing_threshold)
+                                             and timing_threshold > 0):
         raise InputError(f"must be a positive fraction (e.g. 0.25); got {timing_threshold}",
                          key="--timing-threshold")
     if not (0 < alpha < 1):
@@ -105,20 +120,40 @@ def _refuse_timing_only(baseline: Path, settings: dict, calib: Calibration, runs
     return rep
 
 
+def _reference_state(report: RegressReport) -> dict:
+    """HEAD as the reference commit `--update` records (the code whose timing is accepted
+    now), with a clear warning when hftpc_bench/ has uncommitted changes or no commit."""
+    state = package_state()
+    if state["commit"] is None:
+        report.warnings.append(state["note"])
+    elif state["dirty"]:
+        report.warnings.append(
+            f"hftpc_bench/ has uncommitted changes: the reference commit recorded, HEAD "
+            f"{state['commit'][:12]}, is not the code measured now, and the A/B gate will time "
+            "that commit; commit first and re-record for a faithful reference")
+    return state
+
+
 def run_regress(baseline: Path | str = DEFAULT_BASELINE, *,
                 scenarios: Sequence[str] | None = None, update: bool = False,
                 fail_on_timing: bool = False,
-                timing_threshold: float = DEFAULT_TIMING_THRESHOLD,
+                timing_threshold: float | None = None,
                 alpha: float = DEFAULT_ALPHA, steps: int | None = None,
                 repeats: int | None = None, min_cpu_share: float = DEFAULT_MIN_CPU_SHARE,
                 max_passes: int = DEFAULT_MAX_PASSES, noise_passes: int = DEFAULT_NOISE_PASSES,
                 timing_only: bool = False, reason: str | None = None,
+                reference: Path | str | None = None,
                 progress: Callable[[str], None] | None = None) -> RegressReport:
     """Run the regression set and compare it with `baseline` (or, with `update`, record it).
 
     Without `update` the step counts and seed come from the baseline unless `steps` is given
-    (which must then match it); a timing flag or a busy pair is re-measured in fresh
-    processes, up to `max_passes` passes in all. With `update`, `noise_passes` unchanged
+    (which must then match it). The timing is judged A/B against the reference code (the
+    baseline's recorded commit in a temporary git worktree, or the checkout `reference`
+    names) timed in this job (ab.py); without a reference, against the baseline's timings
+    (same CPU model only), saying so. A timing flag or a busy pair is re-measured in fresh
+    processes, up to `max_passes` passes in all. `timing_threshold`: the smallest relative
+    slowdown flagged (default AB_THRESHOLD A/B, else the floor of the baseline's per-pair
+    thresholds, DEFAULT_TIMING_THRESHOLD). With `update`, `noise_passes` unchanged
     passes are recorded (the first in this process, the rest fresh) and each pair's
     threshold derived from their spread; `timing_only` keeps the baseline's deterministic
     part (refusing if this run's differs) and needs a `reason`, stored in the manifest.
@@ -140,7 +175,9 @@ def run_regress(baseline: Path | str = DEFAULT_BASELINE, *,
                          "timings changed", key="--timing-only")
     names = select_scenarios(scenarios)
     baseline = Path(baseline)
+    user_repeats = repeats
     repeats = DEFAULT_REPEATS if repeats is None else int(repeats)
+    floor = DEFAULT_TIMING_THRESHOLD if timing_threshold is None else float(timing_threshold)
     base_doc: dict | None = None
     seed = SEED
     lock = None
@@ -173,7 +210,7 @@ def run_regress(baseline: Path | str = DEFAULT_BASELINE, *,
                        "metric_rtol": METRIC_RTOL, "metric_atol": METRIC_ATOL,
                        "metrics": list(HEADLINE_METRICS),
                        "iterations_exact_for": sorted(DETERMINISTIC_ITERATIONS)},
-        "timing": {"threshold": float(timing_threshold), "alpha": float(alpha),
+        "timing": {"threshold": floor, "alpha": float(alpha),
                    "min_cpu_share": float(min_cpu_share),
                    "noise_factor": tg.NOISE_FACTOR, "noise_passes": int(noise_passes),
                    "max_passes": int(max_passes), "signals": list(tg.SIGNALS),
@@ -245,6 +282,7 @@ def run_regress(baseline: Path | str = DEFAULT_BASELINE, *,
             history.append(history_entry("full", reason, digest, env))
         cur_doc["manifest"]["deterministic_sha256"] = digest
         cur_doc["manifest"]["history"] = history
+        cur_doc["manifest"]["reference"] = _reference_state(report)
         report.current = cur_doc
         try:
             write_baseline(baseline, cur_doc)
@@ -273,17 +311,7 @@ def run_regress(baseline: Path | str = DEFAULT_BASELINE, *,
                                "trajectories and metrics within rtol "
                                f"{CROSS_ENVIRONMENT.trajectory_rtol:g} / "
                                f"{CROSS_ENVIRONMENT.metric_rtol:g}")
-        tenv = (base_doc.get("manifest") or {}).get("timing_environment") or benv
-        if tenv.get("cpu_model") != cenv.get("cpu_model"):
-            report.timing_other_cpu = str(tenv.get("cpu_model"))
-            report.warnings.append(
-                f"baseline timings recorded on another CPU ({tenv.get('cpu_model')}; here "
-                f"{cenv.get('cpu_model')}): the calibration does not carry timings across CPU "
-                "models, so timing verdicts are reported but never fail the gate; re-record "
-                "them here with --update --timing-only --reason ...")
     report.baseline_calibration_ms = (base_doc.get("calibration") or {}).get("median_ms")
-    judged: dict[tuple[str, str, str], list[tg.Judgement]] = {}
-    shares: dict[tuple[str, str], list[dict]] = {k: [coverage(v)] for k, v in first.items()}
     for name in names:
         bs = base_doc["scenarios"][name]
         cur = runs[name]
@@ -293,7 +321,90 @@ def run_regress(baseline: Path | str = DEFAULT_BASELINE, *,
         for ctrl in CONTROLLERS:
             report.checks += compare_pair(name, ctrl, bs["controllers"][ctrl],
                                           cur["controllers"][ctrl], env_same, env_note)
-        judge_pass(bs, first, name, timing_threshold, alpha, min_cpu_share, judged)
+    gate = dict(names=names, steps=step_map, seed=seed, alpha=alpha, min_share=min_cpu_share,
+                max_passes=max_passes, progress=progress)
+    with reference_code(base_doc, reference) as ref:
+        if ref.root is not None:
+            try:
+                _ab_timing(report, ref, base_doc, repeats=user_repeats,
+                           threshold=AB_THRESHOLD if timing_threshold is None
+                           else timing_threshold, **gate)
+                report.elapsed_s = time.perf_counter() - t_start
+                return report
+            except ReferenceUnusable as exc:
+                note = f"the reference {ref.label} could not be timed: {exc}"
+        else:
+            note = ref.note
+    report.reference_note = note
+    report.warnings.append(f"timing not judged A/B against a reference: {note}; judged "
+                           "against the baseline's timings instead (same CPU model only)")
+    tenv = (base_doc.get("manifest") or {}).get("timing_environment") or benv
+    if tenv.get("cpu_model") != cenv.get("cpu_model"):
+        report.timing_other_cpu = str(tenv.get("cpu_model"))
+        report.warnings.append(
+            f"baseline timings recorded on another CPU ({tenv.get('cpu_model')}; here "
+            f"{cenv.get('cpu_model')}): the calibration does not carry timings across CPU "
+            "models, so timing verdicts are reported but never fail the gate; the A/B gate "
+            "needs the reference commit (a git checkout that has or can fetch it, or "
+            "--reference DIR)")
+    _baseline_timing(report, base_doc, first, repeats=repeats,
+                     floor=DEFAULT_TIMING_THRESHOLD if timing_threshold is None
+                     else timing_threshold, **gate)
+    report.elapsed_s = time.perf_counter() - t_start
+    return report
+
+
+def _current_root() -> Path:
+    """The directory holding the running hftpc_bench/ (what the A/B gate's current side
+    imports through PYTHONPATH)."""
+    import hftpc_bench
+
+    return Path(hftpc_bench.__file__).resolve().parents[1]
+
+
+def _ab_timing(report: RegressReport, ref: Reference, base_doc: dict, *, names: list[str],
+               steps: dict, seed: int, repeats: int | None, threshold: float, alpha: float,
+               min_share: float, max_passes: int,
+               progress: Callable[[str], None] | None) -> None:
+    """The timing verdicts A/B against the reference code, into `report` (ReferenceUnusable
+    when the reference cannot be timed: the caller falls back)."""
+    cur_root = _current_root()
+    report.dependency_changes = dependency_changes(ref.root, cur_root)
+    if report.dependency_changes:
+        report.warnings.append(
+            "the reference's dependencies (pyproject.toml) differ from the current code's: "
+            + "; ".join(report.dependency_changes[:6])
+            + "; both sides ran in this venv, with the current code's dependencies")
+    recorded = recorded_reference(base_doc)
+    if ref.commit and recorded.get("dirty") and recorded.get("commit") == ref.commit:
+        report.warnings.append(f"the reference commit {ref.label} was recorded with "
+                               "uncommitted changes in hftpc_bench/: the code whose timing "
+                               "was accepted is not exactly that commit")
+    if progress is not None:
+        progress(f"regress: A/B timing against {ref.note}")
+    rows, passes = ab_gate(names, steps, seed, repeats, ref.root, cur_root, threshold, alpha,
+                           min_share, max_passes, progress)
+    report.timing, report.passes_run = rows, passes
+    report.reference, report.reference_note = ref.label, ref.note
+    report.settings["timing"]["ab"] = {
+        "reference": ref.commit or str(ref.root), "how": ref.note, "threshold": threshold,
+        "statistic": "median(current) / median(reference) - 1 over the steps both timed, "
+                     "each step's fastest repeat, same calibration",
+        "repeats": repeats if repeats is not None
+        else f"{DEFAULT_REPEATS} ({AB_QUICK_REPEATS} for a pair whose loop runs < "
+             f"{AB_QUICK_RUN_S:g} s), within {REPEAT_BUDGET_S:g} s per pair and side",
+        "order": "per pair A B, B A, A B, ... (A: reference, B: current), fresh processes"}
+
+
+def _baseline_timing(report: RegressReport, base_doc: dict, first: dict, *, names: list[str],
+                     steps: dict, seed: int, repeats: int, floor: float, alpha: float,
+                     min_share: float, max_passes: int,
+                     progress: Callable[[str], None] | None) -> None:
+    """The fallback: the timing verdicts against the baseline's timings, into `report`."""
+    judged: dict[tuple[str, str, str], list[tg.Judgement]] = {}
+    shares: dict[tuple[str, str], list[dict]] = {k: [coverage(v)] for k, v in first.items()}
+    for name in names:
+        judge_pass(base_doc["scenarios"][name], first, name, floor, alpha, min_share, judged)
     for k in range(1, max_passes):
         need = sorted({(n, c) for (n, c, _), js in judged.items()
                        if tg.needs_another_pass([j.verdict for j in js])},
@@ -303,16 +414,14 @@ def run_regress(baseline: Path | str = DEFAULT_BASELINE, *,
         if progress is not None:
             progress(f"regress: confirmation pass {k + 1}/{max_passes} (fresh process): "
                      + ", ".join(f"{n} / {c}" for n, c in need))
-        again = fresh_pass([n for n in names if any(p[0] == n for p in need)], step_map, seed,
+        again = fresh_pass([n for n in names if any(p[0] == n for p in need)], steps, seed,
                            repeats, need)
         report.passes_run = k + 1
         for key, v in again.items():
             shares[key].append(coverage(v))
         for name in names:
-            judge_pass(base_doc["scenarios"][name], again, name, timing_threshold, alpha,
-                       min_cpu_share, judged)
+            judge_pass(base_doc["scenarios"][name], again, name, floor, alpha, min_share,
+                       judged)
     for name in names:
         report.timing += timing_rows(name, base_doc["scenarios"][name], judged, first, shares,
-                                     timing_threshold, alpha, min_cpu_share)
-    report.elapsed_s = time.perf_counter() - t_start
-    return report
+                                     floor, alpha, min_share)

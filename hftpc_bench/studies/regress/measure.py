@@ -17,68 +17,21 @@ from typing import Any
 import numpy as np
 
 from hftpc_bench.errors import HftpcError, RunFailedError
-from hftpc_bench.studies.regress.benchmark_set import BENCHMARK_SET, CONTROLLERS, REPEAT_BUDGET_S
+from hftpc_bench.studies.regress.ab_worker import (  # noqa: F401 - re-exported
+    CALIB_BLOCK,
+    CALIB_DESCRIPTION,
+    Calibration,
+)
+from hftpc_bench.studies.regress.benchmark_set import (
+    BENCHMARK_SET,
+    CONTROLLERS,
+    REPEAT_BUDGET_S,
+    scenario_file,
+)
 from hftpc_bench.studies.regress.deterministic import HEADLINE_METRICS
 
 #: a step sample counts only when the thread had the CPU for this share of the step's wall time
 STEP_CPU_SHARE = 0.9
-CALIB_BLOCK = 40  # kernel timings per interleaved calibration block
-CALIB_N = 120
-CALIB_PY_LOOP = 1500
-CALIB_DESCRIPTION = (f"scipy cho_factor/cho_solve + numpy solve of a fixed {CALIB_N}x{CALIB_N} "
-                     f"SPD matrix plus a {CALIB_PY_LOOP}-iteration Python loop")
-
-
-class Calibration:
-    """A fixed dense-linear-algebra + interpreter workload whose cost tracks machine speed.
-
-    Timed in blocks between controller runs, so the normalizer sees the same machine state
-    (frequency scaling, noisy neighbours) as the controllers it normalizes.
-    """
-
-    def __init__(self) -> None:
-        import scipy.linalg as sla
-
-        self._sla = sla
-        rng = np.random.default_rng(20240601)
-        M = rng.standard_normal((CALIB_N, CALIB_N))
-        self.A = M @ M.T + CALIB_N * np.eye(CALIB_N)
-        self.b = rng.standard_normal(CALIB_N)
-        self.samples_ms: list[float] = []
-        self.block_medians_ms: list[float] = []
-        self.cpu_s = 0.0
-        self.wall_s = 0.0
-        self._kernel()  # first call pays for imports and allocations
-
-    def _kernel(self) -> float:
-        c = self._sla.cho_factor(self.A, check_finite=False)
-        x = self._sla.cho_solve(c, self.b, check_finite=False)
-        y = np.linalg.solve(self.A, self.b)
-        s = 0.0
-        for i in range(CALIB_PY_LOOP):
-            s += i * 0.5
-        return float(x[0] + y[0]) + s
-
-    def block(self, n: int = CALIB_BLOCK) -> None:
-        out = []
-        c0, w0 = time.thread_time(), time.perf_counter()
-        for _ in range(n):
-            t0 = time.perf_counter()
-            self._kernel()
-            out.append((time.perf_counter() - t0) * 1e3)
-        self.cpu_s += time.thread_time() - c0
-        self.wall_s += time.perf_counter() - w0
-        self.samples_ms.extend(out)
-        self.block_medians_ms.append(float(np.median(out)))
-
-    @property
-    def cpu_share(self) -> float:
-        """CPU time / wall time of this pure-CPU kernel: < 1 when neighbours took the CPU."""
-        return self.cpu_s / self.wall_s if self.wall_s > 0 else float("nan")
-
-    @property
-    def median_ms(self) -> float:
-        return float(np.median(self.samples_ms)) if self.samples_ms else float("nan")
 
 
 @contextmanager
@@ -93,14 +46,6 @@ def single_threaded_blas() -> Iterator[str]:
         return
     with threadpool_limits(limits=1):  # BLAS and OpenMP (libgomp spins otherwise)
         yield "1"
-
-
-def _checkout_root() -> Path:
-    """The checkout holding scenarios/: the package's parent, else the working directory."""
-    for root in (Path(__file__).resolve().parents[3], Path.cwd()):
-        if (root / "scenarios").is_dir():
-            return root
-    return Path.cwd()
 
 
 def _channels(signal: np.ndarray, prefix: str, n: int) -> dict[str, np.ndarray]:
@@ -211,12 +156,10 @@ def run_set(names: Sequence[str], steps: Mapping[str, int], seed: int, repeats: 
     from hftpc_bench.spec.scenario import load_scenario
 
     controller_names()  # import every controller (cvxpy, solvers) before anything is timed
-    root = _checkout_root()
     calib = Calibration()
     scen: dict[str, Any] = {}
     for name in names:
-        path = root / BENCHMARK_SET[name][0]
-        sc = load_scenario(path)
+        sc = load_scenario(scenario_file(name))
         scen[name] = replace(sc, steps=int(steps[name]), seed=int(seed))
     wanted = {(n, c) for n in names for c in CONTROLLERS} if pairs is None else set(pairs)
     ctrls_of = {n: [c for c in CONTROLLERS if (n, c) in wanted] for n in names}

@@ -45,6 +45,12 @@ class RegressReport:
     #: timings do not carry across CPU models (AMD vs Intel moved qp-mpc by -25 %..+58 %),
     #: so the timing verdict is then reported and never fails the gate
     timing_other_cpu: str | None = None
+    #: the reference the timing was judged against in this job (A/B), e.g. a commit; None:
+    #: no A/B timing (then `reference_note` says why and the baseline's timings were used)
+    reference: str | None = None
+    reference_note: str = ""
+    #: how the reference's pyproject.toml dependencies differ from the current code's
+    dependency_changes: list[str] = field(default_factory=list)
 
     @property
     def failures(self) -> list[Check]:
@@ -57,14 +63,14 @@ class RegressReport:
 
     @property
     def timing_unjudged(self) -> list[tuple[str, str]]:
-        """(scenario, controller) pairs with a signal busy in every pass, or flagged once
-        and never judged again."""
-        out = []
+        """(scenario, controller) pairs with a signal flagged once and never judged again,
+        or with no signal judged at all (busy in every pass). A busy wall-time `solve`
+        beside a judged `step` (which includes the solve) leaves the pair judged."""
+        by: dict[tuple[str, str], dict[str, list[str]]] = {}
         for t in self.timing:
-            if t.subject in CONTROLLERS and t.verdict in tg.UNJUDGED:
-                if (t.scenario, t.subject) not in out:
-                    out.append((t.scenario, t.subject))
-        return out
+            if t.subject in CONTROLLERS:
+                by.setdefault((t.scenario, t.subject), {})[t.signal] = [t.verdict]
+        return [pair for pair, sigs in by.items() if tg.pair_needs_another_pass(sigs)]
 
     @property
     def regressed(self) -> bool:
@@ -73,9 +79,10 @@ class RegressReport:
 
     @property
     def timing_gates(self) -> bool:
-        """Whether a confirmed slowdown fails the gate: asked for, and the baseline's
-        timings come from this CPU model."""
-        return bool(self.settings.get("fail_on_timing", False)) and not self.timing_other_cpu
+        """Whether a confirmed slowdown fails the gate: asked for, and judged against the
+        reference in this job (A/B) or against baseline timings from this CPU model."""
+        asked = bool(self.settings.get("fail_on_timing", False))
+        return asked and (self.reference is not None or not self.timing_other_cpu)
 
     @property
     def exit_code(self) -> int:
@@ -116,17 +123,29 @@ class RegressReport:
                    f"once and not re-judged): "
                    + ", ".join(f"{c} on {n}" for n, c in unj)) if unj else ""
         passes = f" [{self.passes_run} pass(es)]"
+        if self.reference is not None:
+            deps = ("; the reference's dependencies differ (pyproject.toml), both ran in this "
+                    "venv") if self.dependency_changes else ""
+            head = f"timing (A/B in this job against reference {self.reference}{deps})"
+        elif self.timing_other_cpu:
+            head = (f"timing NOT judged ({self.reference_note}; the baseline's timings are "
+                    f"from another CPU, {self.timing_other_cpu})")
+        else:
+            head = (f"timing not judged against a reference ({self.reference_note}); "
+                    "against the baseline's timings (same CPU model)")
         if not slow:
-            tim = "timing: ok (no confirmed slowdown)" + unj_txt + passes
+            verdict = ("reported only: no confirmed slowdown" if self.timing_other_cpu
+                       and self.reference is None else "ok (no confirmed slowdown)")
+            tim = f"{head}: {verdict}" + unj_txt + passes
         else:
             if self.timing_gates:
                 tail = "failing: --fail-on-timing"
-            elif self.timing_other_cpu:
-                tail = f"not failing: baseline timings from another CPU, {self.timing_other_cpu}"
+            elif self.timing_other_cpu and self.reference is None:
+                tail = "not failing: baseline timings from another CPU"
             else:
                 tail = "not failing: pass --fail-on-timing"
             npairs = len({(t.scenario, t.subject) for t in slow})
-            tim = (f"timing: {npairs} pair(s) confirmed slower ({tail}): "
+            tim = (f"{head}: {npairs} pair(s) confirmed slower ({tail}): "
                    f"{self.slower_summary()}"
                    + unj_txt + passes)
         return f"{det}; {tim}"
@@ -269,12 +288,24 @@ def render_tables(rep: RegressReport, lines: list[str]) -> str:
             lines.append("")
             lines += [f"  [REGRESSION] baseline integrity: {p}" for p in rep.integrity]
         lines.append("")
-        lines.append("Timing (signal: step = the whole controller step, solve = the solver call "
-                     "inside it; baseline/now: normalized median time over the solver steps, "
-                     "now = first pass; change: now / baseline - 1 (ratio of the medians); "
-                     "paired: the gate's statistic, the median of per-step ratios, per pass; "
-                     "detects >: the pair's threshold on it, the smallest slowdown flagged; "
-                     "hftpc/qp-mpc: ratio of step times in the same run, reported only)")
+        if rep.reference is not None:
+            lines.append(f"Timing, A/B in this job: the reference {rep.reference} and the "
+                         "current code, each in its own fresh process, interleaved per pair "
+                         "(signal: step = the whole controller step, CPU time; solve = the "
+                         "solver call inside it, wall time; reference/now: median over the "
+                         "solver steps of each step's fastest repeat, both / the same "
+                         "calibration median; change and per pass: now / reference - 1, the "
+                         "ratio of the medians, the gate's statistic; detects >: the threshold "
+                         "on it; hftpc/qp-mpc: the ratio of their step times, now against the "
+                         "reference's, reported only)")
+        else:
+            lines.append("Timing (signal: step = the whole controller step, solve = the solver "
+                         "call inside it; baseline/now: normalized median time over the solver "
+                         "steps, now = first pass; change: now / baseline - 1 (ratio of the "
+                         "medians); paired: the gate's statistic, the median of per-step "
+                         "ratios, per pass; detects >: the pair's threshold on it, the "
+                         "smallest slowdown flagged; hftpc/qp-mpc: ratio of step times in the "
+                         "same run, reported only)")
         trows = []
         for t_ in rep.timing:
             paired = " / ".join("—" if c is None else f"{c:+.1%}" for c in t_.changes) or (
@@ -286,8 +317,10 @@ def render_tables(rep: RegressReport, lines: list[str]) -> str:
                           "—" if t_.p_value is None else f"{t_.p_value:.2g}",
                           "—" if t_.threshold is None else f"+{t_.threshold:.0%}",
                           ", ".join(t_.passes) or "—", t_.verdict, t_.note])
-        lines += _table(["scenario", "subject", "signal", "baseline", "now", "change",
-                         "paired", "p (MWU)", "detects >", "passes", "verdict", "note"], trows)
+        ab = rep.reference is not None
+        lines += _table(["scenario", "subject", "signal", "reference" if ab else "baseline",
+                         "now", "change", "per pass" if ab else "paired", "p (MWU)",
+                         "detects >", "passes", "verdict", "note"], trows)
     if rep.warnings:
         lines.append("")
         lines += [f"warning: {w}" for w in rep.warnings]

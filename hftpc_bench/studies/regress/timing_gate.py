@@ -19,7 +19,7 @@ confirmation rule over the passes of one pair.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,14 +78,35 @@ def change_of(cur: np.ndarray, base: np.ndarray) -> float | None:
     return float(np.median(cf)) / bm - 1.0 if bm > 0 else None
 
 
+def ratio_of_medians(cur: np.ndarray, ref: np.ndarray) -> float | None:
+    """median(cur) / median(ref) - 1 over the steps both have a sample for (the A/B gate's
+    statistic: both sides ran the same steps), else None."""
+    if cur.shape != ref.shape:
+        return unpaired_ratio_of_medians(cur, ref)
+    ok = np.isfinite(cur) & np.isfinite(ref)
+    return unpaired_ratio_of_medians(cur[ok], ref[ok])
+
+
+def unpaired_ratio_of_medians(cur: np.ndarray, ref: np.ndarray) -> float | None:
+    """median(cur) / median(ref) - 1 over each side's own samples (step sequences differ)."""
+    cf, rf = cur[np.isfinite(cur)], ref[np.isfinite(ref)]
+    if cf.size < 2 or rf.size < 2:
+        return None
+    rm = float(np.median(rf))
+    return float(np.median(cf)) / rm - 1.0 if rm > 0 else None
+
+
 def judge(base: np.ndarray, cur: np.ndarray, threshold: float, alpha: float, *,
-          starved: bool = False) -> Judgement:
-    """One pass of one signal: threshold on the paired change AND significance (MWU)."""
+          starved: bool = False,
+          statistic: Callable[[np.ndarray, np.ndarray], float | None] = change_of
+          ) -> Judgement:
+    """One pass of one signal: `statistic(cur, base)` (the change) beyond `threshold` AND
+    significance (MWU)."""
     base, cur = np.asarray(base, float), np.asarray(cur, float)
     bf, cf = base[np.isfinite(base)], cur[np.isfinite(cur)]
     if bf.size < 2:  # nothing to compare with, however often it is measured
         return Judgement("n/a", None, None)
-    change = change_of(cur, base) if cf.size >= 2 else None
+    change = statistic(cur, base) if cf.size >= 2 else None
     p = mwu_p(cf, bf)
     if starved:  # also when every sample was dropped as preempted: re-measure
         return Judgement("busy", change, p)
@@ -118,6 +139,16 @@ def confirm(verdicts: Sequence[str]) -> str:
 def needs_another_pass(verdicts: Sequence[str]) -> bool:
     """Whether one more pass could change the final verdict (flagged or busy so far)."""
     return confirm(verdicts) in UNJUDGED
+
+
+def pair_needs_another_pass(per_signal: Mapping[str, Sequence[str]]) -> bool:
+    """Whether one more pass could change a pair's outcome (the A/B gate): a signal flagged
+    once and not yet re-judged, or no signal judged at all (busy). A busy wall-time `solve`
+    beside a judged `step` (CPU time, which includes the solve) does not need one."""
+    finals = [confirm(v) for v in per_signal.values()]
+    if "unconfirmed" in finals:
+        return True
+    return "busy" in finals and all(f in UNJUDGED or f == "n/a" for f in finals)
 
 
 def pooled(passes: Sequence[np.ndarray]) -> np.ndarray:
