@@ -27,7 +27,6 @@ from hftpc_bench.studies.regress import timing_gate as tg
 from hftpc_bench.studies.regress.benchmark_set import (
     CONTROLLERS,
     DEFAULT_REPEATS,
-    REPEAT_BUDGET_S,
     scenario_file,
 )
 from hftpc_bench.studies.regress.measure import _clean_samples, _per_repeat, pass_timing
@@ -40,6 +39,10 @@ AB_THRESHOLD = 0.15
 #: cost little there and steady the per-step minimum of the 0.05 ms qp-mpc steps
 AB_QUICK_REPEATS = 5
 AB_QUICK_RUN_S = 1.0
+#: wall-clock budget (s) per pair and side for the repeats after the first: a slow pair
+#: (fuzzy_pendulum's and hybrid_arm's hftpc, seconds per loop) runs fewer, so the gate's
+#: cost stays within minutes on a 2-core machine
+AB_REPEAT_BUDGET_S = 8.0
 WORKER = Path(__file__).with_name("ab_worker.py")
 #: the worker runs by path without its own folder (or the working directory) on sys.path,
 #: so that PYTHONPATH alone decides which hftpc_bench it imports
@@ -143,7 +146,7 @@ def measure_ab(names: Sequence[str], steps: Mapping[str, int], seed: int, repeat
     """One A/B pass over `pairs` (default: the whole set) in two new worker processes:
     per pair {"ref": ..., "cur": ... (pass_timing's record of each side), "same_steps"}.
     `repeats` per side (up to AB_QUICK_REPEATS for a quick pair when `quick_more`), fewer
-    where they do not fit REPEAT_BUDGET_S. Raises ReferenceUnusable when the reference cannot
+    where they do not fit AB_REPEAT_BUDGET_S. Raises ReferenceUnusable when the reference cannot
     be imported or run."""
     wanted = [(n, c) for n in names for c in CONTROLLERS
               if pairs is None or (n, c) in set(pairs)]
@@ -170,7 +173,7 @@ def measure_ab(names: Sequence[str], steps: Mapping[str, int], seed: int, repeat
                             sides[i].call(op="run", scenario=name, controller=ctrl))
                     if r == 0:  # a slow pair gets only the extra repeats that fit the budget
                         wall = max(a[-1]["wall_s"] for a in answers[(name, ctrl)])
-                        extra = int(REPEAT_BUDGET_S // wall) if wall > 0 else repeats
+                        extra = int(AB_REPEAT_BUDGET_S // wall) if wall > 0 else repeats
                         most = max(repeats, AB_QUICK_REPEATS) if quick_more and \
                             wall < AB_QUICK_RUN_S else repeats
                         planned = 1 + min(most - 1, extra)

@@ -18,6 +18,7 @@ from hftpc_bench.studies.regress import timing_gate as tg
 from hftpc_bench.studies.regress.ab import (
     AB_QUICK_REPEATS,
     AB_QUICK_RUN_S,
+    AB_REPEAT_BUDGET_S,
     AB_THRESHOLD,
     ReferenceUnusable,
     ab_gate,
@@ -64,6 +65,7 @@ from hftpc_bench.studies.regress.measure import (
 )
 from hftpc_bench.studies.regress.reference import (
     Reference,
+    checkout_dir,
     dependency_changes,
     package_state,
     recorded_reference,
@@ -174,6 +176,8 @@ def run_regress(baseline: Path | str = DEFAULT_BASELINE, *,
         raise InputError("a timing-only update needs --update and a --reason saying why the "
                          "timings changed", key="--timing-only")
     names = select_scenarios(scenarios)
+    if reference is not None:
+        checkout_dir(Path(reference))  # exit 2 now, not after the run
     baseline = Path(baseline)
     user_repeats = repeats
     repeats = DEFAULT_REPEATS if repeats is None else int(repeats)
@@ -228,9 +232,14 @@ def run_regress(baseline: Path | str = DEFAULT_BASELINE, *,
     if base_doc is not None and not update:
         tset = ((base_doc.get("manifest") or {}).get("settings") or {}).get("timing") or {}
         settings["timing"]["noise_passes"] = tset.get("noise_passes", "?")
+    # with a reference to time A/B, this in-process pass only needs two repeats (the
+    # deterministic gates and their agreement); the timing comes from the A/B workers
+    expect_ab = base_doc is not None and not update and (
+        reference is not None or bool(recorded_reference(base_doc).get("commit")))
     with single_threaded_blas() as blas_threads:
         settings["blas_threads"] = blas_threads
-        runs, calib, nondet = run_set(names, step_map, seed, repeats, progress)
+        runs, calib, nondet = run_set(names, step_map, seed,
+                                      min(repeats, 2) if expect_ab else repeats, progress)
     first = pass_timing(runs, calib.median_ms)
     if update and timing_only and base_doc is not None:
         refused = _refuse_timing_only(baseline, settings, calib, runs, base_doc, names)
@@ -392,7 +401,7 @@ def _ab_timing(report: RegressReport, ref: Reference, base_doc: dict, *, names: 
                      "each step's fastest repeat, same calibration",
         "repeats": repeats if repeats is not None
         else f"{DEFAULT_REPEATS} ({AB_QUICK_REPEATS} for a pair whose loop runs < "
-             f"{AB_QUICK_RUN_S:g} s), within {REPEAT_BUDGET_S:g} s per pair and side",
+             f"{AB_QUICK_RUN_S:g} s), within {AB_REPEAT_BUDGET_S:g} s per pair and side",
         "order": "per pair A B, B A, A B, ... (A: reference, B: current), fresh processes"}
 
 

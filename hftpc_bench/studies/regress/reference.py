@@ -120,7 +120,7 @@ def fetch_commit(repo: Path, commit: str) -> str | None:
     return None if resolves(repo, commit) else "fetched, but the commit still does not resolve"
 
 
-def _checkout_dir(path: Path) -> Reference:
+def checkout_dir(path: Path) -> Reference:
     """`--reference DIR`: a directory holding the reference's hftpc_bench/ (exit 2 if not)."""
     path = path.expanduser().resolve()
     if not (path / "hftpc_bench" / "__init__.py").is_file():
@@ -186,7 +186,7 @@ def reference_code(doc: Mapping, directory: Path | str | None = None) -> Iterato
     baseline's recorded commit in a temporary worktree (fetched from origin if this clone
     lacks it). Yields a Reference whose `root` is None, with the reason, when there is none."""
     if directory is not None:
-        yield _checkout_dir(Path(directory))
+        yield checkout_dir(Path(directory))
         return
     commit = recorded_reference(doc).get("commit")
     if not commit:

@@ -66,11 +66,13 @@ class RegressReport:
         """(scenario, controller) pairs with a signal flagged once and never judged again,
         or with no signal judged at all (busy in every pass). A busy wall-time `solve`
         beside a judged `step` (which includes the solve) leaves the pair judged."""
-        by: dict[tuple[str, str], dict[str, list[str]]] = {}
+        by: dict[tuple[str, str], list[str]] = {}
         for t in self.timing:
             if t.subject in CONTROLLERS:
-                by.setdefault((t.scenario, t.subject), {})[t.signal] = [t.verdict]
-        return [pair for pair, sigs in by.items() if tg.pair_needs_another_pass(sigs)]
+                by.setdefault((t.scenario, t.subject), []).append(t.verdict)
+        judged = {"same", "slower", "faster"}
+        return [pair for pair, finals in by.items() if "unconfirmed" in finals
+                or ("busy" in finals and not judged & set(finals))]
 
     @property
     def regressed(self) -> bool:

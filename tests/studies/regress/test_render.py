@@ -19,6 +19,7 @@ def test_cli_unchanged_exits_0_and_prints_the_comparison(baseline: Path) -> None
     assert res.exit_code == 0, res.output
     assert "Deterministic gates" in res.output and "deterministic: ok" in res.output
     assert "detects >" in res.output and "paired" in res.output
+    assert "timing not judged against a reference" in res.output  # said, never silent
     assert "rtol 1e-06" not in res.output and "repeat 1/" not in res.output  # compact
     verbose = cli("--baseline", str(baseline), "--scenarios", SCEN, "--verbose")
     assert verbose.exit_code == 0, verbose.output
@@ -53,4 +54,21 @@ def test_a_confirmed_slowdown_fails_only_against_timings_of_this_cpu() -> None:
     assert same.exit_code == 1 and "failing: --fail-on-timing" in same.verdict_line()
     other = _slow_report("Intel(R) Xeon(R) Processor")
     assert other.exit_code == 0
-    assert "not failing: baseline timings from another CPU, Intel" in other.verdict_line()
+    line = other.verdict_line()
+    assert "timing NOT judged" in line and "from another CPU, Intel(R) Xeon(R)" in line
+    assert "not failing: baseline timings from another CPU" in line
+    other.timing = []  # nothing slower: still never a plain "ok" on another CPU's timings
+    line = other.verdict_line()
+    assert "timing NOT judged" in line and "timing: ok" not in line
+
+
+def test_a_confirmed_slowdown_against_the_reference_fails_on_any_cpu() -> None:
+    """A/B in this job: the baseline's CPU model does not matter to the timing verdict."""
+    rep = _slow_report("Intel(R) Xeon(R) Processor")
+    rep.reference = "0123456789ab"
+    assert rep.exit_code == 1
+    line = rep.verdict_line()
+    assert "timing (A/B in this job against reference 0123456789ab)" in line
+    assert "failing: --fail-on-timing" in line
+    rep.dependency_changes = ["dependencies: numpy>=1.24 -> numpy>=2"]
+    assert "the reference's dependencies differ" in rep.verdict_line()

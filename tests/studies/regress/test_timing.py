@@ -79,7 +79,7 @@ def test_confirmation_on_fixed_samples(baseline: Path, monkeypatch, passes, verd
     if verdict in ("busy", "unconfirmed"):
         assert "2 pair(s) not judged" in line
     else:
-        assert "not judged" not in line
+        assert "pair(s) not judged" not in line
     if passes[0][1] == 1.0 and passes[0][0] > 1 and verdict == "same":
         assert all("flagged once, not confirmed" in t.note for t in rows.values())
 

@@ -52,3 +52,22 @@ def test_threshold_follows_the_spread_of_unchanged_passes() -> None:
     assert len(ch) == 4 and max(abs(v) for v in ch) > 0.1
     assert tg.noise_threshold(ch) == pytest.approx(3 * max(abs(v) for v in ch))
     assert np.allclose(tg.pooled([base, base * 3, base * 2]), base * 2)
+
+
+def test_ratio_of_medians_over_the_steps_both_sides_timed() -> None:
+    ref = np.array([1.0, 2.0, 3.0, np.nan, 100.0])
+    cur = np.array([2.0, 4.0, 6.0, 5.0, np.nan])
+    assert tg.ratio_of_medians(cur, ref) == pytest.approx(1.0)  # steps 0..2 only
+    assert tg.unpaired_ratio_of_medians(cur, ref) == pytest.approx(4.5 / 2.5 - 1.0)
+    assert tg.ratio_of_medians(np.array([1.0, np.nan]), np.array([1.0, 2.0])) is None
+    j = tg.judge(ref[:3], cur[:3] * 1.0, 0.15, 0.5, statistic=tg.ratio_of_medians)
+    assert j.change == pytest.approx(1.0)
+
+
+def test_a_pair_needs_another_pass_when_flagged_once_or_not_judged_at_all() -> None:
+    assert tg.pair_needs_another_pass({"step": ["slower"], "solve": ["same"]})
+    assert tg.pair_needs_another_pass({"step": ["busy"], "solve": ["busy"]})
+    assert tg.pair_needs_another_pass({"step": ["busy"], "solve": ["n/a"]})
+    assert not tg.pair_needs_another_pass({"step": ["same"], "solve": ["busy"]})
+    assert not tg.pair_needs_another_pass({"step": ["slower", "slower"], "solve": ["busy"]})
+    assert not tg.pair_needs_another_pass({"step": ["n/a"], "solve": ["n/a"]})
