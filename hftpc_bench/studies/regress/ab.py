@@ -29,7 +29,7 @@ from hftpc_bench.studies.regress.benchmark_set import (
     DEFAULT_REPEATS,
     scenario_file,
 )
-from hftpc_bench.studies.regress.measure import _clean_samples, _per_repeat, pass_timing
+from hftpc_bench.studies.regress.measure import clean_samples, pass_timing, per_repeat
 from hftpc_bench.studies.regress.timing import TimingCheck, coverage
 
 #: the default threshold on the A/B ratio: both sides are measured here and now, so the
@@ -122,14 +122,14 @@ def _record(ans: dict) -> dict:
         cols.setdefault(c, np.full(n, np.nan))
     from hftpc_bench.studies.regress.measure import timing_samples
 
-    return {"samples": _clean_samples(cols, n), "raw_samples": timing_samples(cols, n),
+    return {"samples": clean_samples(cols, n), "raw_samples": timing_samples(cols, n),
             "cpu_share": float(ans["cpu_share"]), "status_seq": ans["status_seq"]}
 
 
 def _side_timing(name: str, ctrl: str, answers: Sequence[dict], calib_ms: float) -> dict:
     recs = [_record(a) for a in answers]
-    rec = {"samples_repeats": _per_repeat(recs, "samples"),
-           "raw_repeats": _per_repeat(recs, "raw_samples"),
+    rec = {"samples_repeats": per_repeat(recs, "samples"),
+           "raw_repeats": per_repeat(recs, "raw_samples"),
            "cpu_share": max(r["cpu_share"] for r in recs)}
     return pass_timing({name: {"controllers": {ctrl: rec}}}, calib_ms)[(name, ctrl)]
 

@@ -84,7 +84,7 @@ def _record(sc: Any, run: Any, steps: int) -> dict:
         "metrics": {k: metrics.get(k) for k in HEADLINE_METRICS},
         "x": _channels(log.x, "x", n),
         "u": _channels(log.u, "u", n),
-        "samples": _clean_samples(cols, n),
+        "samples": clean_samples(cols, n),
         "raw_samples": timing_samples(cols, n),
         "status_seq": status,
     }
@@ -118,7 +118,7 @@ def timing_samples(cols: Mapping[str, np.ndarray], n: int) -> dict[str, np.ndarr
 WALL_SIGNALS = frozenset({"solve"})
 
 
-def _clean_samples(cols: Mapping[str, np.ndarray], n: int) -> dict[str, np.ndarray]:
+def clean_samples(cols: Mapping[str, np.ndarray], n: int) -> dict[str, np.ndarray]:
     """`timing_samples` with the wall-time signals of preempted steps dropped (NaN)."""
     ok = unpreempted(cols, n)
     return {sig: np.where(ok, v, np.nan) if sig in WALL_SIGNALS else v
@@ -214,8 +214,8 @@ def run_set(names: Sequence[str], steps: Mapping[str, int], seed: int, repeats: 
         for ctrl in ctrls_of[name]:
             recs = records[name][ctrl]
             first = recs[0]
-            ctrl_docs[ctrl] = {**first, "samples_repeats": _per_repeat(recs, "samples"),
-                               "raw_repeats": _per_repeat(recs, "raw_samples"),
+            ctrl_docs[ctrl] = {**first, "samples_repeats": per_repeat(recs, "samples"),
+                               "raw_repeats": per_repeat(recs, "raw_samples"),
                                "calib_local_ms": [rc["calib_local_ms"] for rc in recs],
                                "cpu_share": max(rc["cpu_share"] for rc in recs),
                                "repeats_agree": None if len(recs) < 2
@@ -226,7 +226,7 @@ def run_set(names: Sequence[str], steps: Mapping[str, int], seed: int, repeats: 
     return doc, calib, nondet
 
 
-def _per_repeat(recs: Sequence[dict], key: str) -> dict[str, np.ndarray]:
+def per_repeat(recs: Sequence[dict], key: str) -> dict[str, np.ndarray]:
     """(repeats, steps) arrays per signal from the records' `key` samples."""
     out = {}
     for sig in recs[0][key]:

@@ -210,6 +210,20 @@ def render_report(rep: RegressReport, verbose: bool = False) -> str:
                  f"{', '.join(sorted(DETERMINISTIC_ITERATIONS))} when the environment matches"
                  + widened)
     t = s["timing"]
+    ab = t.get("ab")
+    if rep.reference is not None and isinstance(ab, dict):
+        lines.append(f"timing gate, A/B in this job: the reference ({ab['how']}) and the "
+                     f"current code, each in a fresh worker process (the reference imported "
+                     f"from its checkout, both in this venv, one BLAS thread); per pair "
+                     f"{ab['order']}; repeats per side {ab['repeats']}; statistic "
+                     f"{ab['statistic']}; flagged beyond +{ab['threshold']:.0%} with "
+                     f"Mann-Whitney U p < {t['alpha']:g}; a flag is re-measured in two new "
+                     f"processes and fails only when confirmed (up to "
+                     f"{t.get('max_passes', '?')} passes); a side with unpreempted samples "
+                     f"for < {t['min_cpu_share']:.0%} of a pair's steps is busy; fails the "
+                     "gate only with --fail-on-timing"
+                     + (" (on)" if s.get("fail_on_timing") else " (off)"))
+        return render_tables(rep, lines)
     base_cal = ("" if rep.baseline_calibration_ms is None
                 else f", baseline {rep.baseline_calibration_ms:.4g} ms")
     lines.append(f"timing gate: per-step time of the whole step and of the solver call, over "
