@@ -394,7 +394,8 @@ def _ab_timing(report: RegressReport, ref: Reference, base_doc: dict, *, names: 
     rows, passes = ab_gate(names, steps, seed, repeats, ref.root, cur_root, threshold, alpha,
                            min_share, max_passes, progress)
     report.timing, report.passes_run = rows, passes
-    report.reference, report.reference_note = ref.label, ref.note
+    fetched = ", fetched from origin" if "fetched from origin" in ref.note else ""
+    report.reference, report.reference_note = ref.label + fetched, ref.note
     report.settings["timing"]["ab"] = {
         "reference": ref.commit or str(ref.root), "how": ref.note, "threshold": threshold,
         "statistic": "median(current) / median(reference) - 1 over the steps both timed, "
