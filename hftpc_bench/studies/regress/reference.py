@@ -188,11 +188,13 @@ def reference_code(doc: Mapping, directory: Path | str | None = None) -> Iterato
     if directory is not None:
         yield checkout_dir(Path(directory))
         return
-    commit = recorded_reference(doc).get("commit")
+    recorded = recorded_reference(doc)
+    commit = recorded.get("commit")
     if not commit:
-        yield Reference(None, None, "the baseline records no reference commit (recorded "
-                                    "before the A/B gate, or outside a git checkout); "
-                                    "re-record it with `regress --update` in a checkout")
+        why = ("it was recorded outside a git checkout (an installed wheel?)" if recorded
+               else "it was recorded before the A/B gate")
+        yield Reference(None, None, f"the baseline records no reference commit: {why}; "
+                                    "`regress --update` in a git checkout records one")
         return
     short = str(commit)[:12]
     if shutil.which("git") is None:
