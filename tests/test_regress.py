@@ -28,6 +28,22 @@ def baseline(tmp_path_factory) -> Path:
     return path
 
 
+@pytest.fixture(autouse=True)
+def no_reference(monkeypatch) -> None:
+    """These tests judge against the baseline's timings (the fallback); the A/B gate's own
+    tests are in tests/studies/regress/test_ab.py. (A plugin reaches both A/B sides alike,
+    so a slowed plugin controller is no A/B slowdown.)"""
+    import contextlib
+
+    from hftpc_bench.studies.regress.reference import Reference
+
+    @contextlib.contextmanager
+    def none(_doc, directory=None):
+        yield Reference(None, None, "tests: no reference")
+
+    monkeypatch.setattr(rg, "reference_code", none)
+
+
 def _cli(*args: str):
     return CliRunner().invoke(app, ["regress", *args])
 
