@@ -91,7 +91,7 @@ def run(
                                                   "one (qp-mpc, robust-qp-mpc)"),
     steps: int | None = typer.Option(None, help="number of steps (default: the scenario's)"),
     seed: int | None = typer.Option(None, help="random seed (default: the scenario's)"),
-    out: Path | None = typer.Option(None, help="run directory (default results/<name>-<time>)"),
+    out: str | None = typer.Option(None, help="run directory (default results/<name>-<time>)"),
     force: bool = typer.Option(False, "--force", help="overwrite an existing run directory"),
     no_plots: bool = typer.Option(False, "--no-plots", help="skip the figures"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress, no table: only the "
@@ -106,20 +106,23 @@ def run(
 
     Prints the comparison table and the run directory; table.md and report.html there hold
     the full definitions."""
-    _use_plugins(plugin)
     import json
+    from contextlib import nullcontext
 
+    from hftpc_bench.reporting.streams import stdout_to_stderr
     from hftpc_bench.spec.scenario import load_scenario, override_settings
     from hftpc_bench.studies.run import run_scenario
 
     try:
-        sc = load_scenario(scenario)
-        sc = override_settings(sc, qp_solver=qp_solver, sdp_solver=sdp_solver, horizon=horizon,
-                               controllers=controller, steps=steps)
-        outcome = run_scenario(sc, list(controller) if controller else None, out=out,
-                               steps=steps, seed=seed, plots=not no_plots, force=force,
-                               progress_factory=StepProgress(not quiet), max_wall_s=max_wall,
-                               argv=sys.argv)
+        with stdout_to_stderr() if as_json else nullcontext():  # stdout: the JSON only
+            _use_plugins(plugin)
+            sc = load_scenario(scenario)
+            sc = override_settings(sc, qp_solver=qp_solver, sdp_solver=sdp_solver,
+                                   horizon=horizon, controllers=controller, steps=steps)
+            outcome = run_scenario(sc, list(controller) if controller else None, out=out,
+                                   steps=steps, seed=seed, plots=not no_plots, force=force,
+                                   progress_factory=StepProgress(not quiet),
+                                   max_wall_s=max_wall, argv=sys.argv)
     except HftpcError as exc:
         _fail(exc)
         return
@@ -132,7 +135,9 @@ def run(
                        f"{outcome.run_dir / 'report.html'}")
         typer.echo(f"run directory: {outcome.run_dir}")
     if outcome.status == "interrupted":
-        typer.echo("interrupted: the run directory holds every completed step", err=True)
+        typer.echo(f"error: interrupted ({outcome.stop_reason or 'stopped'}): "
+                   f"{outcome.run_dir} holds every completed step (manifest status "
+                   "'interrupted')", err=True)
         raise typer.Exit(3)
     if outcome.status == "incomplete":
         typer.echo("error: the steps are in steps.parquet, but a part of the results failed "
@@ -249,8 +254,8 @@ def sweep(
     scheduler: str | None = typer.Option(None, help="dask scheduler ADDRESS (its workers), "
                                                     "or 'local' for a LocalCluster of "
                                                     "--workers"),
-    out: Path | None = typer.Option(None, help="output directory (default "
-                                               "results/sweep-<name>)"),
+    out: str | None = typer.Option(None, help="output directory (default "
+                                              "results/sweep-<name>)"),
     resume: bool = typer.Option(False, "--resume", help="skip tasks whose part file already "
                                                         "exists"),
     force: bool = typer.Option(False, "--force", help="remove a previous sweep's results in "
@@ -283,7 +288,7 @@ def sweep(
                    f"{outcome.errors} error(s); {outcome.executor}; {outcome.exec_s:.1f} s")
     typer.echo(f"sweep directory: {outcome.out_dir}")
     if outcome.status == "interrupted":
-        typer.echo(f"interrupted ({outcome.stop_reason}): {outcome.done} of "
+        typer.echo(f"error: interrupted ({outcome.stop_reason}): {outcome.done} of "
                    f"{outcome.tasks_total} tasks done, kept in {outcome.out_dir / 'parts'}; "
                    f"rerun with --resume to finish", err=True)
         raise typer.Exit(3)
@@ -297,7 +302,7 @@ def suite(
                                           "default: the set's)"),
     workers: int | None = typer.Option(None, help="worker processes (default: CPU count)"),
     scheduler: str | None = typer.Option(None, help="dask scheduler ADDRESS, or 'local'"),
-    out: Path | None = typer.Option(None, help="output directory (default results/suite-<set>)"),
+    out: str | None = typer.Option(None, help="output directory (default results/suite-<set>)"),
     max_wall: float | None = typer.Option(None, help="wall-clock limit per task (s)"),
     no_plots: bool = typer.Option(False, "--no-plots", help="skip the performance profiles"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar, no table"),
@@ -322,6 +327,8 @@ def suite(
     typer.echo(f"suite directory: {outcome.out_dir} ({outcome.wall_s:.1f} s, {outcome.executor})")
     rep = outcome.report
     if rep["run"]["status"] == "interrupted":
+        typer.echo(f"error: interrupted: {rep['run']['tasks_done']} of {rep['run']['tasks']} "
+                   f"tasks done, reported in {outcome.out_dir}", err=True)
         raise typer.Exit(3)
 
 
@@ -387,11 +394,21 @@ def main() -> None:
     """The entry point: no traceback ever reaches the user. An error the library did not
     foresee is still one line on stderr and exit 3 (the run directory, if any, is marked by
     the run itself); a MemoryError says what ran out."""
+    import signal
+
+    def terminated(signum, _frame):  # outside a run loop (whose handlers record the stop)
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    try:
+        signal.signal(signal.SIGTERM, terminated)
+    except (ValueError, OSError):  # pragma: no cover - not the main thread
+        pass
     try:
         app()  # usage errors and exit codes are handled inside (SystemExit passes here)
-    except KeyboardInterrupt:  # outside a run loop
-        typer.echo("interrupted", err=True)
-        sys.exit(130)
+    except KeyboardInterrupt as exc:  # outside a run loop: no run directory was started
+        typer.echo(f"error: interrupted ({exc.args[0] if exc.args else 'SIGINT'}) before a "
+                   "run had started; nothing was written", err=True)
+        sys.exit(3)
     except HftpcError as exc:
         typer.echo(f"error: {exc}", err=True)
         sys.exit(exc.exit_code)

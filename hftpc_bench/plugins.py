@@ -62,11 +62,25 @@ def add_plugin_files(paths: list[str]) -> None:
     given = plugin_files()
     for p in paths:
         path = str(Path(p).resolve())
-        if not Path(path).is_file():
-            raise InputError("plugin file not found", file=p, key="--plugin")
+        problem = not_a_plugin_file(Path(path))
+        if problem:
+            raise InputError(problem, file=str(p), key="--plugin")
         if path not in given:
             given.append(path)
     os.environ[PLUGINS_ENV] = os.pathsep.join(given)
+
+
+def not_a_plugin_file(path: Path) -> str:
+    """Why `path` cannot be a plugin file ("" if it can be): missing, a directory, a device."""
+    if not path.exists():
+        return "plugin file not found"
+    if path.is_dir():
+        return "is a directory; --plugin takes a .py file"
+    if not path.is_file():
+        return "is not a regular file (a device or a pipe); --plugin takes a .py file"
+    if path.suffix != ".py":
+        return "is not a .py file; --plugin takes a Python file"
+    return ""
 
 
 def module_name(path: str) -> str:
@@ -83,8 +97,9 @@ def load_plugins() -> None:
         if path in _loaded:
             continue
         _loaded.add(path)
-        if not Path(path).is_file():
-            raise InputError(f"plugin file not found (from {PLUGINS_ENV})", file=raw)
+        problem = not_a_plugin_file(Path(path))
+        if problem:
+            raise InputError(f"{problem} (from {PLUGINS_ENV})", file=raw)
         name = module_name(path)
         spec = importlib.util.spec_from_file_location(name, path)
         if spec is None or spec.loader is None:
@@ -99,10 +114,11 @@ def load_plugins() -> None:
             if exc.file:
                 raise
             raise InputError(exc.detail, file=raw, key=exc.key, line=exc.line) from None
-        except Exception as exc:  # noqa: BLE001 - any failure of the user's file is input
+        except (Exception, SystemExit) as exc:  # noqa: BLE001 - the user's file: input
             sys.modules.pop(name, None)
-            raise InputError(f"the plugin failed to import: {type(exc).__name__}: {exc}",
-                             file=raw) from None
+            what = (f"called sys.exit({exc.code!r})" if isinstance(exc, SystemExit)
+                    else f"{type(exc).__name__}: {str(exc)[:300]}")
+            raise InputError(f"the plugin failed to import: {what}", file=raw) from None
         if _registrations["count"] == before:
             raise InputError("the plugin registers no controller and no plant (call "
                              "hftpc_bench.controllers.registry.register or "

@@ -22,6 +22,7 @@ from hftpc_bench.controllers.registry import make_controller, preview_steps
 from hftpc_bench.errors import DesignError, HftpcError
 from hftpc_bench.estimation.observer import AugmentedFaultObserver, FaultDetector
 from hftpc_bench.evaluation.step_log import StepLog
+from hftpc_bench.loop.watchdog import StepOverBudget, WallWatchdog
 from hftpc_bench.model.records import Scenario
 from hftpc_bench.model.references import reference_table
 from hftpc_bench.model.switching import ModeSelector
@@ -107,8 +108,10 @@ class StopFlag:
         self.reason = ""
 
     def set(self, reason: str = "interrupted") -> None:
+        """The first reason is kept: a second or third signal does not rename the stop."""
+        if not self.stopped:
+            self.reason = reason
         self.stopped = True
-        self.reason = reason
 
 
 def _allocate(steps: int) -> dict[str, np.ndarray]:
@@ -149,6 +152,16 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
 
     `controller`, if given, is used instead of building controller `name` from the registry
     (tests and studies that wrap or instrument one)."""
+    with WallWatchdog(max_wall_s) as dog:  # --max-wall holds inside a hung step too
+        return _simulate(sc, name, steps=steps, seed=seed, stop=stop, progress=progress,
+                         max_wall_s=max_wall_s, flush=flush, controller=controller, dog=dog)
+
+
+def _simulate(sc: Scenario, name: str, *, steps: int | None, seed: int | None,
+              stop: StopFlag | None, progress: Callable[[int], None] | None,
+              max_wall_s: float | None, flush: Callable[[int, int, StepLog], None] | None,
+              controller: Controller | None, dog: WallWatchdog) -> ControllerRun:
+    """simulate_controller's loop, with the wall budget's watchdog running."""
     perf = time.perf_counter
     t_start = perf()
     steps = sc.steps if steps is None else int(steps)
@@ -173,10 +186,15 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
                              wall_s=t_end - t_start, design_s=t_end - t_design)
     except HftpcError:
         raise  # an unknown name or an invalid setting: the caller's input error
-    except Exception as exc:  # noqa: BLE001 - a numerical failure at design time is a result
+    except (Exception, SystemExit, KeyboardInterrupt) as exc:  # noqa: BLE001 - a result
         t_end = perf()
-        return ControllerRun(name, _empty_log(sc), 0, "design_failed", {}, None, [],
-                             f"design raised {type(exc).__name__}: {exc}",
+        why = f"design raised {_raised(exc)}"
+        if isinstance(exc, KeyboardInterrupt):
+            if stop is not None:
+                stop.set("interrupted (KeyboardInterrupt) while designing " + name)
+            return ControllerRun(name, _empty_log(sc), 0, "interrupted", {}, None, [], why,
+                                 wall_s=t_end - t_start, design_s=t_end - t_design)
+        return ControllerRun(name, _empty_log(sc), 0, "design_failed", {}, None, [], why,
                              wall_s=t_end - t_start, design_s=t_end - t_design)
     describe = dict(controller.describe())
     design_s = perf() - t_design
@@ -258,14 +276,26 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
                              refs[k], refs[k:k + preview_len], detected, u_prev)
         t0, c0 = perf(), cpu()
         try:
-            res = controller.step(ctx)
+            with dog.step():
+                res = controller.step(ctx)
             u = np.asarray(res.u, float).reshape(m)
         except HftpcError as exc:  # a controller's own documented failure: recorded
             status, message = "failed", str(exc)
             events.append({"k": k, "t": t, "event": "controller_error"})
             break
-        except Exception as exc:  # noqa: BLE001 - an unexpected one is recorded too, not lost
-            status, message = "failed", f"controller step {k} raised {type(exc).__name__}: {exc}"
+        except StepOverBudget:  # the watchdog stopped a step that overran the budget
+            status, message = "timeout", (f"run-level wall-clock limit of {max_wall_s:g} s "
+                                          f"reached inside step {k} (stopped after "
+                                          f"{perf() - t0:.3g} s in the controller)")
+            events.append({"k": k, "t": t, "event": "step_over_budget"})
+            break
+        except KeyboardInterrupt:  # Ctrl-C, or a plugin raising it: stop the whole run
+            status, message = "interrupted", f"interrupted (KeyboardInterrupt) in step {k}"
+            if stop is not None:
+                stop.set(message)
+            break
+        except (Exception, SystemExit) as exc:  # noqa: BLE001 - unexpected: recorded, not lost
+            status, message = "failed", f"controller step {k} raised {_raised(exc)}"
             events.append({"k": k, "t": t, "event": "controller_error"})
             break
         t1, c1 = perf(), cpu()
@@ -288,7 +318,7 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
         UE[k] = u_eff
         FAH[k] = est.fa_hat
         delay_col[k] = delays[k]
-        solve_col[k] = res.solve_time_s * 1e3
+        solve_col[k] = _solve_ms(res.solve_time_s, k, events)
         step_col[k] = (t1 - t0) * 1e3
         step_cpu_col[k] = (c1 - c0) * 1e3  # this thread's CPU time: < step_ms if preempted
         plant_col[k] = (t2 - t1) * 1e3
@@ -338,11 +368,45 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
     if status == "ok" and steps_run and log.failed.all():
         status = "failed"
         message = "no step had a usable solution"
-    describe = dict(controller.describe())  # again: the counters of the run (rebuilds, ...)
-    return ControllerRun(name, log, steps_run, status, describe, controller.info(), events,
+    # again: the counters of the run (rebuilds, ...); a plugin failing here loses nothing
+    describe = _guard(lambda: dict(controller.describe()), describe)
+    return ControllerRun(name, log, steps_run, status, describe,
+                         _guard(controller.info, None), events,
                          message,
                          perf() - t_start, ctrl_total, plant_total, design_s, obs_total,
                          flush_total)
+
+
+def _raised(exc: BaseException) -> str:
+    """What a controller raised, for the run's message (sys.exit named as such)."""
+    if isinstance(exc, SystemExit):
+        return f"SystemExit (the controller called sys.exit({exc.code!r}))"
+    return f"{type(exc).__name__}: {str(exc)[:300]}"
+
+
+def _guard(fn: Callable, default):
+    try:
+        return fn()
+    except (Exception, SystemExit):  # noqa: BLE001 - the steps matter more than a counter
+        return default
+
+
+def _solve_ms(solve_time_s, k: int, events: list[dict]) -> float:
+    """The controller's own solve time in ms; a negative, non-finite or non-numeric one is
+    invalid data: recorded as NaN, with one `invalid_solve_time` event."""
+    try:
+        v = float(solve_time_s)
+    except (TypeError, ValueError):
+        v = math.nan
+    if v >= 0 and v < inf_s:
+        return v * 1e3
+    if not any(e["event"] == "invalid_solve_time" for e in events):
+        events.append({"k": k, "event": "invalid_solve_time",
+                       "detail": f"solve time {solve_time_s!r} s (recorded as NaN)"})
+    return math.nan
+
+
+inf_s = math.inf
 
 
 def _empty_log(sc: Scenario) -> StepLog:

@@ -43,16 +43,19 @@ def write_report(
     """
     run_dir = Path(run_dir)
     meta = summary.get("meta") or {}
-    table_path = write_atomic(run_dir / "table.md", table_markdown(summary, meta))
-    figures: list[Path] = []
     from hftpc_bench.storage.run_dir import refuse_symlink
 
-    for name in ("figures", "table.md", "report.html"):
+    for name in ("figures", "table.md", "report.html"):  # before anything is written
         refuse_symlink(run_dir / name)
+    table_path = write_atomic(run_dir / "table.md", table_markdown(summary, meta))
+    figures: list[Path] = []
     if plots and df is not None:
         from hftpc_bench.reporting.plots import make_all
 
         figures = make_all(df, _plot_meta(summary, meta), run_dir / "figures")
+    from hftpc_bench.storage.ownership import record_files
+
+    record_files(run_dir, "run", [f"figures/{p.name}" for p in figures], create=False)
     report = render_html(run_dir)
     return {"table": table_path, "figures": figures, "report": report}
 

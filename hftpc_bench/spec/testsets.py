@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationError, field_validator
 
 from hftpc_bench.errors import InputError
 from hftpc_bench.spec.yaml_source import SourceDoc
@@ -57,12 +57,19 @@ class GenerateIn(_Strict):
 
 
 class SetIn(_Strict):
-    name: str
+    name: str = Field(max_length=100)
     description: str = ""
     controllers: list[str] = ["hftpc", "qp-mpc", "robust-qp-mpc"]
     problems: list[ProblemIn] = []
     generate: GenerateIn | None = None
     max_wall_s: FiniteFloat | None = Field(None, gt=0)  # per task (closed loop)
+
+    @field_validator("name")
+    @classmethod
+    def _usable_name(cls, v: str) -> str:
+        from hftpc_bench.spec.schema import check_run_name
+
+        return check_run_name(v)  # the name becomes results/suite-<name>
 
 
 @dataclass(frozen=True)
@@ -163,8 +170,9 @@ def load_testset(name_or_path: str | Path) -> TestSet:
         if not fpath.is_file():
             raise doc.error(f"problem file '{pr.file}' not found (relative to {path.parent})",
                             ("problems", i, "file"), InputError)
-        text = fpath.read_text(encoding="utf-8")
-        scenario_from_doc(SourceDoc(text, str(fpath)))  # invalid problems fail here
+        problem = SourceDoc.from_path(fpath)  # the scenario reader's checks: UTF-8, 8 MB cap
+        text = problem.text
+        scenario_from_doc(problem)  # invalid problems fail here
         ctrls = tuple(pr.controllers or st.controllers)
         for j, name in enumerate(ctrls):
             if name not in controller_names():

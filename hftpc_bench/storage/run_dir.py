@@ -136,7 +136,9 @@ class DirLock:
     (lock held) from a crashed one (the file is there, the lock is free); the writer removes
     the file when it is done."""
 
-    def __init__(self, path: Path, what: str) -> None:
+    def __init__(self, path: Path, what: str, owner: str | None = None) -> None:
+        """`owner`: the file or directory the lock guards, as messages name it (default: the
+        lock file's directory)."""
         import fcntl
 
         self.path = path
@@ -144,7 +146,7 @@ class DirLock:
             fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o644)
         except OSError as exc:
             raise InputError(f"cannot create the lock file {path.name} ({exc.strerror or exc})",
-                             file=str(path.parent)) from None
+                             file=owner or str(path.parent)) from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
@@ -152,7 +154,7 @@ class DirLock:
             os.close(fd)
             raise InputError(f"{what} is being written by another process (pid {holder}, lock "
                              f"file {path.name}); wait for it or choose another output",
-                             file=str(path.parent)) from None
+                             file=owner or str(path.parent)) from None
         os.ftruncate(fd, 0)
         os.write(fd, f"{os.getpid()} {platform.node()} {utc_now()}\n".encode())
         self.fd = fd
@@ -205,31 +207,70 @@ def refuse_symlink(path: Path) -> None:
                          "an output directory (remove it)", file=str(path))
 
 
-def clear_outputs(run_dir: Path, names: tuple[str, ...] = RUN_OUTPUTS) -> None:
-    """Remove an older run's outputs (`--force`), so none of its files or figures survive
-    into the new run; links are removed, never followed."""
-    import shutil
+def out_path(out: Path | str, key: str = "--out") -> Path:
+    """The output directory a user named, probed once: an empty name, a path too long for the
+    file system, a symbolic-link loop or a file in the way is an input error naming it."""
+    import errno
 
-    for name in names:
-        p = run_dir / name
-        try:
-            if p.is_symlink() or p.is_file():
-                p.unlink()
-            elif p.is_dir():
-                shutil.rmtree(p)
-        except OSError as exc:
-            raise InputError(f"cannot remove the old run's {name} ({exc.strerror or exc})",
-                             file=str(run_dir)) from None
+    if str(out).strip() == "":
+        raise InputError("the output directory name is empty; name a directory (e.g. "
+                         "--out results/run1)", key=key)
+    path = Path(out)
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return path
+    except OSError as exc:
+        why = {errno.ELOOP: "is a symbolic link that loops (or a chain of too many links)",
+               errno.ENAMETOOLONG: "is too long for the file system (a name is at most 255 "
+                                   "bytes, a path 4096)",
+               errno.ENOTDIR: "has a part that is a file, not a directory",
+               errno.EACCES: "cannot be reached (permission denied)"}.get(
+            exc.errno, f"cannot be used ({exc.strerror or exc})")
+        raise InputError(f"the output path {why}; choose another {key}",
+                         file=_short(path)) from None
+    import stat
+
+    if not stat.S_ISDIR(st.st_mode):
+        raise InputError(f"the output path exists and is not a directory; choose another "
+                         f"{key}", file=_short(path))
+    return path
+
+
+def _short(path: Path | str, limit: int = 160) -> str:
+    """A path for a message: at most `limit` characters (a 5000-character --out is not
+    echoed whole)."""
+    text = str(path)
+    return text if len(text) <= limit else text[:limit - 20] + "..." + text[-17:]
+
+
+def make_dir(path: Path, what: str) -> None:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except (OSError, ValueError) as exc:  # permissions, a file in the way, a NUL in the path
+        import errno
+
+        if getattr(exc, "errno", None) == errno.ENAMETOOLONG:
+            raise InputError(f"cannot create {what}: a name in the path is too long for the "
+                             "file system (at most 255 bytes)", file=_short(path)) from None
+        raise InputError(f"cannot create {what} ({exc})", file=_short(path)) from None
+
+
+#: a run directory of an older version (no .hftpc-run record) has these
+RUN_MARKERS = ("manifest.json",)
 
 
 def new_run_dir(base: Path | str, scenario_name: str, *, out: Path | str | None = None,
                 force: bool = False) -> tuple[Path, DirLock]:
     """`out` if given, else results/<scenario>-<UTC timestamp>/; never reuses a directory
-    that holds a run unless `force` (then the old outputs are removed first). Returns the
-    directory and its writer lock, taken before the check, so two runs into one directory
-    cannot both pass it."""
+    that holds a run unless `force` (then the files the old run wrote are removed first),
+    and never writes into a non-empty folder that is not a run directory (its files are the
+    user's, storage/ownership.py). Returns the directory and its writer lock, taken before
+    the check, so two runs into one directory cannot both pass it."""
+    from hftpc_bench.storage.ownership import claim, record_files, remove_recorded
+
     if out is not None:
-        run_dir = Path(out)
+        run_dir = out_path(out)
     else:
         stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%S")
         run_dir = Path(base) / f"{scenario_name}-{stamp}"
@@ -237,32 +278,34 @@ def new_run_dir(base: Path | str, scenario_name: str, *, out: Path | str | None 
         while run_dir.exists():
             run_dir = Path(base) / f"{scenario_name}-{stamp}-{i}"
             i += 1
-    if run_dir.exists() and not run_dir.is_dir():
-        raise InputError("the run directory path exists and is not a directory; choose another "
-                         "--out", file=str(run_dir))
-    if run_dir.exists() and (run_dir / "manifest.json").exists() and not force:
-        raise InputError("the run directory already holds a run; choose another --out or pass "
-                         "--force to overwrite it", file=str(run_dir))
-    try:
-        run_dir.mkdir(parents=True, exist_ok=True)
-    except (OSError, ValueError) as exc:  # permissions, a file in the way, a NUL in the path
-        raise InputError(f"cannot create the run directory ({exc})", file=str(run_dir)) from None
+
+    def check() -> None:
+        claim(run_dir, "run", RUN_MARKERS, "run directory")
+        if (run_dir / "manifest.json").exists() and not force:
+            raise InputError("the run directory already holds a run; choose another --out or "
+                             "pass --force to overwrite it", file=str(run_dir))
+
+    if run_dir.exists():
+        check()
+    make_dir(run_dir, "the run directory")
     if not os.access(run_dir, os.W_OK | os.X_OK):
         raise InputError("the run directory is not writable", file=str(run_dir))
     lock = DirLock(run_dir / LOCK_NAME, "the run directory")
     try:
-        if (run_dir / "manifest.json").exists():  # again, now under the lock
-            if not force:
-                raise InputError("the run directory already holds a run; choose another --out "
-                                 "or pass --force to overwrite it", file=str(run_dir))
+        check()  # again, now under the lock
         if force:
-            clear_outputs(run_dir)
+            remove_recorded(run_dir, RUN_OUTPUTS)
         for name in RUN_OUTPUTS:
             refuse_symlink(run_dir / name)
+        record_files(run_dir, "run", [n + "/" if n == PARTIAL else n for n in RUN_OUTPUTS
+                                      if n != "figures"] + [LOCK_NAME])
     except BaseException:
         lock.release()
         raise
     return run_dir, lock
+
+
+PARTIAL = "steps.partial"
 
 
 def utc_now() -> str:

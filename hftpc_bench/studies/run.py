@@ -52,6 +52,7 @@ class RunOutcome:
     status: str  # complete | interrupted | incomplete (a part of the results failed)
     errors: list[str] = field(default_factory=list)  # what failed after the loops
     typed: RunSummary | None = None  # `summary` as its typed record
+    stop_reason: str = ""  # why the loops stopped early (interrupted), else ""
 
 
 def scenario_record(sc: Scenario, controllers: list[str]) -> ScenarioMeta:
@@ -316,18 +317,24 @@ def _run_locked(sc: Scenario, names: list[str], run_dir: Path, *, plots: bool,
                             tick.flush()
                             bar.close()
             status = "interrupted" if stop.stopped else "complete"
+            loop_reason = stop.reason if stop.stopped else None  # a later signal: see below
             if not runs:
                 manifest.update({"finished": utc_now(), "status": "interrupted",
                                  "stop_reason": stop.reason or None})
                 write_json(run_dir / "manifest.json", manifest)
                 raise RunFailedError("the run was stopped before any controller ran")
             outcome = _write_results(sc, run_dir, runs, status, plots)
+            outcome.stop_reason = loop_reason or ""
             manifest.update({"finished": utc_now(), "status": outcome.status,
-                             "stop_reason": stop.reason or None,
+                             "stop_reason": loop_reason,
                              "solvers_used": json_safe({r.controller: _solver_of(r)
                                                         for r in runs})})
             if outcome.errors:
                 manifest["errors"] = outcome.errors
+            if stop.stopped and loop_reason is None:  # the loops had all finished
+                manifest["signal_while_writing"] = (f"{stop.reason}, received after every "
+                                                    "loop had finished (the results were "
+                                                    "still written whole)")
             write_json(run_dir / "manifest.json", manifest)
         except BaseException as exc:
             if manifest["status"] == "running":  # say so rather than leave "running" behind

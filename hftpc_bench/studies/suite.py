@@ -267,19 +267,35 @@ def run_suite(ts: TestSet, *, controllers: list[str] | None = None, workers: int
               progress=None, argv: list[str] | None = None) -> SuiteOutcome:
     """Run every (problem, controller) task, then write report.json, report.md, figures."""
     from hftpc_bench.controllers.registry import entry
-    from hftpc_bench.loop.closed_loop import StopFlag
-    from hftpc_bench.storage.environment import environment
-    from hftpc_bench.storage.run_dir import utc_now, write_atomic, write_json
-    from hftpc_bench.studies.run import stop_on_signals
-    from hftpc_bench.studies.sweep.worker import THREAD_ENV, restore_env
 
     for c in controllers or ():
         entry(c, key="--controllers")
     workers = int(workers) if workers is not None else (os.cpu_count() or 1)
     if workers < 1:
         raise InputError("--workers must be >= 1", key="--workers")
-    out_dir = Path(out) if out is not None else Path("results") / f"suite-{ts.name}"
-    out_dir.mkdir(parents=True, exist_ok=True)
+    from hftpc_bench.storage.run_dir import out_path
+    from hftpc_bench.studies.suite_dir import lock_suite_dir
+
+    out_dir = out_path(out) if out is not None else Path("results") / f"suite-{ts.name}"
+    lock = lock_suite_dir(out_dir)  # one suite per directory; never the user's files
+    try:
+        return _run_suite_locked(ts, out_dir, controllers, workers, scheduler, max_wall_s,
+                                 figures, progress, argv)
+    finally:
+        lock.release()
+
+
+def _run_suite_locked(ts: TestSet, out_dir: Path, controllers: list[str] | None, workers: int,
+                      scheduler: str | None, max_wall_s: float | None, figures: bool,
+                      progress, argv: list[str] | None) -> SuiteOutcome:
+    """run_suite's work, with the directory's writer lock held."""
+    from hftpc_bench.loop.closed_loop import StopFlag
+    from hftpc_bench.storage.environment import environment
+    from hftpc_bench.storage.run_dir import utc_now, write_atomic, write_json
+    from hftpc_bench.studies.run import stop_on_signals
+    from hftpc_bench.studies.suite_dir import record_suite_files
+    from hftpc_bench.studies.sweep.worker import THREAD_ENV, restore_env
+
     specs = _specs(ts, controllers, max_wall_s if max_wall_s is not None else ts.max_wall_s)
     started, t0 = utc_now(), time.perf_counter()
     rows: list[dict] = []
@@ -316,6 +332,7 @@ def run_suite(ts: TestSet, *, controllers: list[str] | None = None, workers: int
     if figures:
         report["figures"] = [str(p.relative_to(out_dir)) for p in
                              performance_profiles(report, out_dir / "figures")]
+    record_suite_files(out_dir, report.get("figures", []))
     write_json(out_dir / "tasks.json", json_safe(rows))
     write_json(out_dir / "report.json", json_safe(report))
     write_atomic(out_dir / "report.md", markdown(report))

@@ -148,7 +148,8 @@ def run_regress(baseline: Path | str = DEFAULT_BASELINE, *,
         writable_target(baseline)
         from hftpc_bench.storage.run_dir import DirLock
 
-        lock = DirLock(baseline.with_name(baseline.name + ".lock"), "the baseline")
+        lock = DirLock(baseline.with_name(baseline.name + ".lock"), "the baseline",
+                       owner=str(baseline))
     if update and not timing_only:
         step_map = {n: int(steps) if steps is not None else BENCHMARK_SET[n][1] for n in names}
     else:
