@@ -229,7 +229,15 @@ def report(run_dir: Path = typer.Argument(..., help="A run directory"),
             agg = build_report(run_dir, figures=not no_plots)
             typer.echo(f"rebuilt the sweep report in {run_dir} ({len(agg)} sections)")
             return
-        out = rebuild(run_dir, plots=not no_plots)
+        from hftpc_bench.studies.recover import needs_recovery, recover_run
+
+        if needs_recovery(run_dir):  # a killed run, or one whose results failed to write
+            out = recover_run(run_dir, plots=not no_plots)
+            kept = ", ".join(f"{n}: {k} steps" for n, k in out["recovered"].items())
+            typer.echo(f"{run_dir}: the run did not finish; rebuilt from steps.partial/ "
+                       f"({kept}), manifest status 'incomplete'", err=True)
+        else:
+            out = rebuild(run_dir, plots=not no_plots)
     except HftpcError as exc:
         _fail(exc)
         return
