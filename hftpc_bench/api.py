@@ -17,13 +17,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
-from hftpc_bench.controllers.registry import entry
-from hftpc_bench.errors import InputError
 from hftpc_bench.evaluation.summary import ControllerSummary as RunControllerSummary
 from hftpc_bench.evaluation.timing import TimingStats
 from hftpc_bench.model.records import Scenario
@@ -139,32 +137,33 @@ def run(scenario: Scenario | str | Path, controllers: Sequence[str] | None = Non
 
     Without `out` nothing is written; with `out` the run directory is written as
     `hftpc-bench run --out` writes it (`plots` and `force` as there)."""
-    sc = scenario if isinstance(scenario, Scenario) else load(scenario)
-    names = list(controllers or sc.controllers)
+    from hftpc_bench.studies.run_args import checked_scenario, controller_list, prepare_run
+
+    sc = checked_scenario(scenario)
+    names = controller_list(controllers)
     if out is not None:
+        from hftpc_bench.storage.run_dir import out_path
         from hftpc_bench.studies.run import run_scenario
 
+        out_path(out, key="out")
         outcome = run_scenario(sc, names, out=out, steps=steps, seed=seed, plots=plots,
                                force=force, argv=["hftpc_bench.api.run"])
-        sc = replace(sc, steps=int(steps)) if steps is not None else sc
-        sc = replace(sc, seed=int(seed)) if seed is not None else sc
+        sc, _ = prepare_run(sc, names, steps, seed, None)
         return _result(sc, outcome.typed, outcome.runs, outcome.status, outcome.run_dir)
-    for name in names:
-        entry(name, key="controllers")
-    if steps is not None:
-        if int(steps) < 1:
-            raise InputError(f"steps must be >= 1; got {steps}", key="steps")
-        sc = replace(sc, steps=int(steps))
-    if seed is not None:
-        if not 0 <= int(seed) < 2**63:
-            raise InputError(f"seed must be an integer >= 0; got {seed}", key="seed")
-        sc = replace(sc, seed=int(seed))
-    from hftpc_bench.loop.closed_loop import simulate_controller
+    sc, names = prepare_run(sc, names, steps, seed, None, keys={
+        "steps": "steps", "seed": "seed", "controllers": "controllers"})
+    from hftpc_bench.loop.closed_loop import StopFlag, simulate_controller
     from hftpc_bench.studies.run import build_run_summary, single_threaded_blas
 
+    stop = StopFlag()  # a KeyboardInterrupt inside a step stops the run, keeping its steps
+    runs = []
     with single_threaded_blas():
-        runs = [simulate_controller(sc, name) for name in names]
-    return _result(sc, build_run_summary(sc, runs, "complete"), runs, "complete", None)
+        for name in names:
+            if stop.stopped:
+                break
+            runs.append(simulate_controller(sc, name, stop=stop))
+    status = "interrupted" if stop.stopped else "complete"
+    return _result(sc, build_run_summary(sc, runs, status), runs, status, None)
 
 
 def _result(sc: Scenario, summary: RunSummary, runs: list, status: str,

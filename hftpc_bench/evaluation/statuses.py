@@ -25,3 +25,13 @@ def status_group(word: str) -> str:
     """The group of a status word; an unknown word is "failed" (never read as a success)."""
     return STATUS_GROUPS.get(str(word), "failed")
 
+
+
+#: a controller more than this share of whose steps failed reads "failed", not "ok" (11 of 12
+#: failed steps are no working controller; the count is in failed_steps either way)
+FAILED_SHARE_LIMIT = 0.5
+
+
+def mostly_failed(failed_steps: int, steps_run: int) -> bool:
+    """More than FAILED_SHARE_LIMIT of the steps run failed (no usable fresh solution)."""
+    return steps_run > 0 and failed_steps > FAILED_SHARE_LIMIT * steps_run

@@ -30,7 +30,7 @@ from hftpc_bench.evaluation.performance import (
     reference_amplitude,
 )
 from hftpc_bench.evaluation.signals import NAN, check_ts
-from hftpc_bench.evaluation.statuses import status_group
+from hftpc_bench.evaluation.statuses import mostly_failed, status_group
 from hftpc_bench.evaluation.step_log import StepLog
 from hftpc_bench.evaluation.timing import StepSetTiming, step_set_summary
 from hftpc_bench.evaluation.tracking import (
@@ -349,7 +349,7 @@ def summarize_controller(
     stability = Stability(**closed_loop_growth(x if x.shape[1] else np.zeros((0, 1))))
     if "diverged" in counts or nonfinite:
         run_status = "diverged"
-    elif n_rows == 0 or bool(np.all(failed)):
+    elif n_rows == 0 or mostly_failed(int(np.count_nonzero(failed)), n_rows):
         run_status = "failed"
     elif stability.verdict == "growing":
         run_status = "growing"

@@ -284,14 +284,27 @@ class ScenarioIn(_Strict):
     @field_validator("Ts")
     @classmethod
     def _positive_ts(cls, v: float) -> float:
-        if not v > 0:
-            raise ValueError("sample time Ts must be > 0")
-        return v
+        return check_ts(v)
 
     @field_validator("name")
     @classmethod
     def _usable_name(cls, v: str) -> str:
         return check_run_name(v)  # the name becomes a directory name (results/<name>-<time>)
+
+
+#: the shortest sample time accepted: below a nanosecond a "sample time" is a typo or a
+#: subnormal number (5e-324), and the discretisation and the metrics' times lose all meaning
+MIN_TS = 1e-9
+
+
+def check_ts(v: float) -> float:
+    """Ts > 0 and not below MIN_TS (ValueError naming the limit)."""
+    if not v > 0:
+        raise ValueError("sample time Ts must be > 0")
+    if not v >= MIN_TS:
+        raise ValueError(f"sample time Ts must be at least {MIN_TS:g} s (a smaller value is "
+                         "a typo or an underflow)")
+    return v
 
 
 def check_run_name(v: str) -> str:

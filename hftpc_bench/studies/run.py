@@ -16,7 +16,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from hftpc_bench.controllers.trajectory import resolve_target
-from hftpc_bench.errors import InputError, RunFailedError
+from hftpc_bench.errors import RunFailedError
 from hftpc_bench.evaluation.json_values import json_safe
 from hftpc_bench.evaluation.step_log import StepLog
 from hftpc_bench.evaluation.summary import ControllerSummary, summarize_controller
@@ -242,33 +242,9 @@ def run_scenario(sc: Scenario, controllers: list[str] | None = None, *,
                  force: bool = False, progress_factory: Callable | None = None,
                  max_wall_s: float | None = None, argv: list[str] | None = None) -> RunOutcome:
     """Run the controllers in turn on the same scenario and write the run directory."""
-    names = list(controllers or sc.controllers)
-    if seed is not None and not 0 <= int(seed) < 2**63:
-        raise InputError(f"--seed must be an integer >= 0; got {seed}", key="--seed")
-    if max_wall_s is not None and not max_wall_s > 0:
-        raise InputError(f"--max-wall must be > 0 seconds; got {max_wall_s}", key="--max-wall")
-    if steps is not None and int(steps) < 1:
-        raise InputError(f"--steps must be >= 1; got {steps}", key="--steps")
-    from hftpc_bench.controllers.registry import entry
+    from hftpc_bench.studies.run_args import prepare_run
 
-    for name in names:  # before anything is written
-        entry(name, key="--controller")
-    if len(set(names)) != len(names):
-        twice = next(n for i, n in enumerate(names) if n in names[:i])
-        raise InputError(f"controller '{twice}' is given twice", key="--controller")
-    if steps is not None:
-        from hftpc_bench.spec.scenario import ScenarioIn, schema_check
-
-        schema_check(ScenarioIn, "steps", steps, "--steps")
-        sc = replace(sc, steps=int(steps))
-    if seed is not None:
-        sc = replace(sc, seed=int(seed))
-    from hftpc_bench.loop.guards import message, too_large
-
-    big = too_large(sc, names, sc.steps)
-    if big is not None:
-        raise InputError(message(*big), file=sc.source_file, key=".".join(
-            str(k) for k in big[0].key))
+    sc, names = prepare_run(sc, controllers, steps, seed, max_wall_s)
     run_dir, lock = new_run_dir(results_base, sc.name, out=out, force=force)
     try:
         return _run_locked(sc, names, run_dir, plots=plots, progress_factory=progress_factory,
