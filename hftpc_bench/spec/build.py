@@ -42,7 +42,7 @@ from hftpc_bench.spec.build_world import (
     references_of,
 )
 from hftpc_bench.spec.messages import pydantic_error
-from hftpc_bench.spec.schema import controller_sections, scenario_schema
+from hftpc_bench.spec.schema import MAX_ENTRY, controller_sections, scenario_schema
 from hftpc_bench.spec.shipped import resolve_shipped
 from hftpc_bench.spec.yaml_source import SourceDoc
 
@@ -107,8 +107,14 @@ def scenario_from_doc(doc: SourceDoc) -> Scenario:
                              "measurement_std")),
         frozen_array(vector(doc, sc.noise.process_std, ("noise", "process_std"), n,
                              "process_std")))
-    if np.any(noise.measurement_std < 0) or np.any(noise.process_std < 0):
-        raise doc.error("noise standard deviations must be >= 0", ("noise",))
+    for key in ("measurement_std", "process_std"):
+        if np.any(getattr(noise, key) < 0):
+            raise doc.error(f"noise standard deviations must be >= 0 (got "
+                            f"{getattr(noise, key).tolist()})"[:200], ("noise", key))
+    for key in ("measurement_std", "process_std"):
+        if np.any(getattr(noise, key) > MAX_ENTRY):
+            raise doc.error(f"a noise standard deviation beyond {MAX_ENTRY:g} (rescale the "
+                            "units)", ("noise", key))
     ob = sc.observer
     mcov = ob.measurement_cov
     if isinstance(mcov, list) and len(mcov) != p:
@@ -118,6 +124,9 @@ def scenario_from_doc(doc: SourceDoc) -> Scenario:
     if np.any(np.asarray(mcov, float) <= 0):
         raise doc.error("observer.measurement_cov must be > 0 (a variance per output)",
                         ("observer", "measurement_cov"))
+    if np.any(np.asarray(mcov, float) > MAX_ENTRY):
+        raise doc.error(f"observer.measurement_cov beyond {MAX_ENTRY:g} overflows the observer "
+                        "design (rescale the units)", ("observer", "measurement_cov"))
     mcov = tuple(float(v) for v in mcov) if isinstance(mcov, list) else float(mcov)
     if ob.design == "poles" and ob.poles:
         n_aug = n + {"actuator": m, "sensor": p}.get(ob.estimate, 0)

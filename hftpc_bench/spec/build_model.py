@@ -261,6 +261,11 @@ def bounds_of(doc, b: BoundsIn, m: int, p: int) -> Bounds:
     y_max = vec(b.y_max, "y_max", p, np.inf)
     y_min = vec(b.y_min, "y_min", p, -np.inf) if b.y_min is not None else -y_max
     for lo, hi, key in ((u_min, u_max, "u_min"), (y_min, y_max, "y_min")):
+        if np.any(hi == -np.inf) or np.any(lo == np.inf):  # no value lies within
+            bad = key.replace("min", "max") if np.any(hi == -np.inf) else key
+            raise doc.error(f"a bound of {'-inf' if bad.endswith('max') else 'inf'} admits no "
+                            f"value (an upper bound must be > -inf, a lower one < inf)",
+                            base + (bad,))
         if np.any(lo > hi):
             raise doc.error(f"bounds with min > max ({lo.tolist()} > {hi.tolist()})",
                             base + (key,))

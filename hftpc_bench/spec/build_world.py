@@ -218,6 +218,13 @@ def references_of(doc, sc: ScenarioIn, tracked: tuple[int, ...], n_phases: int):
         if any(abs(v) > MAX_ENTRY for v in r.phase_values):
             raise doc.error(f"a phase value beyond {MAX_ENTRY:g} (rescale the units)",
                             rp + ("phase_values",))
+        if r.time < 0:
+            raise doc.error(f"a reference time of {r.time:g} s is before the run starts "
+                            "(t = 0); use time: 0 for a value from the start", rp + ("time",))
+        if r.kind == "sine" and r.frequency == 0.5 / sc.Ts:  # sin(pi k) = 0 at every sample
+            raise doc.error(f"frequency {r.frequency:g} Hz is the Nyquist frequency 1/(2 Ts) of "
+                            "the sampled reference: every sample of the sine is 0",
+                            rp + ("frequency",))
         if r.kind in ("sine", "raised_cosine") and r.frequency > 0.5 / sc.Ts:
             raise doc.error(f"frequency {r.frequency:g} Hz is above the Nyquist frequency "
                             f"1/(2 Ts) = {0.5 / sc.Ts:g} Hz of the sampled reference",

@@ -63,7 +63,13 @@ def _got(value: Any) -> str:
         return " (got a mapping)"
     if isinstance(value, list):
         return " (got a list)"
-    return "" if value is None else f" (got {value!r})"
+    return "" if value is None else f" (got {short_repr(value)})"
+
+
+def short_repr(value: Any, limit: int = 80) -> str:
+    """repr(value), cut to `limit` characters: a 7 MB string is never echoed into a message."""
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[:limit - 30]}... ({len(text)} characters)"
 
 
 def pydantic_error(doc: SourceDoc, exc: ValidationError) -> ScenarioError:
@@ -155,6 +161,7 @@ def schema_check(model: type[BaseModel], field: str, value: Any, key: str) -> No
         TypeAdapter(kind).validate_python(value)
     except ValidationError as exc:
         err = exc.errors()[0]
-        raise InputError(f"{str(err['msg']).removeprefix('Value error, ')} (got {value!r}; "
+        raise InputError(f"{str(err['msg']).removeprefix('Value error, ')} (got "
+                         f"{short_repr(value)}; "
                          f"the file's key '{field}' has the same limit)", key=key) from None
 

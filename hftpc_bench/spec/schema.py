@@ -314,7 +314,15 @@ def check_run_name(v: str) -> str:
             c in v for c in "/\\:") or any(ord(c) < 32 for c in v):
         raise ValueError("the name must be non-empty, without '/', '\\', ':' or control "
                          "characters (it names the run directory)")
+    if len(v.encode("utf-8")) > MAX_NAME_BYTES:
+        raise ValueError(f"the name is {len(v.encode('utf-8'))} bytes in UTF-8; at most "
+                         f"{MAX_NAME_BYTES} (it names the run directory, and a file name has "
+                         "at most 255 bytes)")
     return v
+
+
+#: a directory name is at most 255 bytes; the run directory adds -<UTC time>-<n>
+MAX_NAME_BYTES = 200
 
 
 # ----------------------------------------------------------------------------------------

@@ -187,6 +187,7 @@ def load_testset(name_or_path: str | Path) -> TestSet:
         problems.append(Problem(pr.id or fpath.stem, text, str(fpath), pr.provenance, ctrls,
                                 known, pr.note))
     if st.generate is not None:
+        _check_generate_size(st.generate, doc)
         problems.extend(generate_random_set(st.generate, tuple(st.controllers), str(path)))
     ids = [p.id for p in problems]
     dup = sorted({x for x in ids if ids.count(x) > 1})
@@ -307,3 +308,24 @@ def generate_random_set(gen: GenerateIn, controllers: tuple[str, ...],
                            {"n": n, "m": m, "L": L, "delay": delay,
                             "plant": doc["plant"]["uncertainty"]["kind"]}))
     return out
+
+
+#: bytes of problem text per matrix entry of a generated problem (JSON, 6 decimals), measured
+BYTES_PER_ENTRY = 12
+
+
+def _check_generate_size(gen: GenerateIn, doc: SourceDoc) -> None:
+    """A `generate:` block is estimated before anything is generated: the problems' text
+    (count x (L + 1) vertices x (n + m)^2 entries at most) against the memory limit
+    (loop/guards.py), so 10 000 problems of n = 200 are refused at once, not after minutes."""
+    from hftpc_bench.loop.guards import MEMORY_LIMIT_ENV, memory_limit_bytes
+
+    nx = gen.n[1] + gen.m[1]
+    est = gen.count * (gen.L[1] + 1) * (nx * nx + nx * gen.m[1]) * BYTES_PER_ENTRY
+    limit = memory_limit_bytes()
+    if est > limit:
+        raise doc.error(f"{gen.count} generated problems of up to n = {gen.n[1]}, m = "
+                        f"{gen.m[1]}, L = {gen.L[1]} need an estimated {est / 1e9:.3g} GB for "
+                        f"their text alone, beyond the limit of {limit / 1e9:g} GB (fewer or "
+                        f"smaller problems, or set {MEMORY_LIMIT_ENV}; docs/bad-inputs.md)",
+                        ("generate",), InputError)

@@ -29,8 +29,10 @@ def _walk(node: yaml.Node, path: KeyPath, lines: dict[KeyPath, int],
     state = {"count": 0, "active": set()} if state is None else state
     state["count"] += 1
     if state["count"] > MAX_NODES:
-        raise ScenarioError(f"the document expands to more than {MAX_NODES} values (YAML "
-                            "aliases?); a scenario is far smaller", key=format_path(path),
+        raise ScenarioError(f"the document expands to more than {MAX_NODES} values (a list "
+                            "that long, or YAML aliases repeating values); a scenario or a "
+                            "sweep is far smaller (a long sweep axis: a random axis with "
+                            "'count:')", key=format_path(path),
                             line=node.start_mark.line + 1)
     if id(node) in state["active"]:
         raise ScenarioError("a YAML alias refers to the value that contains it (recursive "
@@ -45,6 +47,11 @@ def _walk(node: yaml.Node, path: KeyPath, lines: dict[KeyPath, int],
                 raise ScenarioError("a key must be a plain name, not a list or a mapping",
                                     key=format_path(path), line=key_node.start_mark.line + 1)
             key = key_node.value
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                raise ScenarioError("YAML merge keys ('<<: *anchor') are not supported in a "
+                                    "scenario; write the keys out (an alias of a whole value, "
+                                    "'key: *anchor', works)", key=format_path(path + (key,)),
+                                    line=key_node.start_mark.line + 1)
             if key_node.tag != "tag:yaml.org,2002:str":
                 raise ScenarioError(f"a key must be a name (text), but YAML reads {key!r} as "
                                     f"type {key_node.tag.rsplit(':', 1)[-1]}; quote it",

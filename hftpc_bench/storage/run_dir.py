@@ -37,8 +37,19 @@ def write_atomic(path: Path | str, data: bytes | str) -> Path:
     """Temp file in the same directory, fsync, rename: readers see old or new, never half.
     The file gets the mode open() would give it (0644 under umask 022)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     raw = data.encode("utf-8") if isinstance(data, str) else data
+    try:
+        _write_atomic(path, raw)
+    except OSError as exc:  # a full disk, a read-only file system: name the file
+        if exc.filename is None or str(exc.filename).startswith(str(path.parent / ".")):
+            raise OSError(exc.errno, f"cannot write the file ({exc.strerror or exc})",
+                          str(path)) from exc
+        raise
+    return path
+
+
+def _write_atomic(path: Path, raw: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
         _readable(fd)
@@ -51,7 +62,6 @@ def write_atomic(path: Path | str, data: bytes | str) -> Path:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
-    return path
 
 
 def write_json(path: Path | str, obj: Any) -> Path:
@@ -66,6 +76,11 @@ def write_parquet(path: Path | str, df) -> Path:
     try:
         df.to_parquet(tmp, index=False)
         os.replace(tmp, path)
+    except OSError as exc:  # a full disk: name the file
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise OSError(exc.errno, f"cannot write the file ({exc.strerror or exc})",
+                      str(path)) from exc
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)

@@ -21,13 +21,18 @@ INSTALL_HINT = "install the extra: pip install -e .[distributed]"
 TaskFunction = Callable[[dict], dict]
 
 
-def _init_worker(pids: Any) -> None:
+def _init_worker(pids: Any, parent: int | None = None) -> None:
     """Process-pool initializer: pinned threads; Ctrl-C is the parent's to handle; the pid
-    put into `pids` (a SimpleQueue), so that an abort can stop a running closed loop."""
+    put into `pids` (a SimpleQueue), so that an abort can stop a running closed loop; the
+    worker exits with the process that started the pool (`parent`), even after a SIGKILL
+    of it (a worker's own parent is the forkserver, so both are watched)."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     pin_threads()
+    from hftpc_bench.studies.sweep.orphans import exit_with_parent
+
+    exit_with_parent(parent)
     pids.put(os.getpid())
 
 
@@ -76,7 +81,8 @@ class LocalExecutor(Executor):
         self.worker_pids = ctx.SimpleQueue()  # each worker puts its pid here as it starts
         self.pids: set[int] = set()  # the pids read from it so far
         self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                        initializer=_init_worker, initargs=(self.worker_pids,))
+                                        initializer=_init_worker,
+                                        initargs=(self.worker_pids, os.getpid()))
         self.task = task
         self.capacity = workers
         self.description = f"processes ({ctx.get_start_method()}), {workers} worker(s)"
