@@ -295,6 +295,7 @@ def try_case(case: Case, base: Path) -> tuple[str, str]:
     root = Path(tempfile.mkdtemp(dir=base))
     work = root / "a" / "b" / "work"  # the output root; escapes would land in a/ or root
     work.mkdir(parents=True)
+    saved_env = dict(os.environ)  # a case's setup may name a plugin for its command
     saved = os.environ.get("HFTPC_BENCH_CACHE")
     os.environ["HFTPC_BENCH_CACHE"] = str(root / "cache")
     try:
@@ -317,10 +318,10 @@ def try_case(case: Case, base: Path) -> tuple[str, str]:
             (proc.stdout + proc.stderr).strip().splitlines() or [""])[-1][:160]
         return verdict, detail
     finally:
+        os.environ.clear()
+        os.environ.update(saved_env)
         if saved is None:
             os.environ.pop("HFTPC_BENCH_CACHE", None)
-        else:
-            os.environ["HFTPC_BENCH_CACHE"] = saved
 
 
 def race_case(base: Path) -> tuple[str, str]:
@@ -364,19 +365,28 @@ def sigkill_case(base: Path) -> tuple[str, str]:
     ks = pd.concat([pd.read_parquet(f) for f in files])["k"].tolist() if files else []
     if not files or ks != list(range(rows)):
         return "steps lost", f"{len(files)} chunk(s), {rows} rows"
-    rep = run_cli(cli("report", "o"), work, 60)
+    rep = run_cli(cli("report", "o", "--no-plots"), work, 120)
     out = rep.stdout + rep.stderr
-    if "Traceback" in out or rep.returncode != 3 or "did not complete" not in out:
-        return "not marked", f"report: exit {rep.returncode}: {out.strip()[:200]}"
-    return "", f"{rows} steps kept in {len(files)} chunk(s); report: exit 3: {out.strip()[:120]}"
+    if "Traceback" in out or rep.returncode != 0 or "did not finish" not in out:
+        return "not rebuilt", f"report: exit {rep.returncode}: {out.strip()[:200]}"
+    status = json.loads((work / "o" / "manifest.json").read_text())["status"]
+    got = json.loads((work / "o" / "summary.json").read_text())["controllers"]["qp-mpc"]
+    if status != "incomplete" or got["steps_run"] != rows:
+        return "not rebuilt", f"manifest {status}, {got['steps_run']} of {rows} steps"
+    return "", f"{rows} steps kept in {len(files)} chunk(s); report rebuilt them: {status}"
 
 
 def main() -> int:
+    from benchmarks import hostile_reliability as more
+
     base = Path(tempfile.mkdtemp(prefix="hftpc-hostile-"))
     tried = clean = 0
-    for label, fn in [(c.label, lambda c=c: try_case(c, base)) for c in CASES] + [
-            ("two runs into one --out", lambda: race_case(base)),
-            ("SIGKILL mid-run", lambda: sigkill_case(base))]:
+    only = sys.argv[1] if len(sys.argv) > 1 else ""  # a substring of the labels to try
+    cases = [(c.label, lambda c=c: try_case(c, base)) for c in CASES + more.CASES] + [
+        ("two runs into one --out", lambda: race_case(base)),
+        ("SIGKILL mid-run", lambda: sigkill_case(base))] + [
+        (label, lambda fn=fn: fn(base)) for label, fn in more.FUNCTIONS]
+    for label, fn in [c for c in cases if only in c[0]]:
         try:
             verdict, detail = fn()
         except Exception as exc:  # noqa: BLE001 - the script itself must report, not stop

@@ -191,7 +191,7 @@ def _simulate(sc: Scenario, name: str, *, steps: int | None, seed: int | None,
         why = f"design raised {_raised(exc)}"
         if isinstance(exc, KeyboardInterrupt):
             if stop is not None:
-                stop.set("interrupted (KeyboardInterrupt) while designing " + name)
+                stop.set("KeyboardInterrupt while designing " + name)
             return ControllerRun(name, _empty_log(sc), 0, "interrupted", {}, None, [], why,
                                  wall_s=t_end - t_start, design_s=t_end - t_design)
         return ControllerRun(name, _empty_log(sc), 0, "design_failed", {}, None, [], why,
@@ -290,7 +290,7 @@ def _simulate(sc: Scenario, name: str, *, steps: int | None, seed: int | None,
             events.append({"k": k, "t": t, "event": "step_over_budget"})
             break
         except KeyboardInterrupt:  # Ctrl-C, or a plugin raising it: stop the whole run
-            status, message = "interrupted", f"interrupted (KeyboardInterrupt) in step {k}"
+            status, message = "interrupted", f"KeyboardInterrupt in step {k} of {name}"
             if stop is not None:
                 stop.set(message)
             break
