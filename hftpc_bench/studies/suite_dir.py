@@ -18,6 +18,8 @@ SUITE_MARKERS = ("report.json", "tasks.json")
 def lock_suite_dir(out_dir: Path) -> DirLock:
     """The suite directory, checked, created and locked (InputError, exit 2, otherwise)."""
     if out_dir.exists():
+        for name in (*SUITE_FILES, "figures"):
+            refuse_symlink(out_dir / name)
         claim(out_dir, "suite", SUITE_MARKERS, "suite directory")
     make_dir(out_dir, "the suite directory")
     lock = DirLock(out_dir / LOCK_NAME, "the suite directory")

@@ -193,3 +193,10 @@ def test_setpoint_steps_end_the_initial_phase() -> None:
                                steps_total=60)
     # converged 1.0 s after the start, judged before the set-point step at 3.0 s
     assert s["metrics"]["convergence_time_s"] == pytest.approx(1.0)
+
+
+def test_a_run_with_most_steps_failed_does_not_read_ok():
+    """Issue 27: 11 of 12 failed steps is no working controller."""
+    from hftpc_bench.evaluation.statuses import mostly_failed
+
+    assert mostly_failed(11, 12) and not mostly_failed(6, 12) and not mostly_failed(0, 0)
