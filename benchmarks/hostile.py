@@ -1,6 +1,8 @@
 """The hostile inputs of issue 18, tried through the real command line.
 
     python -m benchmarks.hostile          # prints one line per case, then `tried N, clean N`
+    python -m benchmarks.hostile --issue27   # only the cases of benchmarks/hostile_reliability.py
+    python -m benchmarks.hostile plugin      # only the cases whose label contains "plugin"
 
 A case is clean when the command prints no traceback and either works (exit 0), or exits 2
 naming the file (or option) at fault, or exits 3 with its run directory marked (manifest not
@@ -381,12 +383,16 @@ def main() -> int:
 
     base = Path(tempfile.mkdtemp(prefix="hftpc-hostile-"))
     tried = clean = 0
-    only = sys.argv[1] if len(sys.argv) > 1 else ""  # a substring of the labels to try
-    cases = [(c.label, lambda c=c: try_case(c, base)) for c in CASES + more.CASES] + [
+    # `--issue27`: only the cases of benchmarks/hostile_reliability.py; else a substring of
+    # the labels to try (default: all)
+    only = sys.argv[1] if len(sys.argv) > 1 else ""
+    old = [(c.label, lambda c=c: try_case(c, base)) for c in CASES] + [
         ("two runs into one --out", lambda: race_case(base)),
-        ("SIGKILL mid-run", lambda: sigkill_case(base))] + [
+        ("SIGKILL mid-run", lambda: sigkill_case(base))]
+    new = [(c.label, lambda c=c: try_case(c, base)) for c in more.CASES] + [
         (label, lambda fn=fn: fn(base)) for label, fn in more.FUNCTIONS]
-    for label, fn in [c for c in cases if only in c[0]]:
+    cases = new if only == "--issue27" else [c for c in old + new if only in c[0]]
+    for label, fn in cases:
         try:
             verdict, detail = fn()
         except Exception as exc:  # noqa: BLE001 - the script itself must report, not stop

@@ -8,6 +8,7 @@ import pandas as pd
 import pytest
 
 from benchmarks import hostile
+from benchmarks import hostile_reliability as more
 from hftpc_bench.errors import InputError
 from hftpc_bench.loop import closed_loop as simulate
 from hftpc_bench.spec.scenario import load_scenario_text
@@ -21,6 +22,22 @@ from hftpc_bench.studies.run import run_scenario
 @pytest.mark.parametrize("case", hostile.CASES, ids=[c.label for c in hostile.CASES])
 def test_hostile_input_is_handled_cleanly(case, tmp_path):
     verdict, detail = hostile.try_case(case, tmp_path)
+    assert verdict == "", detail
+
+
+@pytest.mark.hostile
+@pytest.mark.slow
+@pytest.mark.parametrize("case", more.CASES, ids=[c.label for c in more.CASES])
+def test_issue_27_case_is_handled_cleanly(case, tmp_path):
+    verdict, detail = hostile.try_case(case, tmp_path)
+    assert verdict == "", detail
+
+
+@pytest.mark.hostile
+@pytest.mark.slow
+@pytest.mark.parametrize("label, fn", more.FUNCTIONS, ids=[lb for lb, _ in more.FUNCTIONS])
+def test_issue_27_multi_process_case(label, fn, tmp_path):
+    verdict, detail = fn(tmp_path)
     assert verdict == "", detail
 
 
