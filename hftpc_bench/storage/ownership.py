@@ -36,8 +36,6 @@ def record_files(directory: Path, kind: str, names: list[str] | tuple[str, ...],
                  create: bool = True) -> None:
     """Add `names` (paths relative to `directory`) to its record, written atomically. With
     `create=False` a directory without a record (an older run) is left without one."""
-    from hftpc_bench.storage.run_dir import write_atomic
-
     directory = Path(directory)
     doc = read_record(directory)
     if doc is None:
@@ -50,7 +48,22 @@ def record_files(directory: Path, kind: str, names: list[str] | tuple[str, ...],
         if name not in files:
             files.append(name)
     doc["files"] = files
-    write_atomic(directory / RECORD, json.dumps(doc, indent=1) + "\n")
+    _replace(directory / RECORD, json.dumps(doc, indent=1) + "\n")
+
+
+def _replace(path: Path, text: str) -> None:
+    """Temp file and rename, as storage/run_dir.write_atomic (which imports this module)."""
+    import tempfile
+
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
 
 
 def _legacy(directory: Path, markers: tuple[str, ...]) -> bool:
