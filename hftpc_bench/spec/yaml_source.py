@@ -108,12 +108,21 @@ def read_text_file(path: str | Path, limit: int = MAX_FILE_BYTES) -> str:
     return raw.decode("utf-8")
 
 
+#: more comma-separated values than this are refused before YAML parses them (a sweep axis
+#: of 200 000 values took 28 s to reach the MAX_NODES check)
+MAX_FLOW_VALUES = 100_000
+
+
 class SourceDoc:
     """A parsed YAML document with the line of every key path."""
 
     def __init__(self, text: str, file: str) -> None:
         self.file = file
         self.text = text
+        if text.count(",") > MAX_FLOW_VALUES:  # refused before parsing (seconds per 10^5)
+            raise ScenarioError(f"the document lists more than {MAX_FLOW_VALUES} values (a "
+                                "list that long); a scenario or a sweep is far smaller (a long sweep "
+                                "axis: a random axis with 'count:')", file=file)
         try:
             node = yaml.compose(text, Loader=_UniqueKeyLoader)
         except yaml.MarkedYAMLError as exc:

@@ -38,3 +38,11 @@ def test_a_long_value_is_not_echoed_whole():
 
 def test_a_sine_below_nyquist_still_runs():
     load_scenario_text(hostile.tiny("reference: {kind: sine, amplitude: 1.0, frequency: 4.9}\n"))
+
+
+def test_a_list_of_200000_values_is_refused_before_parsing():
+    from hftpc_bench.spec.yaml_source import SourceDoc
+
+    text = "values: [" + ", ".join("1" for _ in range(200_000)) + "]\n"
+    with pytest.raises(InputError, match="more than 100000 values"):
+        SourceDoc(text, "sw.yaml")
