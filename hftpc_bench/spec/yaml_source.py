@@ -121,8 +121,8 @@ class SourceDoc:
         self.text = text
         if text.count(",") > MAX_FLOW_VALUES:  # refused before parsing (seconds per 10^5)
             raise ScenarioError(f"the document lists more than {MAX_FLOW_VALUES} values (a "
-                                "list that long); a scenario or a sweep is far smaller (a long sweep "
-                                "axis: a random axis with 'count:')", file=file)
+                                "list that long); a scenario or a sweep is far smaller (a "
+                                "long sweep axis: a random axis with 'count:')", file=file)
         try:
             node = yaml.compose(text, Loader=_UniqueKeyLoader)
         except yaml.MarkedYAMLError as exc:
