@@ -414,8 +414,9 @@ def main() -> None:
     try:
         app()  # usage errors and exit codes are handled inside (SystemExit passes here)
     except KeyboardInterrupt as exc:  # outside a run loop: no run directory was started
-        typer.echo(f"error: interrupted ({exc.args[0] if exc.args else 'SIGINT'}) before a "
-                   "run had started; nothing was written", err=True)
+        typer.echo(f"error: interrupted ({exc.args[0] if exc.args else 'SIGINT'}) outside a "
+                   "run's loop; a run directory it had begun says so in its manifest.json",
+                   err=True)
         sys.exit(3)
     except HftpcError as exc:
         typer.echo(f"error: {exc}", err=True)

@@ -19,7 +19,7 @@ import numpy as np
 from hftpc_bench.controllers import ControlContext
 from hftpc_bench.controllers.base import Controller, ControllerInfo
 from hftpc_bench.controllers.registry import make_controller, preview_steps
-from hftpc_bench.errors import DesignError, HftpcError
+from hftpc_bench.errors import DesignError, HftpcError, RunFailedError
 from hftpc_bench.estimation.observer import AugmentedFaultObserver, FaultDetector
 from hftpc_bench.evaluation.step_log import StepLog
 from hftpc_bench.loop.watchdog import StepOverBudget, WallWatchdog
@@ -153,8 +153,14 @@ def simulate_controller(sc: Scenario, name: str, *, steps: int | None = None,
     `controller`, if given, is used instead of building controller `name` from the registry
     (tests and studies that wrap or instrument one)."""
     with WallWatchdog(max_wall_s) as dog:  # --max-wall holds inside a hung step too
-        return _simulate(sc, name, steps=steps, seed=seed, stop=stop, progress=progress,
-                         max_wall_s=max_wall_s, flush=flush, controller=controller, dog=dog)
+        try:
+            return _simulate(sc, name, steps=steps, seed=seed, stop=stop, progress=progress,
+                             max_wall_s=max_wall_s, flush=flush, controller=controller,
+                             dog=dog)
+        except SystemExit as exc:  # a plugin plant or observer: the run fails, named
+            raise RunFailedError(f"{name}: a plugin called sys.exit({exc.code!r}) outside the "
+                                 "controller step (in the plant or a plugin's other code)") \
+                from None
 
 
 def _simulate(sc: Scenario, name: str, *, steps: int | None, seed: int | None,
@@ -196,7 +202,7 @@ def _simulate(sc: Scenario, name: str, *, steps: int | None, seed: int | None,
                                  wall_s=t_end - t_start, design_s=t_end - t_design)
         return ControllerRun(name, _empty_log(sc), 0, "design_failed", {}, None, [], why,
                              wall_s=t_end - t_start, design_s=t_end - t_design)
-    describe = dict(controller.describe())
+    describe = _guard(lambda: dict(controller.describe()), {})
     design_s = perf() - t_design
     t_plant = perf()
     plant = make_plant(sc, plant_rng)

@@ -75,7 +75,9 @@ def run_sweep(sweep: Sweep, *, workers: int | None = None, scheduler: str | None
         raise InputError("--workers must be >= 1", key="--workers")
     if scheduler is not None:
         import_distributed()
-    out_dir = Path(out) if out is not None else Path("results") / f"sweep-{sweep.name}"
+    from hftpc_bench.storage.run_dir import out_path
+
+    out_dir = out_path(out) if out is not None else Path("results") / f"sweep-{sweep.name}"
     if force and resume:
         raise InputError("--force starts the sweep anew and --resume continues it; pass one",
                          key="--force")
