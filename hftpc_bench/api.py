@@ -136,7 +136,9 @@ def run(scenario: Scenario | str | Path, controllers: Sequence[str] | None = Non
     """Run the controllers (default: the scenario's) in turn on the same plant.
 
     Without `out` nothing is written; with `out` the run directory is written as
-    `hftpc-bench run --out` writes it (`plots` and `force` as there)."""
+    `hftpc-bench run --out` writes it (`plots` and `force` as there). Every argument is
+    checked as the command checks it (studies/run_args.py): a wrong type or value raises
+    InputError naming the argument (`key`), before anything runs."""
     from hftpc_bench.studies.run_args import checked_scenario, controller_list, prepare_run
 
     sc = checked_scenario(scenario)
