@@ -398,6 +398,10 @@ def regress(
         _fail(RegressionFound(rep.verdict_line()))
 
 
+class _Interrupted(BaseException):  # noqa: N818 - a stop, not an error
+    """SIGINT/SIGTERM outside a run's loop (a BaseException: nothing on the way swallows it)."""
+
+
 def main() -> None:
     """The entry point: no traceback ever reaches the user. An error the library did not
     foresee is still one line on stderr and exit 3 (the run directory, if any, is marked by
@@ -405,15 +409,16 @@ def main() -> None:
     import signal
 
     def terminated(signum, _frame):  # outside a run loop (whose handlers record the stop)
-        raise KeyboardInterrupt(signal.Signals(signum).name)
+        raise _Interrupted(signal.Signals(signum).name)
 
-    try:
-        signal.signal(signal.SIGTERM, terminated)
-    except (ValueError, OSError):  # pragma: no cover - not the main thread
-        pass
+    for sig in (signal.SIGTERM, signal.SIGINT):  # not KeyboardInterrupt: typer exits 130
+        try:
+            signal.signal(sig, terminated)
+        except (ValueError, OSError):  # pragma: no cover - not the main thread
+            pass
     try:
         app()  # usage errors and exit codes are handled inside (SystemExit passes here)
-    except KeyboardInterrupt as exc:  # outside a run loop: no run directory was started
+    except (KeyboardInterrupt, _Interrupted) as exc:  # outside a run's loop
         typer.echo(f"error: interrupted ({exc.args[0] if exc.args else 'SIGINT'}) outside a "
                    "run's loop; a run directory it had begun says so in its manifest.json",
                    err=True)
