@@ -72,8 +72,8 @@ def test_a_link_loop_as_output(tmp_path):
 
 
 def test_a_sweep_into_a_folder_of_user_files_is_refused(tmp_path):
-    from hftpc_bench.studies.sweep.store import prepare_out
+    from hftpc_bench.studies.sweep.store import lock_out
 
     (tmp_path / "aggregate.md").write_text("mine")
     with pytest.raises(InputError, match="not a sweep directory"):
-        prepare_out(None, tmp_path, False)
+        lock_out(tmp_path)

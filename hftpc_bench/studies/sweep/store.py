@@ -69,10 +69,6 @@ def prepare_out(sweep: Sweep, out: Path, resume: bool) -> dict | None:
     if out.exists() and not out.is_dir():
         raise InputError("the output path exists and is not a directory; choose another --out",
                          file=str(out))
-    if out.is_dir():  # a folder of the user's files is not a sweep directory
-        from hftpc_bench.storage.ownership import claim
-
-        claim(out, "sweep", ("plan.json",), "sweep directory")
     manifest_path = out / "manifest.json"
     if manifest_path.exists():
         prev = read_json(manifest_path)
@@ -103,6 +99,9 @@ def lock_out(out_dir: Path):
             from None
     for name in ("parts", "figures", "manifest.json", "plan.json"):
         refuse_symlink(out_dir / name)
+    from hftpc_bench.storage.ownership import claim
+
+    claim(out_dir, "sweep", ("plan.json",), "sweep directory")  # never the user's folder
     return DirLock(out_dir / LOCK_NAME, "the sweep directory")
 
 
