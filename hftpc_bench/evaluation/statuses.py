@@ -43,3 +43,12 @@ def run_status_text(status: str, uncertified_steps: object) -> str:
             return "uncertified"
         return f"uncertified: {n} step{'s' if n != 1 else ''}"
     return str(status)
+
+#: a controller more than this share of whose steps failed reads "failed", not "ok" (11 of 12
+#: failed steps are no working controller; the count is in failed_steps either way)
+FAILED_SHARE_LIMIT = 0.5
+
+
+def mostly_failed(failed_steps: int, steps_run: int) -> bool:
+    """More than FAILED_SHARE_LIMIT of the steps run failed (no usable fresh solution)."""
+    return steps_run > 0 and failed_steps > FAILED_SHARE_LIMIT * steps_run

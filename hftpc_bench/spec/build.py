@@ -42,7 +42,7 @@ from hftpc_bench.spec.build_world import (
     references_of,
 )
 from hftpc_bench.spec.messages import pydantic_error, section_key
-from hftpc_bench.spec.schema import controller_sections, scenario_schema
+from hftpc_bench.spec.schema import MAX_ENTRY, controller_sections, scenario_schema
 from hftpc_bench.spec.shipped import resolve_shipped
 from hftpc_bench.spec.variants import build_variants, split_variants
 from hftpc_bench.spec.yaml_source import SourceDoc
@@ -109,8 +109,14 @@ def scenario_from_doc(doc: SourceDoc) -> Scenario:
                              "measurement_std")),
         frozen_array(vector(doc, sc.noise.process_std, ("noise", "process_std"), n,
                              "process_std")))
-    if np.any(noise.measurement_std < 0) or np.any(noise.process_std < 0):
-        raise doc.error("noise standard deviations must be >= 0", ("noise",))
+    for key in ("measurement_std", "process_std"):
+        if np.any(getattr(noise, key) < 0):
+            raise doc.error(f"noise standard deviations must be >= 0 (got "
+                            f"{getattr(noise, key).tolist()})"[:200], ("noise", key))
+    for key in ("measurement_std", "process_std"):
+        if np.any(getattr(noise, key) > MAX_ENTRY):
+            raise doc.error(f"a noise standard deviation beyond {MAX_ENTRY:g} (rescale the "
+                            "units)", ("noise", key))
     observer = observer_settings(doc, sc.observer, model)
     if not 0 <= sc.metrics.tracked_output < len(model.tracked):
         raise doc.error(f"metrics.tracked_output indexes the tracked outputs (0..."

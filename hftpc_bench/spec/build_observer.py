@@ -11,7 +11,7 @@ from pydantic import ValidationError
 
 from hftpc_bench.errors import DimensionError
 from hftpc_bench.model.records import ControllerModel, ObserverSettings
-from hftpc_bench.spec.schema import ObserverIn
+from hftpc_bench.spec.schema import MAX_ENTRY, ObserverIn
 from hftpc_bench.spec.yaml_source import SourceDoc
 
 
@@ -27,6 +27,9 @@ def observer_settings(doc: SourceDoc, ob: ObserverIn, model: ControllerModel,
     if np.any(np.asarray(mcov, float) <= 0):
         raise doc.error("observer.measurement_cov must be > 0 (a variance per output)",
                         path + ("measurement_cov",))
+    if np.any(np.asarray(mcov, float) > MAX_ENTRY):
+        raise doc.error(f"observer.measurement_cov beyond {MAX_ENTRY:g} overflows the observer "
+                        "design (rescale the units)", path + ("measurement_cov",))
     mcov = tuple(float(v) for v in mcov) if isinstance(mcov, list) else float(mcov)
     if ob.design == "poles" and ob.poles:
         n_aug = n + {"actuator": m, "sensor": p}.get(ob.estimate, 0)

@@ -285,14 +285,27 @@ class ScenarioIn(_Strict):
     @field_validator("Ts")
     @classmethod
     def _positive_ts(cls, v: float) -> float:
-        if not v > 0:
-            raise ValueError("sample time Ts must be > 0")
-        return v
+        return check_ts(v)
 
     @field_validator("name")
     @classmethod
     def _usable_name(cls, v: str) -> str:
         return check_run_name(v)  # the name becomes a directory name (results/<name>-<time>)
+
+
+#: the shortest sample time accepted: below a nanosecond a "sample time" is a typo or a
+#: subnormal number (5e-324), and the discretisation and the metrics' times lose all meaning
+MIN_TS = 1e-9
+
+
+def check_ts(v: float) -> float:
+    """Ts > 0 and not below MIN_TS (ValueError naming the limit)."""
+    if not v > 0:
+        raise ValueError("sample time Ts must be > 0")
+    if not v >= MIN_TS:
+        raise ValueError(f"sample time Ts must be at least {MIN_TS:g} s (a smaller value is "
+                         "a typo or an underflow)")
+    return v
 
 
 def check_run_name(v: str) -> str:
@@ -302,7 +315,15 @@ def check_run_name(v: str) -> str:
             c in v for c in "/\\:") or any(ord(c) < 32 for c in v):
         raise ValueError("the name must be non-empty, without '/', '\\', ':' or control "
                          "characters (it names the run directory)")
+    if len(v.encode("utf-8")) > MAX_NAME_BYTES:
+        raise ValueError(f"the name is {len(v.encode('utf-8'))} bytes in UTF-8; at most "
+                         f"{MAX_NAME_BYTES} (it names the run directory, and a file name has "
+                         "at most 255 bytes)")
     return v
+
+
+#: a directory name is at most 255 bytes; the run directory adds -<UTC time>-<n>
+MAX_NAME_BYTES = 200
 
 
 # ----------------------------------------------------------------------------------------

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationError, field_validator
 
 from hftpc_bench.errors import InputError
 from hftpc_bench.spec.yaml_source import SourceDoc
@@ -57,12 +57,19 @@ class GenerateIn(_Strict):
 
 
 class SetIn(_Strict):
-    name: str
+    name: str = Field(max_length=100)
     description: str = ""
     controllers: list[str] = ["hftpc", "qp-mpc", "robust-qp-mpc"]
     problems: list[ProblemIn] = []
     generate: GenerateIn | None = None
     max_wall_s: FiniteFloat | None = Field(None, gt=0)  # per task (closed loop)
+
+    @field_validator("name")
+    @classmethod
+    def _usable_name(cls, v: str) -> str:
+        from hftpc_bench.spec.schema import check_run_name
+
+        return check_run_name(v)  # the name becomes results/suite-<name>
 
 
 @dataclass(frozen=True)
@@ -165,8 +172,9 @@ def load_testset(name_or_path: str | Path) -> TestSet:
         if not fpath.is_file():
             raise doc.error(f"problem file '{pr.file}' not found (relative to {path.parent})",
                             ("problems", i, "file"), InputError)
-        text = fpath.read_text(encoding="utf-8")
-        labels = tuple(lb for lb, _ in scenario_from_doc(SourceDoc(text, str(fpath))).variants)
+        problem = SourceDoc.from_path(fpath)  # the scenario reader's checks: UTF-8, 8 MB cap
+        text = problem.text
+        labels = tuple(lb for lb, _ in scenario_from_doc(problem).variants)  # invalid: fail here
         ctrls = tuple(pr.controllers or st.controllers)
         for j, name in enumerate(ctrls):  # registered, or a variant the problem defines
             if name not in controller_names() + list(labels):
@@ -187,6 +195,7 @@ def load_testset(name_or_path: str | Path) -> TestSet:
         for i, name in enumerate(st.controllers):  # generated problems define no variants
             if name not in controller_names():
                 raise doc.error(unknown_message(name), ("controllers", i), InputError)
+        _check_generate_size(st.generate, doc)
         problems.extend(generate_random_set(st.generate, tuple(st.controllers), str(path)))
     ids = [p.id for p in problems]
     dup = sorted({x for x in ids if ids.count(x) > 1})
@@ -307,3 +316,24 @@ def generate_random_set(gen: GenerateIn, controllers: tuple[str, ...],
                            {"n": n, "m": m, "L": L, "delay": delay,
                             "plant": doc["plant"]["uncertainty"]["kind"]}))
     return out
+
+
+#: bytes of problem text per matrix entry of a generated problem (JSON, 6 decimals), measured
+BYTES_PER_ENTRY = 12
+
+
+def _check_generate_size(gen: GenerateIn, doc: SourceDoc) -> None:
+    """A `generate:` block is estimated before anything is generated: the problems' text
+    (count x (L + 1) vertices x (n + m)^2 entries at most) against the memory limit
+    (loop/guards.py), so 10 000 problems of n = 200 are refused at once, not after minutes."""
+    from hftpc_bench.loop.guards import MEMORY_LIMIT_ENV, memory_limit_bytes
+
+    nx = gen.n[1] + gen.m[1]
+    est = gen.count * (gen.L[1] + 1) * (nx * nx + nx * gen.m[1]) * BYTES_PER_ENTRY
+    limit = memory_limit_bytes()
+    if est > limit:
+        raise doc.error(f"{gen.count} generated problems of up to n = {gen.n[1]}, m = "
+                        f"{gen.m[1]}, L = {gen.L[1]} need an estimated {est / 1e9:.3g} GB for "
+                        f"their text alone, beyond the limit of {limit / 1e9:g} GB (fewer or "
+                        f"smaller problems, or set {MEMORY_LIMIT_ENV}; docs/bad-inputs.md)",
+                        ("generate",), InputError)

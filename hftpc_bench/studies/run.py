@@ -17,7 +17,7 @@ from pathlib import Path
 
 from hftpc_bench.controllers.registry import controller_designs
 from hftpc_bench.controllers.trajectory import resolve_target
-from hftpc_bench.errors import InputError, RunFailedError
+from hftpc_bench.errors import RunFailedError
 from hftpc_bench.evaluation.json_values import json_safe
 from hftpc_bench.evaluation.machine_load import LoadProbe
 from hftpc_bench.evaluation.step_log import StepLog
@@ -55,6 +55,7 @@ class RunOutcome:
     status: str  # complete | interrupted | incomplete (a part of the results failed)
     errors: list[str] = field(default_factory=list)  # what failed after the loops
     typed: RunSummary | None = None  # `summary` as its typed record
+    stop_reason: str = ""  # why the loops stopped early (interrupted), else ""
 
 
 def scenario_record(sc: Scenario, controllers: list[str]) -> ScenarioMeta:
@@ -249,33 +250,9 @@ def run_scenario(sc: Scenario, controllers: list[str] | None = None, *,
                  force: bool = False, progress_factory: Callable | None = None,
                  max_wall_s: float | None = None, argv: list[str] | None = None) -> RunOutcome:
     """Run the controllers in turn on the same scenario and write the run directory."""
-    names = list(controllers or sc.controllers)
-    if seed is not None and not 0 <= int(seed) < 2**63:
-        raise InputError(f"--seed must be an integer >= 0; got {seed}", key="--seed")
-    if max_wall_s is not None and not max_wall_s > 0:
-        raise InputError(f"--max-wall must be > 0 seconds; got {max_wall_s}", key="--max-wall")
-    if steps is not None and int(steps) < 1:
-        raise InputError(f"--steps must be >= 1; got {steps}", key="--steps")
-    from hftpc_bench.controllers.registry import check_name
+    from hftpc_bench.studies.run_args import prepare_run
 
-    for name in names:  # before anything is written
-        check_name(sc, name, key="--controller")
-    if len(set(names)) != len(names):
-        twice = next(n for i, n in enumerate(names) if n in names[:i])
-        raise InputError(f"controller '{twice}' is given twice", key="--controller")
-    if steps is not None:
-        from hftpc_bench.spec.scenario import ScenarioIn, schema_check
-
-        schema_check(ScenarioIn, "steps", steps, "--steps")
-        sc = replace(sc, steps=int(steps))
-    if seed is not None:
-        sc = replace(sc, seed=int(seed))
-    from hftpc_bench.loop.guards import message, too_large
-
-    big = too_large(sc, names, sc.steps)
-    if big is not None:
-        raise InputError(message(*big), file=sc.source_file, key=".".join(
-            str(k) for k in big[0].key))
+    sc, names = prepare_run(sc, controllers, steps, seed, max_wall_s)
     run_dir, lock = new_run_dir(results_base, sc.name, out=out, force=force)
     try:
         return _run_locked(sc, names, run_dir, plots=plots, progress_factory=progress_factory,
@@ -328,6 +305,7 @@ def _run_locked(sc: Scenario, names: list[str], run_dir: Path, *, plots: bool,
                             tick.flush()
                             bar.close()
             status = "interrupted" if stop.stopped else "complete"
+            loop_reason = stop.reason if stop.stopped else None  # a later signal: see below
             if not runs:
                 manifest.update({"finished": utc_now(), "status": "interrupted",
                                  "stop_reason": stop.reason or None})
@@ -337,12 +315,17 @@ def _run_locked(sc: Scenario, names: list[str], run_dir: Path, *, plots: bool,
             _announce(progress_factory, "writing steps.parquet, summary.json, table.md"
                       + (", figures" if plots else "") + " and report.html ...")
             outcome = _write_results(sc, run_dir, runs, status, plots, load)
+            outcome.stop_reason = loop_reason or ""
             manifest.update({"finished": utc_now(), "status": outcome.status,
-                             "stop_reason": stop.reason or None,
+                             "stop_reason": loop_reason,
                              "solvers_used": json_safe({r.controller: _solver_of(r)
                                                         for r in runs})})
             if outcome.errors:
                 manifest["errors"] = outcome.errors
+            if stop.stopped and loop_reason is None:  # the loops had all finished
+                manifest["signal_while_writing"] = (f"{stop.reason}, received after every "
+                                                    "loop had finished (the results were "
+                                                    "still written whole)")
             write_json(run_dir / "manifest.json", manifest)
         except BaseException as exc:
             if manifest["status"] == "running":  # say so rather than leave "running" behind

@@ -214,3 +214,10 @@ def test_faulty_convergence_time_is_the_worst_of_two_fault_phases() -> None:
     assert met["convergence_time_faulty_per_phase_s"] == [pytest.approx(0.3),
                                                           pytest.approx(1.0)]
     assert met["convergence_time_faulty_s"] == pytest.approx(1.0)
+
+
+def test_a_run_with_most_steps_failed_does_not_read_ok():
+    """Issue 27: 11 of 12 failed steps is no working controller."""
+    from hftpc_bench.evaluation.statuses import mostly_failed
+
+    assert mostly_failed(11, 12) and not mostly_failed(6, 12) and not mostly_failed(0, 0)

@@ -99,6 +99,9 @@ def lock_out(out_dir: Path):
             from None
     for name in ("parts", "figures", "manifest.json", "plan.json"):
         refuse_symlink(out_dir / name)
+    from hftpc_bench.storage.ownership import claim
+
+    claim(out_dir, "sweep", ("plan.json",), "sweep directory")  # never the user's folder
     return DirLock(out_dir / LOCK_NAME, "the sweep directory")
 
 
