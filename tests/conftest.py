@@ -45,3 +45,32 @@ def slow_qp_mpc(tmp_path, monkeypatch):
     yield use
     register(original.name, settings=original.settings, aliases=original.aliases,
              replace=True)(original.factory)
+
+
+@pytest.fixture
+def crashing_qp(monkeypatch):
+    """Every QP solve raises RuntimeError(message): qpsolvers' route and the direct DAQP
+    workspace of backends/qp_direct.py (the default route of qp-mpc with daqp)."""
+    import daqp  # backends/qp_direct.py imports it when it prepares a workspace
+    import qpsolvers
+
+    def crash(message: str = "solver crashed") -> None:
+        def boom(*_args, **_kwargs):
+            raise RuntimeError(message)
+
+        class CrashingDAQP:
+            settings: dict = {}
+
+            def setup(self, *args, **kwargs):
+                return None
+
+            def update(self, **kwargs):
+                return None
+
+            def solve(self):
+                raise RuntimeError(message)
+
+        monkeypatch.setattr(qpsolvers, "solve_problem", boom)
+        monkeypatch.setattr(daqp, "Model", CrashingDAQP)
+
+    return crash

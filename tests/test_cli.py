@@ -84,7 +84,8 @@ def test_run_prints_a_table_not_the_definitions(tmp_path):
                                    str(tmp_path / "a"), "--no-plots"])
     assert res.exit_code == 0, res.output
     assert "Convergence time (s)" in res.stdout and "run directory:" in res.stdout
-    assert "Metric definitions" not in res.stdout and len(res.stdout.splitlines()) < 40
+    # the table (with its CPU-time and load rows) and two lines, not the definitions' pages
+    assert "Metric definitions" not in res.stdout and len(res.stdout.splitlines()) < 60
     quiet = CliRunner().invoke(app, ["run", "kothare1996_angular", "--steps", "10", "--out",
                                      str(tmp_path / "b"), "--no-plots", "--quiet"])
     assert quiet.exit_code == 0 and quiet.stdout.strip() == f"run directory: {tmp_path / 'b'}"

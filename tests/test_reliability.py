@@ -355,13 +355,8 @@ def test_uncertified_lmi_solution_is_counted_and_not_applied(tmp_path, monkeypat
 
 
 @pytest.mark.slow
-def test_a_qp_solver_that_raises_is_recorded(tmp_path, monkeypatch):
-    import qpsolvers
-
-    def boom(*args, **kwargs):
-        raise RuntimeError("solver crashed")
-
-    monkeypatch.setattr(qpsolvers, "solve_problem", boom)
+def test_a_qp_solver_that_raises_is_recorded(tmp_path, crashing_qp):
+    crashing_qp("solver crashed")
     out, df, summary = _run(tmp_path, runtime_yaml(), ["qp-mpc"])
     c = summary["controllers"]["qp-mpc"]
     assert c["steps_run"] == 12 and c["status_counts"] == {"failed": 12}
@@ -623,7 +618,8 @@ def test_signal_stops_cleanly_keeping_completed_steps(interrupted_runs, sig):
     assert summary["status"] == "interrupted" and c["run_status"] == "interrupted"
     assert c["steps_run"] == len(df) and c["steps_total"] == LONG_STEPS
     assert (out / "table.md").is_file() and (out / "report.html").is_file()
-    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temp files left
+    # no temp files left (.hftpc-run is the run's list of its own files, storage/ownership.py)
+    assert not [p for p in out.iterdir() if p.name.startswith(".") and p.name != ".hftpc-run"]
 
 
 # ================================================================== reproducibility

@@ -14,6 +14,7 @@ import os
 from pathlib import Path
 
 from hftpc_bench.errors import InputError
+from hftpc_bench.storage.atomic import write_atomic
 
 RECORD = ".hftpc-run"
 #: entries a fresh or crashed writer leaves that do not make a folder "the user's"
@@ -52,18 +53,8 @@ def record_files(directory: Path, kind: str, names: list[str] | tuple[str, ...],
 
 
 def _replace(path: Path, text: str) -> None:
-    """Temp file and rename, as storage/run_dir.write_atomic (which imports this module)."""
-    import tempfile
-
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """The record written atomically, readable as the umask allows (storage/atomic.py)."""
+    write_atomic(path, text)
 
 
 def _legacy(directory: Path, markers: tuple[str, ...]) -> bool:

@@ -108,8 +108,8 @@ def prepare_run(sc: Scenario, controllers: list[str] | None, steps: Any, seed: A
         steps = whole_number(steps, k["steps"])
         if steps < 1:
             raise InputError(f"{k['steps']} must be >= 1; got {steps}", key=k["steps"])
-    for name in names:  # before anything is written: registered, or a variant label
-        check_name(sc, name, key=k["controllers"])
+    for i, name in enumerate(names):  # before anything is written: registered, or a label
+        check_name(sc, name, key=f"{k['controllers']}[{i}]" if keys else k["controllers"])
     if len(set(names)) != len(names):
         twice = next(n for i, n in enumerate(names) if n in names[:i])
         raise InputError(f"controller '{twice}' is given twice", key=k["controllers"])

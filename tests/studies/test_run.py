@@ -37,7 +37,8 @@ def test_run_directory_has_every_output(arm_run):
         assert (arm_run / name).is_file(), name
     figs = {p.name for p in (arm_run / "figures").glob("*.png")}
     # the arm has one mode: no (flat) mode figure
-    assert figs == {"outputs.png", "inputs.png", "errors.png", "faults.png", "timing.png"}
+    assert figs == {"outputs.png", "inputs.png", "errors.png", "faults.png", "timing.png",
+                    "states.png", "detection.png", "certificate.png"}
 
 
 def test_summary_has_both_controllers_with_contract_keys(arm_run):

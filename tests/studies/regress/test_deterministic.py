@@ -31,13 +31,8 @@ def test_changed_trajectory_is_caught(baseline: Path, monkeypatch) -> None:
 
 
 @pytest.mark.slow
-def test_status_change_is_caught(baseline: Path, monkeypatch) -> None:
-    import qpsolvers
-
-    def broken(*_args, **_kwargs):
-        raise RuntimeError("solver forced to fail by the test")
-
-    monkeypatch.setattr(qpsolvers, "solve_problem", broken)
+def test_status_change_is_caught(baseline: Path, crashing_qp) -> None:
+    crashing_qp("solver forced to fail by the test")
     rep = run_regress(baseline, scenarios=[SCEN])
     assert rep.exit_code == 1
     assert {("qp-mpc", "status counts"), ("qp-mpc", "failed steps")} <= _failed(rep)

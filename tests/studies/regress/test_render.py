@@ -20,7 +20,8 @@ def test_cli_unchanged_exits_0_and_prints_the_comparison(baseline: Path) -> None
     assert "Deterministic gates" in res.output and "deterministic: ok" in res.output
     assert "detects >" in res.output and "paired" in res.output
     assert "timing not judged against a reference" in res.output  # said, never silent
-    assert "rtol 1e-06" not in res.output and "repeat 1/" not in res.output  # compact
+    # compact: no definitions; progress lines go to stderr only (res.stdout is the report)
+    assert "rtol 1e-06" not in res.output and "repeat 1/" not in res.stdout
     verbose = cli("--baseline", str(baseline), "--scenarios", SCEN, "--verbose")
     assert verbose.exit_code == 0, verbose.output
     assert "rtol 1e-06" in verbose.output and "max(25%" in verbose.output
