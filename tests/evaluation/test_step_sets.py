@@ -262,6 +262,7 @@ def test_converging_needs_the_stated_factor_over_the_window(factor_over_window, 
     assert g["verdict"] == verdict
 
 
+@pytest.mark.slow
 def test_compare_warns_on_different_steps_and_seeds(nominal_run: Path, tmp_path: Path) -> None:
     """A 400-step seed-0 run against a 100-step seed-1 run of the same scenario file: the
     warning names both differences and every ratio is marked."""

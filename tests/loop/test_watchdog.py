@@ -28,6 +28,7 @@ def _misbehaving(sc, action, at: int = 3):
     return ctrl
 
 
+@pytest.mark.slow
 def test_a_hung_step_is_stopped_by_the_wall_budget():
     sc = load_scenario_text(hostile.tiny(steps=50))
     ctrl = _misbehaving(sc, lambda res: time.sleep(120))

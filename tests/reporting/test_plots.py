@@ -43,6 +43,7 @@ def _fault_axes(monkeypatch, df) -> list:
     return [ax for ax in seen["fig"].axes if ax.get_lines()]
 
 
+@pytest.mark.slow
 def test_one_fault_truth_per_axes(monkeypatch):
     shared = _fault_axes(monkeypatch, _df([0] * 5, {"a": 1.0, "b": 1.0}))
     own = _fault_axes(monkeypatch, _df([0] * 5, {"a": 1.0, "b": 2.0}))

@@ -35,6 +35,7 @@ def test_shipped_sets_load():
     assert len(load_testset("seed").problems) == 4
 
 
+@pytest.mark.slow
 def test_fault_set_covers_the_fault_kinds_on_the_three_systems():
     """scenarios/sets/faults (docs/benchmark-sets.md): >= 12 problems, each with what it tests
     and its source; every kind of fault the issue names, on the arm, pendulum and process."""

@@ -72,6 +72,7 @@ def _set(tmp_path, controllers: str) -> object:
     return tmp_path / "set.yaml"
 
 
+@pytest.mark.slow
 def test_the_suite_reports_a_row_per_variant(tmp_path):
     ts = load_testset(_set(tmp_path, "[qp-mpc, plain]"))
     out = run_suite(ts, workers=1, out=tmp_path / "out", figures=False)

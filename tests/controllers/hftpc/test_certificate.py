@@ -336,6 +336,7 @@ def test_certified_gamma_is_what_q_and_y_certify() -> None:
     assert min(v for k, v in ref.items() if k.startswith("vertex")) < -1e-6
 
 
+@pytest.mark.slow
 def test_cuzzola_gamma_never_below_the_true_optimum_over_a_run(tmp_path) -> None:
     """Every step of the Cuzzola run reports a certified gamma; at k = 0 it is >= 279.65
     (the margin bisection's lower bracket; a solver's 279.652 was certified only from

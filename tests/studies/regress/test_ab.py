@@ -86,6 +86,7 @@ def _foreign_cpu(path: Path) -> None:
     ([1.0], "same", 0),  # nothing flagged: no second pass
     ([1.05], "same", 0),  # within the threshold
 ])
+@pytest.mark.slow
 def test_ab_verdicts_on_fixed_samples(own_baseline: Path, monkeypatch, with_reference,
                                       factors, verdict, exit_code) -> None:
     """Judged against the reference timed in this job, so a baseline from another CPU
@@ -107,6 +108,7 @@ def test_ab_verdicts_on_fixed_samples(own_baseline: Path, monkeypatch, with_refe
     assert "Timing, A/B in this job" in rep.render()
 
 
+@pytest.mark.slow
 def test_ab_slowdown_outside_the_solver_and_busy_solve(own_baseline: Path, monkeypatch,
                                                        with_reference) -> None:
     """Only the step slower: named "outside the solver call"; a busy wall-time solve
@@ -126,6 +128,7 @@ def test_ab_slowdown_outside_the_solver_and_busy_solve(own_baseline: Path, monke
     assert "pair(s) not judged" not in rep.verdict_line()
 
 
+@pytest.mark.slow
 def test_an_unusable_reference_falls_back_and_says_so(own_baseline: Path, monkeypatch,
                                                       with_reference) -> None:
     def broken(*_a, **_k):
