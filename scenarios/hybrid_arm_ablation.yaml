@@ -68,8 +68,11 @@ faults:                       # dissertation, case C (instants unknown to the co
   - {target: actuator, index: 0, kind: loe, onset: 3.8, magnitude: 0.55}
 reference: {kind: raised_cosine, offset: 0.0, amplitude: 0.3, frequency: 0.25}  # stand-in shape; dissertation: 0.25 Hz
 initial:
-  x0: [0.0, 0.0, 2.2]        # stand-in: at rest, pressure holding the arm's weight
-  x0_hat: [0.0, 0.0, 2.2]
+  # stand-in (issue 23), as scenarios/hybrid_arm.yaml: the arm starts at rest 0.1 rad (five
+  # band widths) above its reference, the pressure holding its weight there, so that the
+  # convergence row measures a transient; not chosen from the dissertation's figures.
+  x0: [0.1, 0.0, 2.2]
+  x0_hat: [0.1, 0.0, 2.2]    # stand-in: the initial angle is measured, so known
 noise:
   measurement_std: [0.0005, 0.005]     # stand-in
 observer:
