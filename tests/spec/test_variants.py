@@ -11,20 +11,9 @@ from hftpc_bench.cli import app
 from hftpc_bench.errors import InputError
 from hftpc_bench.spec.scenario import load_scenario, load_scenario_text
 from tests.conftest import SCENARIOS
+from tests.spec.test_scenario import MINIMAL
 
-BASE = textwrap.dedent("""\
-    name: tiny
-    Ts: 0.1
-    steps: 20
-    model:
-      modes:
-        - A: [[1.0, 0.1], [0.0, 0.9]]
-          B: [[0.0], [0.1]]
-          C: [[1.0, 0.0]]
-      weights:
-        Q0: [[1.0, 0.0], [0.0, 1.0]]
-        R0: 1.0
-    """)
+BASE = MINIMAL  # the minimal scenario of tests/spec/test_scenario.py, without controllers
 
 
 def _doc(controllers: str) -> str:
