@@ -55,8 +55,9 @@ def _cli(*args: str):
 def test_slowdown_fails_only_with_fail_on_timing(baseline: Path, slow_qp_mpc) -> None:
     doc = json.loads(baseline.read_text())
     median_ms = doc["scenarios"][SCEN]["controllers"]["qp-mpc"]["timing"]["step_ms"]["median"]
-    # a plugin qp-mpc that busy-waits about one step more (2x), in the fresh processes too
-    plugin = slow_qp_mpc(median_ms / 1000)
+    # a plugin qp-mpc that busy-waits four steps more (5x), in the fresh processes too: a
+    # 2x slowdown of a sub-0.1 ms step was once left unconfirmed under load in CI
+    plugin = slow_qp_mpc(4 * median_ms / 1000)
     # judged whatever the neighbours do: qp-mpc's sub-millisecond steps are rarely preempted
     args = ("--baseline", str(baseline), "--scenarios", SCEN, "--min-cpu-share", "0",
             "--plugin", str(plugin))
