@@ -8,6 +8,7 @@ from typer.testing import CliRunner
 
 from hftpc_bench.cli import app
 from hftpc_bench.studies.regress.baseline import deterministic_digest
+from hftpc_bench.studies.regress.benchmark_set import CONTROLLERS
 
 SCEN = "kothare1996_angular"
 STEPS = 30
@@ -36,3 +37,18 @@ def scale_qp_mpc_inputs(monkeypatch, factor: float) -> None:
         return res
 
     monkeypatch.setattr(qp_mpc.QPMPC, "step", step)
+
+
+def fixed_pass(base: dict, factor: float, share: float, seed: int) -> dict:
+    """A timing pass made of the baseline's own samples, scaled (noise only adds)."""
+    rng = np.random.default_rng(seed)
+    out = {}
+    for ctrl in CONTROLLERS:
+        t = base["controllers"][ctrl]["timing"]
+        samples = {}
+        for sig in ("step", "solve"):
+            bs = np.array([np.nan if v is None else v for v in t[sig]["normalized_samples"]])
+            samples[sig] = bs * factor * (1.0 + 0.02 * rng.random(bs.size))
+        out[(SCEN, ctrl)] = {"samples": samples, "ms": samples, "cpu_share": share,
+                             "calibration_ms": 1.0}
+    return out

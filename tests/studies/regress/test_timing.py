@@ -6,29 +6,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from hftpc_bench.studies.regress import command
 from hftpc_bench.studies.regress.benchmark_set import CONTROLLERS
 from hftpc_bench.studies.regress.command import run_regress
 
-from .support import SCEN, STEPS
-
-
-def _fixed_pass(base: dict, factor: float, share: float, seed: int) -> dict:
-    """A timing pass made of the baseline's own samples, scaled (noise only adds)."""
-    rng = np.random.default_rng(seed)
-    out = {}
-    for ctrl in CONTROLLERS:
-        t = base["controllers"][ctrl]["timing"]
-        samples = {}
-        for sig in ("step", "solve"):
-            bs = np.array([np.nan if v is None else v for v in t[sig]["normalized_samples"]])
-            samples[sig] = bs * factor * (1.0 + 0.02 * rng.random(bs.size))
-        out[(SCEN, ctrl)] = {"samples": samples, "ms": samples, "cpu_share": share,
-                             "calibration_ms": 1.0}
-    return out
+from .support import SCEN, STEPS, fixed_pass
 
 
 @pytest.mark.slow
@@ -58,7 +42,7 @@ def test_confirmation_on_fixed_samples(baseline: Path, monkeypatch, passes, verd
                                        exit_code) -> None:
     """The gate's passes replaced by fixed samples: (factor, CPU share) per pass."""
     base = json.loads(baseline.read_text())["scenarios"][SCEN]
-    fixed = [_fixed_pass(base, f, sh, i) for i, (f, sh) in enumerate(passes)]
+    fixed = [fixed_pass(base, f, sh, i) for i, (f, sh) in enumerate(passes)]
     monkeypatch.setattr(command, "pass_timing", lambda *_a: fixed[0])
     asked: list[list] = []
 
@@ -88,7 +72,7 @@ def test_confirmation_on_fixed_samples(baseline: Path, monkeypatch, passes, verd
 @pytest.mark.slow
 def test_slowdown_outside_the_solver_is_named_so(baseline: Path, monkeypatch) -> None:
     base = json.loads(baseline.read_text())["scenarios"][SCEN]
-    fixed = _fixed_pass(base, 1.0, 1.0, 0)
+    fixed = fixed_pass(base, 1.0, 1.0, 0)
     fixed[(SCEN, "qp-mpc")]["samples"]["step"] *= 2.5
     monkeypatch.setattr(command, "pass_timing", lambda *_a: fixed)
     monkeypatch.setattr(command, "fresh_pass", lambda *a: {k: fixed[k] for k in a[4]})
