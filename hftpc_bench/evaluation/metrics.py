@@ -9,6 +9,9 @@ point of the metrics, which live in:
 * tracking.py: the metrics that tell two good trackers apart;
 * timing.py: timing over declared step sets, and the hftpc / qp-mpc step-time ratio;
 * step_log.py: the typed per-step record the metrics read;
+* metric_catalog.py: one record per metric (key, label, definition, format, gate, sweep
+  aggregate, its function), the one list summary.json, the tables, sweeps and regress read;
+* metric_inputs.py: the run as the metric functions read it (band, phases computed once);
 * summary.py: one controller's typed summary from its step log;
 * json_values.py: strict-JSON values for summary.json.
 
@@ -103,42 +106,12 @@ __all__ = [
     "timing_summary",
 ]
 
-#: Plain-English definitions; every report prints them so a number is never read without them.
+#: Plain-English definitions of what the metrics are computed on and over (the error, the
+#: timing's step sets, the counts); the metrics' own definitions are in their records
+#: (metric_catalog.py). Every report prints them so a number is never read without them.
 METRIC_DEFINITIONS: dict[str, str] = {
     "error": "e(t) = y_true(t) - r(t) of the tracked output (true plant output, not the "
     "possibly faulty measurement).",
-    "band": "eps = max(eps_abs, eps_rel * A), where A = max(peak-to-peak of the reference "
-    "over the run, |e(0)|).",
-    "convergence_time_s": "Initial phase (start of the run up to the first fault onset or "
-    "set-point step after the start, or the end): the first time t_c after which |e| <= eps "
-    "at every sample until "
-    "the end of the phase, minus the phase start. 0 if |e| <= eps throughout; not converged "
-    "(—) if |e| > eps at the last sample of the phase. A fault present from start-up belongs "
-    "to this phase.",
-    "convergence_time_faulty_s": "For each fault phase (a fault onset after the start, or a "
-    "set-point step while a fault is still active; fault_phases): the convergence time "
-    "measured from its start within [start, next onset or set-point step, or end); the figure "
-    "reported is the "
-    "largest over the fault phases (not converged if any phase did not converge).",
-    "chattering_interval": "[min e, max e] over the initial phase after its convergence instant.",
-    "chattering_interval_faulty": "[min e, max e] over the union of the fault phases, each "
-    "taken after its own convergence instant (phases that never converge contribute nothing).",
-    "error_range": "Error dynamics: [min e, max e] over the whole run.",
-    "chattering_index": "Total variation of the input, sum_k sum_j |u_j(k+1) - u_j(k)|, "
-    "divided by the duration (N-1)*Ts; units of u per second.",
-    "iae": "Integral of absolute error, rectangle rule: sum_k |e(k)| * Ts.",
-    "ise": "Integral of squared error, rectangle rule: sum_k e(k)^2 * Ts.",
-    "max_violation": "Largest constraint violation over samples and channels, "
-    "max(v - v_max, v_min - v, 0); infinite bounds are ignored. Inputs u against u bounds, "
-    "true outputs against y bounds; the overall figure is the larger of the two.",
-    "fault_estimation_rms": "Root mean square of (fault estimate - fault truth) over all "
-    "actuator and sensor fault channels and all samples where both are finite.",
-    "detection_delay_s": "First time at or after the first fault onset at which the fault "
-    "detector is raised, minus that onset; — if never raised. A detector still raised at "
-    "the onset by an earlier false alarm has not detected anything: then only a new rise "
-    "at or after the onset counts (— if there is none).",
-    "false_alarm_time_s": "Time at which the fault detector was raised before any fault "
-    "existed (a false alarm; the detector then stays raised); — if it was not.",
     "timing": "solve_ms: the solver's own time per step; step_ms: the whole controller step "
     "(model update, problem build, solve, gain recovery). Both, and every time ratio and "
     "'faster' sentence, are over the solver steps (see step_sets); step_ms_all_steps is "

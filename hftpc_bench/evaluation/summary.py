@@ -1,47 +1,26 @@
 """One controller's summary from its step log: the metrics, the timing, the counts, typed.
 
 `summarize_controller` reads a `StepLog` (step_log.py) and returns a `ControllerSummary`
-whose `to_dict()` is the controller's entry of summary.json (README.md); the pieces
-are computed by the pure functions of performance.py, tracking.py and timing.py.
+whose `to_dict()` is the controller's entry of summary.json (README.md); the metrics are
+the catalog's (metric_catalog.py, each a pure function of the run), the timing timing.py's.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Sequence
-from dataclasses import dataclass, field, fields, replace
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
-from hftpc_bench.evaluation.band_exit import band_lost
+from hftpc_bench.evaluation import metric_catalog
 from hftpc_bench.evaluation.json_values import json_safe
-from hftpc_bench.evaluation.performance import (
-    band,
-    chattering_index,
-    chattering_interval,
-    closed_loop_growth,
-    convergence_time,
-    detection_delay,
-    error_range,
-    fault_estimation_rms,
-    iae,
-    ise,
-    max_violation,
-    reference_amplitude,
-)
-from hftpc_bench.evaluation.signals import NAN, check_ts
+from hftpc_bench.evaluation.metric_inputs import MetricInputs, column_major, setpoint_steps
+from hftpc_bench.evaluation.performance import closed_loop_growth
+from hftpc_bench.evaluation.signals import check_ts
 from hftpc_bench.evaluation.statuses import mostly_failed, status_group
 from hftpc_bench.evaluation.step_log import StepLog
 from hftpc_bench.evaluation.timing import StepSetTiming, step_set_summary
-from hftpc_bench.evaluation.tracking import (
-    TIGHT_BAND_FACTOR,
-    fault_onset_table,
-    fault_phases,
-    judged_end,
-    output_interval,
-    union_interval,
-)
 
 __all__ = ["ControllerSummary", "Stability", "TrackingMetrics", "setpoint_steps",
            "summarize_controller"]
@@ -49,34 +28,33 @@ __all__ = ["ControllerSummary", "Stability", "TrackingMetrics", "setpoint_steps"
 
 @dataclass(frozen=True)
 class TrackingMetrics:
-    """The tracking, constraint and fault metrics of one run (METRIC_DEFINITIONS); NaN is
-    "not converged / undefined". Field order is summary.json's key order."""
+    """The tracking, constraint and fault metrics of one run, one value per metric of the
+    catalog (evaluation/metric_catalog.py) in its order, summary.json's key order; NaN is
+    "not converged / undefined". `m.iae` reads a value by its key."""
 
-    convergence_time_s: float
-    convergence_time_faulty_s: float
-    convergence_time_faulty_per_phase_s: list[float]
-    chattering_interval: list[float]
-    chattering_interval_faulty: list[float]
-    error_range: list[float]
-    chattering_index: float
-    iae: float
-    ise: float
-    max_violation: float
-    max_input_violation: float
-    max_output_violation: float
-    fault_estimation_rms: float
-    detection_delay_s: float
-    false_alarm_time_s: float
-    band: float
-    output_interval: list[float]
-    output_interval_faulty: list[float]
-    fault_onsets: list[dict[str, float]]  # tracking.fault_onset_table
-    setpoint_steps_s: list[float]
-    tight_band: float
-    band_lost: dict[str, Any] = field(default_factory=dict)  # band_exit.band_lost; {}: held
+    values: Mapping[str, Any]
+
+    @classmethod
+    def empty(cls) -> TrackingMetrics:
+        """Every metric's value when no step ran."""
+        return cls({m.key: m.empty() for m in metric_catalog.metrics()})
+
+    @classmethod
+    def computed(cls, inputs: MetricInputs) -> TrackingMetrics:
+        """Every metric of the catalog, computed from one run."""
+        return cls({m.key: m.compute(inputs) for m in metric_catalog.metrics()})
+
+    def __getattr__(self, key: str) -> Any:
+        if key.startswith("__") or key == "values":
+            raise AttributeError(key)
+        try:
+            return self.values[key]
+        except KeyError:
+            metric_catalog.metric(key)  # UnknownMetricError for a key not in the catalog
+            raise AttributeError(f"metric {key!r} was registered after this summary") from None
 
     def as_dict(self) -> dict[str, Any]:
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        return dict(self.values)
 
 
 @dataclass(frozen=True)
@@ -140,33 +118,6 @@ class ControllerSummary:
         return json_safe(d)
 
 
-def _phases(t0: float, t_end: float, onsets: Sequence[float]) -> tuple[list[float], float]:
-    """Fault onsets strictly inside the run (sorted, unique) and the end of the initial phase."""
-    inside = sorted({float(o) for o in onsets if o is not None and t0 < float(o) < t_end})
-    first = inside[0] if inside else t_end
-    return inside, first
-
-
-def setpoint_steps(t: np.ndarray, r: np.ndarray, eps: float) -> list[float]:
-    """Instants where the reference jumps by more than the band in one sample (batch phases):
-    convergence is judged within the set-point it is converging to, not across a step."""
-    if r.size < 2:
-        return []
-    jumps = np.flatnonzero(np.abs(np.diff(r)) > eps) + 1
-    return [float(t[j]) for j in jumps]
-
-
-def _next_boundary(after: float, boundaries: Sequence[float], t_end: float) -> float:
-    later = [b for b in boundaries if b > after + 1e-12]
-    return min(later) if later else t_end
-
-
-def _column_major(a: np.ndarray) -> np.ndarray:
-    """A (T, channels) signal laid out column by column, as the metrics have always summed
-    it (it came from a DataFrame): the order of a float sum sets its last bits."""
-    return np.asfortranarray(a)
-
-
 def summarize_controller(
     log: StepLog,
     *,
@@ -185,7 +136,8 @@ def summarize_controller(
     anticipation_s: float = 0.0,
     fault_windows: Sequence[Sequence[float | None]] | None = None,
 ) -> ControllerSummary:
-    """All metrics of ONE controller's run from its step log (docs/methods.md).
+    """All metrics of ONE controller's run from its step log (docs/methods.md): every
+    metric of the catalog (metric_catalog.py), the timing and the counts.
 
     The tracked error is e = y_true[:, tracked_output] - r[:, reference_index] (default the
     reference of the first tracked output); `tracked_output` indexes the channels of y.
@@ -216,123 +168,11 @@ def summarize_controller(
     r = np.asarray(log.r[:, reference_index], dtype=float)
     e = y - r
 
-    metrics: TrackingMetrics
-    if n_rows == 0:
-        eps = NAN
-        metrics = TrackingMetrics(
-            convergence_time_s=NAN,
-            convergence_time_faulty_s=NAN,
-            convergence_time_faulty_per_phase_s=[],
-            chattering_interval=[NAN, NAN],
-            chattering_interval_faulty=[NAN, NAN],
-            error_range=[NAN, NAN],
-            chattering_index=NAN,
-            iae=NAN,
-            ise=NAN,
-            max_violation=NAN,
-            max_input_violation=NAN,
-            max_output_violation=NAN,
-            fault_estimation_rms=NAN,
-            detection_delay_s=NAN,
-            false_alarm_time_s=NAN,
-            band=NAN,
-            output_interval=[NAN, NAN],
-            output_interval_faulty=[NAN, NAN],
-            fault_onsets=[],
-            setpoint_steps_s=[],
-            tight_band=NAN,
-        )
-    else:
-        eps = band(reference_amplitude(r, e), band_abs, band_rel)
-        t0 = float(t[0])
-        t_end = float(t[-1]) + Ts  # exclusive end: the last sample belongs to the last phase
-        onsets_in, _ = _phases(t0, t_end, fault_onsets)
-        steps_in = (setpoint_steps(t, r, eps) if setpoint_times is None else
-                    sorted({float(s) for s in setpoint_times if t0 < float(s) < t_end}))
-        boundaries = sorted(set(onsets_in) | set(steps_in))
-        first_end = judged_end(t, e, eps, t0, _next_boundary(t0, boundaries, t_end),
-                               steps_in, anticipation_s)
-
-        ct = convergence_time(t, e, eps, t0, first_end)
-        ci = chattering_interval(t, e, eps, t0, first_end)
-        oi = output_interval(t, y, e, eps, t0, first_end)
-
-        per_phase: list[float] = []
-        fault_phases_: list[tuple[float, float]] = []
-        lo_f, hi_f = math.inf, -math.inf
-        phases = fault_phases(t0, t_end, Ts, onsets_in, steps_in, fault_windows)
-        for ph in phases:
-            on, phase_end = ph.start, ph.end
-            nxt = judged_end(t, e, eps, on, phase_end, steps_in, anticipation_s)
-            fault_phases_.append((on, phase_end))
-            per_phase.append(convergence_time(t, e, eps, on, nxt))
-            lo, hi = chattering_interval(t, e, eps, on, nxt)
-            if not math.isnan(lo):
-                lo_f, hi_f = min(lo_f, lo), max(hi_f, hi)
-        if per_phase:
-            ct_faulty = NAN if any(math.isnan(p) for p in per_phase) else max(per_phase)
-        else:
-            ct_faulty = NAN
-        ci_faulty = [lo_f, hi_f] if math.isfinite(lo_f) else [NAN, NAN]
-
-        u = _column_major(np.asarray(log.u, dtype=float))
-        yall = _column_major(np.asarray(log.y_true, dtype=float))
-        has_u, has_y = u.shape[1] > 0, yall.shape[1] > 0
-        v_in = max_violation(u, u_min, u_max) if has_u else 0.0
-        v_out = max_violation(yall, y_min, y_max) if has_y else 0.0
-
-        # each fault channel whose truth and estimate are both recorded
-        fa_c = min(log.fa_true.shape[1], log.fa_hat.shape[1])
-        fs_c = min(log.fs_true.shape[1], log.fs_hat.shape[1])
-        if fa_c + fs_c:
-            fe_rms = fault_estimation_rms(
-                np.hstack([log.fa_true[:, :fa_c], log.fs_true[:, :fs_c]]),
-                np.hstack([log.fa_hat[:, :fa_c], log.fs_hat[:, :fs_c]]))
-        else:
-            fe_rms = NAN
-
-        all_onsets = sorted(float(o) for o in fault_onsets if o is not None)
-        det = np.asarray(log.fault_detected, dtype=bool)
-        if all_onsets:
-            dd = detection_delay(t, det, max(all_onsets[0], t0))
-        else:
-            dd = NAN
-        # a detector raised before any fault exists is a false alarm, not a fast detection
-        first_fault = all_onsets[0] if all_onsets else math.inf
-        early = np.flatnonzero(det & (t < first_fault - 1e-12))
-        false_alarm = float(t[early[0]]) if early.size else NAN
-
-        metrics = TrackingMetrics(
-            convergence_time_s=ct,
-            convergence_time_faulty_s=ct_faulty,
-            convergence_time_faulty_per_phase_s=per_phase,
-            chattering_interval=list(ci),
-            chattering_interval_faulty=ci_faulty,
-            error_range=list(error_range(e)),
-            chattering_index=chattering_index(u, Ts) if has_u else NAN,
-            iae=iae(e, Ts),
-            ise=ise(e, Ts),
-            max_violation=max(v_in, v_out),
-            max_input_violation=v_in,
-            max_output_violation=v_out,
-            fault_estimation_rms=fe_rms,
-            detection_delay_s=dd,
-            false_alarm_time_s=false_alarm,
-            band=eps,
-            output_interval=list(oi),
-            output_interval_faulty=list(union_interval(
-                [output_interval(t, y, e, eps, on,
-                                 judged_end(t, e, eps, on, end, steps_in, anticipation_s))
-                 for on, end in fault_phases_])),
-            fault_onsets=[{**row, "fault_onset_s": ph.fault_onset_s,
-                           "setpoint_step_s": ph.setpoint_step_s}
-                          for row, ph in zip(fault_onset_table(
-                              t, e, eps, fault_phases_, TIGHT_BAND_FACTOR, steps_in,
-                              anticipation_s), phases, strict=True)],
-            setpoint_steps_s=steps_in,
-            tight_band=eps * TIGHT_BAND_FACTOR,
-            band_lost=band_lost(t, e, eps, Ts, log.failed, log.certified),
-        )
+    metrics = TrackingMetrics.empty() if n_rows == 0 else TrackingMetrics.computed(
+        MetricInputs(log=log, Ts=Ts, t=t, y=y, r=r, e=e, band_abs=band_abs, band_rel=band_rel,
+                     fault_onsets=fault_onsets, u_min=u_min, u_max=u_max, y_min=y_min,
+                     y_max=y_max, setpoint_times=setpoint_times, anticipation_s=anticipation_s,
+                     fault_windows=fault_windows))
 
     failed = np.asarray(log.failed, dtype=bool)
     statuses = [str(s) for s in log.status]
@@ -356,7 +196,7 @@ def summarize_controller(
     for word, c in status_counts.items():
         groups[status_group(word)] = groups.get(status_group(word), 0) + c
 
-    x = _column_major(np.asarray(log.x, dtype=float))
+    x = column_major(np.asarray(log.x, dtype=float))
     nonfinite = not (np.all(np.isfinite(x)) and np.all(np.isfinite(log.y_true)))
     stability = Stability(**closed_loop_growth(x if x.shape[1] else np.zeros((0, 1))))
     if "diverged" in counts or nonfinite:

@@ -42,12 +42,6 @@ MIN_PHASE_SAMPLES = 10
 TIGHT_BAND_FACTOR = 0.25
 
 TRACKING_DEFINITIONS: dict[str, str] = {
-    "output_interval": "Chattering interval of position (Table 4.4's meaning): [min y, max y] "
-    "of the tracked output over the initial phase after its convergence instant; the "
-    "faulty case over the fault phases after theirs. Shown next to the error's interval.",
-    "fault_onsets": "Per fault onset after the start, within its fault phase: the peak |e| "
-    "and the recovery time from the onset until |e| is back in the band for good, in eps and "
-    "in the tighter band eps/4 (— if it does not get back before the phase ends).",
     "fault_phases": "A fault phase starts at a fault onset, or at a set-point step while a "
     "fault is still active (a permanent fault is judged in every phase after it, each row "
     "naming the fault's onset). A set-point step at the onset or within "

@@ -2,7 +2,8 @@
 
 table.py prints each row as text (table.md, the terminal); this module reads the same
 summary values as numbers, for `run --json` and the API (a number beside its text) and for
-the report's "best value per row" mark. One entry per row name of table.py: where its
+the report's "best value per row" mark. A metric's row takes its side from its record
+(evaluation/metric_catalog.py); every other row of table.py has an entry here: where its
 number comes from and which way is better ("lower", "narrower" for an interval's width,
 "sooner" for a time that may never come, "lower_each" for one value per fault onset, None
 where a row has no better side: counts, verdicts, status).
@@ -15,6 +16,7 @@ import re
 from collections.abc import Callable, Mapping
 from typing import Any
 
+from hftpc_bench.evaluation.metric_catalog import metric_by_label
 from hftpc_bench.reporting import table as T
 from hftpc_bench.reporting.cells import DASH, NA, as_float, value_at
 
@@ -77,37 +79,49 @@ def _position(c: Mapping) -> Number:
     return _pair(m.get("output_interval", m.get("chattering_interval")))
 
 
-#: row name -> (the number of a controller's cell, which way is better)
+#: row name -> (the number of a controller's cell, which way is better), for the rows that
+#: are not one metric's (timing, counts, per fault onset); a metric's row reads its value by
+#: its record (`_metric_spec`)
 ROW_VALUES: dict[str, tuple[Callable[[Mapping], Number], str | None]] = {
-    # the output's range: set by the reference when tracking, so no better side (the error
-    # intervals below carry the comparison)
-    T.TABLE_ROWS[0]: (_position, None),
-    T.TRACKING_ROWS[0]: (_metric("chattering_interval", _pair), "narrower"),
-    T.TABLE_ROWS[1]: (_metric("convergence_time_s"), "sooner"),
-    T.TABLE_ROWS[2]: (_faulty("output_interval_faulty", "chattering_interval_faulty"), None),
-    T.TRACKING_ROWS[1]: (_faulty("chattering_interval_faulty", "chattering_interval_faulty"),
-                         "narrower"),
-    T.TABLE_ROWS[3]: (_faulty_time, "sooner"),
-    T.TRACKING_ROWS[2]: (_onsets("peak_abs_error"), "lower_each"),
-    T.TRACKING_ROWS[3]: (_onsets("recovery_s"), "lower_each"),
-    T.TRACKING_ROWS[4]: (_onsets("recovery_tight_s"), "lower_each"),
-    T.TABLE_ROWS[4]: (_metric("error_range", _pair), "narrower"),
-    T.TIMING_ROWS[0]: (_at("timing", "solve_ms", "median"), "lower"),
-    T.TIMING_ROWS[1]: (_at("timing", "solve_ms", "p99"), "lower"),
-    T.TIMING_ROWS[2]: (_at("timing", "step_ms", "median"), "lower"),
-    T.TIMING_ROWS[3]: (_at("timing", "step_ms", "p99"), "lower"),
+    T.PEAK_ROW: (_onsets("peak_abs_error"), "lower_each"),
+    T.RECOVERY_ROW: (_onsets("recovery_s"), "lower_each"),
+    T.RECOVERY_TIGHT_ROW: (_onsets("recovery_tight_s"), "lower_each"),
+    T.SOLVE_MEDIAN_ROW: (_at("timing", "solve_ms", "median"), "lower"),
+    T.SOLVE_P99_ROW: (_at("timing", "solve_ms", "p99"), "lower"),
+    T.STEP_MEDIAN_ROW: (_at("timing", "step_ms", "median"), "lower"),
+    T.STEP_P99_ROW: (_at("timing", "step_ms", "p99"), "lower"),
     T.ALL_STEPS_ROW: (_at("timing", "step_ms_all_steps", "median"), "lower"),
-    T.TIMING_ROWS[4]: (_at("timing", "deadline_misses"), "lower"),
-    T.TIMING_ROWS[5]: (_ran("failed_steps"), "lower"),
-    T.TIMING_ROWS[6]: (_ran("uncertified_steps"), "lower"),
-    T.TIMING_ROWS[7]: (_metric("iae"), "lower"),
-    T.TIMING_ROWS[8]: (_metric("chattering_index"), "lower"),
-    T.TIMING_ROWS[9]: (_metric("max_violation"), "lower"),
-    T.TIMING_ROWS[10]: (_metric("detection_delay_s"), "sooner"),
-    T.TIMING_ROWS[11]: (_metric("false_alarm_time_s"), None),
-    T.TIMING_ROWS[12]: (_metric("fault_estimation_rms"), "lower"),
+    T.MISSES_ROW: (_at("timing", "deadline_misses"), "lower"),
+    T.FAILED_ROW: (_ran("failed_steps"), "lower"),
+    T.UNCERTIFIED_ROW: (_ran("uncertified_steps"), "lower"),
     T.RHO_ROW: (_at("stability", "spectral_radius"), None),
 }
+
+#: the numbers of the metric rows whose cells are more than the value (table.py's cells)
+_METRIC_NUMBERS: dict[str, Callable[[Mapping], Number]] = {
+    # the output's range: set by the reference when tracking (the record has no better
+    # side; the error intervals carry the comparison)
+    "output_interval": _position,
+    "output_interval_faulty": _faulty("output_interval_faulty", "chattering_interval_faulty"),
+    "chattering_interval_faulty": _faulty("chattering_interval_faulty",
+                                          "chattering_interval_faulty"),
+    "convergence_time_faulty_s": _faulty_time,
+}
+
+
+def _metric_spec(canonical: str) -> tuple[Callable[[Mapping], Number], str | None] | None:
+    """A metric row's number (its value; [lo, hi] for an interval) and its record's side."""
+    m = metric_by_label(canonical)
+    if m is None:
+        return None
+    number = _METRIC_NUMBERS.get(m.key) or _metric(m.key, _pair if m.fmt == "interval"
+                                                   else _num)
+    return number, m.better
+
+
+def _spec(canonical: str) -> tuple[Callable[[Mapping], Number], str | None] | None:
+    return ROW_VALUES.get(canonical) or _metric_spec(canonical)
+
 
 #: what "better" means, as the report's legend says it
 DIRECTION_TEXT = {"lower": "lower is better", "narrower": "narrower interval is better",
@@ -117,14 +131,14 @@ DIRECTION_TEXT = {"lower": "lower is better", "narrower": "narrower interval is 
 
 def row_numbers(canonical: str, ctrls: Mapping[str, Mapping]) -> dict[str, Number]:
     """Each controller's number for one row (None where the cell is —, n/a or text only)."""
-    spec = ROW_VALUES.get(canonical)
+    spec = _spec(canonical)
     if spec is None:
         return {n: None for n in ctrls}
     return {n: spec[0](c) for n, c in ctrls.items()}
 
 
 def direction(canonical: str) -> str | None:
-    spec = ROW_VALUES.get(canonical)
+    spec = _spec(canonical)
     return spec[1] if spec else None
 
 

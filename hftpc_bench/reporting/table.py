@@ -11,6 +11,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from hftpc_bench.errors import InputError
+from hftpc_bench.evaluation.metric_catalog import metric
 from hftpc_bench.evaluation.metrics import METRIC_DEFINITIONS
 from hftpc_bench.evaluation.statuses import run_status_text
 from hftpc_bench.evaluation.timing import step_time_ratio
@@ -30,8 +31,10 @@ from hftpc_bench.reporting.cells import (
     value_at,
 )
 from hftpc_bench.reporting.lost_loop import lost_loop_sentences
+from hftpc_bench.reporting.metric_rows import definition_lines, metric_row, other_metric_rows
 
-_DEFINITIONS = {**METRIC_DEFINITIONS, **TRACKING_DEFINITIONS}
+#: the definitions of what the metrics are over (the metrics' own are in their records)
+_CONCEPTS = {**METRIC_DEFINITIONS, **TRACKING_DEFINITIONS}
 
 __all__ = [
     "TABLE_ROWS",
@@ -48,40 +51,36 @@ DISSERTATION_COLUMNS = (
     ("HFTPC", "Dissertation: HFTPC"),
 )
 
-#: The five rows of the dissertation's Table 4.4, in its order and wording (unit "rad").
-TABLE_ROWS = (
-    "Chattering interval of position (rad)",
-    "Convergence time (s)",
-    "Chattering interval, faulty case (rad)",
-    "Convergence time, faulty case (s)",
-    "Error dynamics (rad)",
-)
+#: the metrics of the dissertation's Table 4.4, in its order; their rows' wording (unit
+#: "rad") is their records' (evaluation/metric_catalog.py)
+TABLE_KEYS = ("output_interval", "convergence_time_s", "output_interval_faulty",
+              "convergence_time_faulty_s", "error_range")
+TABLE_ROWS = tuple(metric(k).title for k in TABLE_KEYS)
 
-TIMING_ROWS = (
-    "Solve time median (ms), solver steps",
-    "Solve time p99 (ms), solver steps",
-    "Step time median (ms), solver steps",
-    "Step time p99 (ms), solver steps",
-    "Deadline misses (step > Ts)",
-    "Failed steps",
-    "Uncertified steps",
-    "IAE",
-    "Chattering index (input TV / s)",
-    "Max constraint violation",
-    "Fault detection delay (s)",
-    "False alarm at (s)",
-    "Fault estimation RMS",
-)
+SOLVE_MEDIAN_ROW = "Solve time median (ms), solver steps"
+SOLVE_P99_ROW = "Solve time p99 (ms), solver steps"
+STEP_MEDIAN_ROW = "Step time median (ms), solver steps"
+STEP_P99_ROW = "Step time p99 (ms), solver steps"
+MISSES_ROW = "Deadline misses (step > Ts)"
+FAILED_ROW = "Failed steps"
+UNCERTIFIED_ROW = "Uncertified steps"
+#: the timing and step-count rows (the metric rows are the catalog's)
+TIMING_ROWS = (SOLVE_MEDIAN_ROW, SOLVE_P99_ROW, STEP_MEDIAN_ROW, STEP_P99_ROW, MISSES_ROW,
+               FAILED_ROW, UNCERTIFIED_ROW)
 
+PEAK_ROW = "Peak |e| after each fault onset (rad)"
+RECOVERY_ROW = "Recovery into ε after each fault onset (s)"
+RECOVERY_TIGHT_ROW = "Recovery into ε/4 after each fault onset (s)"
 #: rows that separate two good trackers, placed after the Table 4.4 row they refine
-#: (tracking_metrics.py): the error's interval next to the output's, and per fault onset
-TRACKING_ROWS = (
-    "Error interval after convergence (rad)",
-    "Error interval after convergence, faulty case (rad)",
-    "Peak |e| after each fault onset (rad)",
-    "Recovery into ε after each fault onset (s)",
-    "Recovery into ε/4 after each fault onset (s)",
-)
+#: (tracking.py): the error's interval next to the output's, and per fault onset
+TRACKING_ROWS = (metric("chattering_interval").title,
+                 metric("chattering_interval_faulty").title, PEAK_ROW, RECOVERY_ROW,
+                 RECOVERY_TIGHT_ROW)
+#: the metric rows of the table's first block (Table 4.4 and the tracking rows); every other
+#: metric with a row follows the step counts (metric_rows.other_metric_rows)
+_FIRST_BLOCK = ("output_interval", "chattering_interval", "convergence_time_s",
+                "output_interval_faulty", "chattering_interval_faulty",
+                "convergence_time_faulty_s", "error_range")
 
 RATIO_ROW = "Per-step time ratio hftpc / qp-mpc (solver steps)"
 STABILITY_ROW = "Closed loop: verdict (growth per step, last half)"
@@ -90,7 +89,8 @@ COUNTS_ROW = "Timed steps: solver called / solved / at target / failed (of n)"
 ALL_STEPS_ROW = "Step time median (ms), all timed steps"
 STATUS_ROW = "Run status (steps run / total)"
 
-# the definitions printed under the table, in this order
+# the definitions printed under the table, in this order (a concept's or a metric's key);
+# other metrics' definitions follow (metric_rows.definition_lines)
 _DEFINITION_KEYS = (
     "error",
     "band",
@@ -322,34 +322,32 @@ def table_rows(summary: Mapping, meta: Mapping) -> list[tuple[str, list[str]]]:
     def per(fn: Any) -> list[str]:
         return [fn(ctrls[n]) for n in names]
 
+    def row(key: str, cell: Any = None) -> tuple[str, list[str]]:
+        return metric_row(key, ctrls, names, cell)
+
     rows: list[tuple[str, list[str]]] = [
-        (TABLE_ROWS[0], per(_position_interval)),
-        (TRACKING_ROWS[0], per(lambda c: interval(value_at(c, "metrics", "chattering_interval")))),
-        (TABLE_ROWS[1], per(lambda c: fixed(value_at(c, "metrics", "convergence_time_s")))),
-        (TABLE_ROWS[2], per(_position_interval_faulty)),
-        (TRACKING_ROWS[1], per(_faulty_interval)),
-        (TABLE_ROWS[3], per(_faulty_convergence)),
-        (TRACKING_ROWS[2], per(lambda c: _per_onset(c, "peak_abs_error"))),
-        (TRACKING_ROWS[3], per(lambda c: _per_onset(c, "recovery_s"))),
-        (TRACKING_ROWS[4], per(lambda c: _per_onset(c, "recovery_tight_s"))),
-        (TABLE_ROWS[4], per(lambda c: interval(value_at(c, "metrics", "error_range")))),
-        (TIMING_ROWS[0], per(lambda c: _with_n(c, "timing", "solve_ms", "median"))),
-        (TIMING_ROWS[1], per(lambda c: _with_n(c, "timing", "solve_ms", "p99"))),
-        (TIMING_ROWS[2], per(lambda c: _with_n(c, "timing", "step_ms", "median"))),
-        (TIMING_ROWS[3], per(lambda c: _with_n(c, "timing", "step_ms", "p99"))),
+        row("output_interval", _position_interval),
+        row("chattering_interval"),
+        row("convergence_time_s"),
+        row("output_interval_faulty", _position_interval_faulty),
+        row("chattering_interval_faulty", _faulty_interval),
+        row("convergence_time_faulty_s", _faulty_convergence),
+        (PEAK_ROW, per(lambda c: _per_onset(c, "peak_abs_error"))),
+        (RECOVERY_ROW, per(lambda c: _per_onset(c, "recovery_s"))),
+        (RECOVERY_TIGHT_ROW, per(lambda c: _per_onset(c, "recovery_tight_s"))),
+        row("error_range"),
+        (SOLVE_MEDIAN_ROW, per(lambda c: _with_n(c, "timing", "solve_ms", "median"))),
+        (SOLVE_P99_ROW, per(lambda c: _with_n(c, "timing", "solve_ms", "p99"))),
+        (STEP_MEDIAN_ROW, per(lambda c: _with_n(c, "timing", "step_ms", "median"))),
+        (STEP_P99_ROW, per(lambda c: _with_n(c, "timing", "step_ms", "p99"))),
         *cpu_rows.cpu_time_rows(ctrls, names),
         (ALL_STEPS_ROW, per(lambda c: _with_n(c, "timing", "step_ms_all_steps", "median"))),
         (COUNTS_ROW, per(_step_counts)),
-        (TIMING_ROWS[4], per(lambda c: count(value_at(c, "timing", "deadline_misses")))),
+        (MISSES_ROW, per(lambda c: count(value_at(c, "timing", "deadline_misses")))),
         cpu_rows.cpu_misses_row(ctrls, names),
-        (TIMING_ROWS[5], per(lambda c: _count_if_ran(c, "failed_steps"))),
-        (TIMING_ROWS[6], per(lambda c: _count_if_ran(c, "uncertified_steps"))),
-        (TIMING_ROWS[7], per(lambda c: general(value_at(c, "metrics", "iae")))),
-        (TIMING_ROWS[8], per(lambda c: general(value_at(c, "metrics", "chattering_index")))),
-        (TIMING_ROWS[9], per(lambda c: general(value_at(c, "metrics", "max_violation")))),
-        (TIMING_ROWS[10], per(lambda c: fixed(value_at(c, "metrics", "detection_delay_s")))),
-        (TIMING_ROWS[11], per(lambda c: fixed(value_at(c, "metrics", "false_alarm_time_s")))),
-        (TIMING_ROWS[12], per(lambda c: general(value_at(c, "metrics", "fault_estimation_rms")))),
+        (FAILED_ROW, per(lambda c: _count_if_ran(c, "failed_steps"))),
+        (UNCERTIFIED_ROW, per(lambda c: _count_if_ran(c, "uncertified_steps"))),
+        *other_metric_rows(ctrls, names, _FIRST_BLOCK),
         (STABILITY_ROW, per(_stability)),
         (RHO_ROW, per(lambda c: general(value_at(c, "stability", "spectral_radius"), 6))),
     ]
@@ -493,7 +491,6 @@ def table_markdown(summary: Mapping, meta: Mapping) -> str:
     # definitions
     lines.append("## Metric definitions")
     lines.append("")
-    for key in _DEFINITION_KEYS:
-        lines.append(f"- **{key}**: {_DEFINITIONS[key]}")
+    lines += definition_lines(_DEFINITION_KEYS, _CONCEPTS)
     lines.append("")
     return "\n".join(lines)

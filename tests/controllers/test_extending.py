@@ -116,7 +116,7 @@ def test_bad_names_and_settings_exit_2_with_file_key_and_line(tmp_path, plugins,
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("body", "words"), [
-    ("x = 1\n", "registers no controller and no plant"),
+    ("x = 1\n", "registers no controller, plant or metric"),
     ("raise RuntimeError('boom')\n", "the plugin failed to import: RuntimeError: boom"),
     ("from hftpc_bench.controllers.registry import register\n"
      "from hftpc_bench.controllers.settings import ControllerSettings\n"

@@ -169,8 +169,11 @@ def test_json_safe() -> None:
 
 
 def test_definitions_cover_the_summary_metrics() -> None:
+    from hftpc_bench.evaluation.metric_catalog import metric
+
     for key in ("convergence_time_s", "chattering_interval", "error_range", "iae", "band"):
-        assert M.METRIC_DEFINITIONS[key]
+        assert metric(key).definition
+    assert M.METRIC_DEFINITIONS["error"]  # what the metrics are computed on
 
 
 def test_detector_raised_before_any_fault_is_a_false_alarm() -> None:

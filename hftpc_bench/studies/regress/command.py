@@ -47,12 +47,12 @@ from hftpc_bench.studies.regress.benchmark_set import (
 from hftpc_bench.studies.regress.deterministic import (
     CROSS_ENVIRONMENT,
     DETERMINISTIC_ITERATIONS,
-    HEADLINE_METRICS,
     METRIC_ATOL,
     METRIC_RTOL,
     TRAJ_ATOL,
     TRAJ_RTOL,
     compare_pair,
+    headline_metrics,
 )
 from hftpc_bench.studies.regress.measure import (
     CALIB_BLOCK,
@@ -213,7 +213,7 @@ def run_regress(baseline: Path | str = DEFAULT_BASELINE, *,
         "tolerances": {"trajectory_rtol": TRAJ_RTOL, "trajectory_atol": TRAJ_ATOL,
                        "trajectory_rule": "max|a-b| <= atol + rtol * max|baseline| per x, u",
                        "metric_rtol": METRIC_RTOL, "metric_atol": METRIC_ATOL,
-                       "metrics": list(HEADLINE_METRICS),
+                       "metrics": list(headline_metrics()),
                        "iterations_exact_for": sorted(DETERMINISTIC_ITERATIONS)},
         "timing": {"threshold": floor, "alpha": float(alpha),
                    "min_cpu_share": float(min_cpu_share),

@@ -13,6 +13,7 @@ import numpy as np
 
 from hftpc_bench.backends.qp import deterministic_iteration_backends
 from hftpc_bench.backends.sdp import SDP_DETERMINISTIC_ITERATIONS
+from hftpc_bench.evaluation.metric_catalog import Metric, metrics, ordered
 from hftpc_bench.reporting.cells import fmt_value
 
 #: tolerances of the deterministic gates (stored in the baseline, printed with the results)
@@ -20,9 +21,19 @@ TRAJ_RTOL = 1e-6
 TRAJ_ATOL = 1e-8
 METRIC_RTOL = 1e-6
 METRIC_ATOL = 1e-9
-HEADLINE_METRICS: tuple[str, ...] = ("iae", "ise", "convergence_time_s",
-                                     "convergence_time_faulty_s", "max_violation",
-                                     "detection_delay_s")
+
+
+def gated_metrics() -> list[Metric]:
+    """The metrics the gate compares with the baseline: those with a `gate` in the catalog
+    (evaluation/metric_catalog.py), in its report order."""
+    return ordered(m for m in metrics() if m.gate is not None)
+
+
+def headline_metrics() -> tuple[str, ...]:
+    """The keys of `gated_metrics`, as the baseline stores them."""
+    return tuple(m.key for m in gated_metrics())
+
+
 #: solvers whose iteration counts are reproducible on the same machine and build
 DETERMINISTIC_ITERATIONS = deterministic_iteration_backends() | SDP_DETERMINISTIC_ITERATIONS
 #: the trajectory and metric rtol when the environment differs from the baseline's (CPU
@@ -111,9 +122,11 @@ def trajectory_check(name: str, ctrl: str, group: str, base: Mapping[str, list],
                  f"max dev {dev:.3g} (tol {allowed:.3g})", ok, detail)
 
 
-def _metric_close(a: Any, b: Any, tol: Tolerances) -> bool:
+def _metric_close(a: Any, b: Any, tol: Tolerances, gate: str = "tolerance") -> bool:
     if a is None or b is None:
         return a is None and b is None
+    if gate == "exact":
+        return a == b
     return abs(float(a) - float(b)) <= tol.metric_atol + tol.metric_rtol * abs(float(b))
 
 
@@ -155,13 +168,15 @@ def compare_pair(name: str, ctrl: str, base: dict, cur: dict, env_same: bool,
                                                      if c.startswith("x_")}, cur["x"], tol))
     checks.append(trajectory_check(name, ctrl, "u", {c: v for c, v in traj.items()
                                                      if c.startswith("u_")}, cur["u"], tol))
-    for m in HEADLINE_METRICS:
-        b, a = base["metrics"].get(m), cur["metrics"].get(m)
-        ok = _metric_close(a, b, tol)
+    for m in gated_metrics():
+        b, a = base["metrics"].get(m.key), cur["metrics"].get(m.key)
+        ok = _metric_close(a, b, tol, m.gate or "tolerance")
         detail = ""
         if not ok and a is not None and b is not None:
             detail = f"change {float(a) - float(b):+.3g}"
-        checks.append(Check(name, ctrl, m, fmt_number(b), fmt_number(a), ok, detail))
+        elif not ok and m.key not in base["metrics"]:
+            detail = "not in the baseline"
+        checks.append(Check(name, ctrl, m.key, fmt_number(b), fmt_number(a), ok, detail))
     agree = cur["repeats_agree"]
     checks.append(Check(name, ctrl, "repeats agree", "yes",
                         "n/a (1 repeat)" if agree is None else ("yes" if agree else "no"),

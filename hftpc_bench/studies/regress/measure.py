@@ -28,7 +28,7 @@ from hftpc_bench.studies.regress.benchmark_set import (
     REPEAT_BUDGET_S,
     scenario_file,
 )
-from hftpc_bench.studies.regress.deterministic import HEADLINE_METRICS
+from hftpc_bench.studies.regress.deterministic import headline_metrics
 
 #: a step sample counts only when the thread had the CPU for this share of the step's wall time
 STEP_CPU_SHARE = 0.9
@@ -81,7 +81,7 @@ def _record(sc: Any, run: Any, steps: int) -> dict:
         "failed_steps": int(np.count_nonzero(np.asarray(log.failed[:n], bool))),
         "solver": _solver_of(sc, run.controller),
         "iterations": [int(v) for v in np.asarray(log.iterations[:n]).tolist()],
-        "metrics": {k: metrics.get(k) for k in HEADLINE_METRICS},
+        "metrics": {k: metrics.get(k) for k in headline_metrics()},
         "x": _channels(log.x, "x", n),
         "u": _channels(log.u, "u", n),
         "samples": clean_samples(cols, n),

@@ -13,10 +13,10 @@ from hftpc_bench.studies.regress.benchmark_set import CONTROLLERS, REPEAT_BUDGET
 from hftpc_bench.studies.regress.deterministic import (
     CROSS_ENVIRONMENT,
     DETERMINISTIC_ITERATIONS,
-    HEADLINE_METRICS,
     Check,
     fmt_counts,
     fmt_number,
+    headline_metrics,
 )
 from hftpc_bench.studies.regress.measure import CALIB_DESCRIPTION, STEP_CPU_SHARE
 from hftpc_bench.studies.regress.timing import TimingCheck, base_signal
@@ -205,7 +205,7 @@ def render_report(rep: RegressReport, verbose: bool = False) -> str:
     lines.append(f"deterministic gates: statuses, status counts, certified/uncertified/failed "
                  f"counts exact; trajectories max|a-b| <= atol + rtol*max|baseline| per x and u "
                  f"(rtol {traj_rtol:g}, atol {tol['trajectory_atol']:g}); metrics "
-                 f"{', '.join(HEADLINE_METRICS)} within rtol {metric_rtol:g}, "
+                 f"{', '.join(headline_metrics())} within rtol {metric_rtol:g}, "
                  f"atol {tol['metric_atol']:g}; iterations exact for "
                  f"{', '.join(sorted(DETERMINISTIC_ITERATIONS))} when the environment matches"
                  + widened)
@@ -277,7 +277,7 @@ def render_tables(rep: RegressReport, lines: list[str]) -> str:
             by = {c.check: c for c in cs}
             bad = [c for c in cs if not c.passed and not c.warn_only]
             warn = [c for c in cs if not c.passed and c.warn_only]
-            metrics_ok = all(by[m].passed for m in HEADLINE_METRICS if m in by)
+            metrics_ok = all(by[m].passed for m in headline_metrics() if m in by)
             counts_ok = all(by[k].passed for k in ("status counts", "certified steps",
                                                    "uncertified steps", "failed steps"))
             rows.append([name, ctrl, by["run status"].current,

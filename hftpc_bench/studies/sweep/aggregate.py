@@ -8,28 +8,39 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from hftpc_bench.evaluation.metric_catalog import metric, metrics, ordered
 from hftpc_bench.evaluation.timing import step_time_ratio
 from hftpc_bench.reporting.cells import fmt_value
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import pandas as pd
 
-#: metrics listed in aggregate.md (aggregate.json holds every numeric metric)
-TABLE_METRICS = ("metrics.iae", "metrics.ise", "metrics.convergence_time_s",
-                 "metrics.convergence_time_faulty_s", "metrics.max_violation",
-                 "metrics.fault_estimation_rms", "timing.step_ms.median",
-                 "timing.solve_ms.median", "failed_steps", "uncertified_steps")
-#: how aggregate.md names the metrics (the keys stay in aggregate.json and tasks.parquet)
+#: the columns aggregate.md lists after the catalog's metrics (aggregate.json holds every
+#: numeric metric), and how it names them (the keys stay in aggregate.json and tasks.parquet)
+OTHER_TABLE_COLUMNS = ("timing.step_ms.median", "timing.solve_ms.median", "failed_steps",
+                       "uncertified_steps")
 METRIC_LABELS = {
-    "metrics.iae": "IAE", "metrics.ise": "ISE",
-    "metrics.convergence_time_s": "Convergence time (s)",
-    "metrics.convergence_time_faulty_s": "Convergence time, faulty case (s)",
-    "metrics.max_violation": "Max constraint violation",
-    "metrics.fault_estimation_rms": "Fault estimation RMS",
     "timing.step_ms.median": "Step time median (ms)",
     "timing.solve_ms.median": "Solve time median (ms)",
     "failed_steps": "Failed steps", "uncertified_steps": "Uncertified steps",
 }
+
+
+def table_metrics() -> tuple[str, ...]:
+    """The columns aggregate.md lists: each catalog metric a sweep aggregates by its median
+    (evaluation/metric_catalog.py), then OTHER_TABLE_COLUMNS."""
+    chosen = ordered(m for m in metrics() if m.sweep == "median")
+    return tuple(f"metrics.{m.key}" for m in chosen) + OTHER_TABLE_COLUMNS
+
+
+def metric_label(column: str) -> str:
+    """How aggregate.md names a column: its metric's label, else METRIC_LABELS, else the key."""
+    key = column.removeprefix("metrics.")
+    if column.startswith("metrics.") and any(m.key == key for m in metrics()):
+        return metric(key).title
+    return METRIC_LABELS.get(column, column)
+
+
 #: shift (ms) of the shifted geometric mean of per-task median step times
 SGM_SHIFT_MS = 1.0
 
@@ -111,14 +122,14 @@ def markdown(agg: dict, tasks: pd.DataFrame | None, plan: dict) -> str:
                      f"{'—' if rate is None else f'{100 * rate:.0f} %'} | {sc} |")
     lines += ["", "## Metric distributions over tasks: median [p10, p90] (n finite)", "",
               "| metric | " + " | ".join(ctrls) + " |", "|---|" + "---:|" * len(ctrls)]
-    for m in TABLE_METRICS:
+    for m in table_metrics():
         cells = []
         for c in ctrls:
             s = (agg["controllers"][c].get("metrics") or {}).get(m)
             cells.append("—" if not s or not s["n"] else
                          f"{fmt_value(s['median'])} [{fmt_value(s['p10'])}, "
                          f"{fmt_value(s['p90'])}] ({s['n']})")
-        lines.append(f"| {METRIC_LABELS.get(m, m)} | " + " | ".join(cells) + " |")
+        lines.append(f"| {metric_label(m)} | " + " | ".join(cells) + " |")
     lines += _point_tables(tasks, plan, ctrls)
     lines += ["", f"Shifted geometric mean (shift {SGM_SHIFT_MS:g} ms) of the per-task median "
               "controller step time:", ""]
@@ -150,7 +161,7 @@ def _point_tables(tasks: pd.DataFrame | None, plan: dict, ctrls: list[str]) -> l
     if tasks is None or not len(tasks) or "point" not in tasks.columns:
         return []
     axes = plan.get("axes") or []
-    metrics = [m for m in TABLE_METRICS if m in tasks.columns]
+    columns = [m for m in table_metrics() if m in tasks.columns]
     out = ["", "## Per grid point", ""]
     for point, rows in tasks.groupby("point", sort=True):
         where = ", ".join(f"`{a['key']}` = {fmt_value(rows[a['column']].iloc[0])}"
@@ -161,13 +172,13 @@ def _point_tables(tasks: pd.DataFrame | None, plan: dict, ctrls: list[str]) -> l
         status = [str(by_ctrl[c]["run_status"].iloc[0]) if len(by_ctrl[c]) else "—"
                   for c in ctrls]
         out.append("| Run status | " + " | ".join(status) + " |")
-        for m in metrics:
+        for m in columns:
             cells = []
             for c in ctrls:
                 v = by_ctrl[c][m] if len(by_ctrl[c]) else None
                 cells.append("—" if v is None or len(v) == 0 or pd.isna(v.iloc[0])
                              else fmt_value(_scalar(v.iloc[0])))
-            out.append(f"| {METRIC_LABELS.get(m, m)} | " + " | ".join(cells) + " |")
+            out.append(f"| {metric_label(m)} | " + " | ".join(cells) + " |")
         out.append("")
     return out
 
