@@ -92,6 +92,14 @@ def test_registration_refuses_duplicates_and_keeps_shipped_metrics() -> None:
         C.Metric("not a key", lambda m: 0.0)
 
 
+def test_the_extending_guide_shows_the_itae_plugin() -> None:
+    """docs/extending.md's ITAE block is the plugin file the test below runs."""
+    guide = (Path(__file__).resolve().parents[2] / "docs" / "extending.md").read_text()
+    section = guide.split("## Adding a metric", 1)[1]
+    block = section.split("```python\n", 1)[1].split("```", 1)[0]
+    assert block.strip() and block in ITAE_PLUGIN.read_text()
+
+
 def _failed_checks(rep) -> dict[str, list]:
     out: dict[str, list] = {}
     for c in rep.checks:
