@@ -47,6 +47,7 @@ from hftpc_bench.evaluation.tracking import (
     output_interval,
     union_interval,
 )
+from hftpc_bench.plugins import note_registration
 
 __all__ = ["OUTPUT_UNIT", "REPORT_ORDER", "Metric", "MetricInputs", "UnknownMetricError",
            "metric", "metric_by_label", "metrics", "ordered", "register_metric",
@@ -307,8 +308,6 @@ def ordered(selected: Iterable[Metric], placed: Iterable[str] = ()) -> list[Metr
 def register_metric(record: Metric, *, replace: bool = False) -> Metric:
     """Add `record` to the catalog (after the others); a key that exists already is refused
     unless `replace` (then the record takes the old one's place). Returns the record."""
-    from hftpc_bench.plugins import note_registration
-
     if not isinstance(record, Metric):
         raise TypeError(f"register_metric takes a Metric record; got {type(record).__name__}")
     if record.key in _catalog and not replace:
