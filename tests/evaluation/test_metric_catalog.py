@@ -166,19 +166,19 @@ def test_adding_itae_is_one_record_and_one_function(itae_plugin, tmp_path, monke
     monkeypatch.setattr(command, "reference_code", no_reference)
     base = tmp_path / "baseline.json"
     scen = "kothare1996_angular"
-    rep = run_regress(base, scenarios=[scen], update=True, steps=20, noise_passes=1,
+    rep = run_regress(base, scenarios=[scen], update=True, steps=20, noise_passes=2,
                       repeats=1, reason="itae test")
     assert rep.updated and rep.exit_code == 0
     doc = json.loads(base.read_text())
     assert "itae" in doc["manifest"]["settings"]["tolerances"]["metrics"]
     for c in doc["scenarios"][scen]["controllers"].values():
         assert c["metrics"]["itae"] > 0
-    rep = run_regress(base, scenarios=[scen], steps=20, noise_passes=1, repeats=1)
+    rep = run_regress(base, scenarios=[scen], steps=20, repeats=1, max_passes=1)
     assert "itae" not in _failed_checks(rep)
     original = C.metric("itae")
     C.register_metric(replace(original, compute=lambda m: 1.01 * original.compute(m)),
                       replace=True)
-    rep = run_regress(base, scenarios=[scen], steps=20, noise_passes=1, repeats=1)
+    rep = run_regress(base, scenarios=[scen], steps=20, repeats=1, max_passes=1)
     failed = _failed_checks(rep)
     assert set(failed) == {"itae"}, failed
     assert all(c.detail.startswith("change +") for c in failed["itae"])
