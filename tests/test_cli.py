@@ -22,7 +22,7 @@ def test_version_and_module_entry_point():
     res = CliRunner().invoke(app, ["--version"])
     assert res.exit_code == 0 and res.output.strip() == f"hftpc-bench {__version__}"
     done = subprocess.run([sys.executable, "-m", "hftpc_bench", "--help"], capture_output=True,
-                          text=True, timeout=120)
+                          text=True, timeout=600)
     assert done.returncode == 0 and "Usage:" in done.stdout and "run" in done.stdout
 
 

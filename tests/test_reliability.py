@@ -596,7 +596,7 @@ def interrupted_runs(tmp_path_factory):
         time.sleep(1.5)  # some steps run
         proc.send_signal(sig)
     for sig, (out, proc) in procs.items():
-        stdout, stderr = proc.communicate(timeout=120)
+        stdout, stderr = proc.communicate(timeout=600)
         results[sig] = (out, proc.returncode, stdout, stderr)
     return results
 

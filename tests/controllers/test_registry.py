@@ -113,7 +113,7 @@ def test_an_installed_entry_point_registers_its_controller(tmp_path) -> None:
         "from hftpc_bench.controllers.registry import controller_names\n"
         "print(','.join(controller_names()))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=120)
+                         timeout=600)
     assert out.returncode == 0, out.stderr
     assert "ep-qp-mpc" in out.stdout.strip().split(",")
 

@@ -44,7 +44,10 @@ def test_a_reused_instance_runs_like_a_fresh_one(scenario, controller, steps) ->
 
 @pytest.mark.slow
 def test_info_names_the_solver_not_the_route() -> None:
-    sc = load_scenario(scenario_path("servo_network"))
+    # a scenario whose design solve Clarabel certifies: on servo_network the all-modes design
+    # LMI is infeasible, and the SCS fallback then grinds for a minute before the per-mode
+    # remedy (what this test checks does not need that)
+    sc = load_scenario(scenario_path("kothare1996_angular"))
     sc = with_settings(sc, "hftpc", fallback_solver="scs")
     info = make_controller("hftpc", sc).info()
     assert isinstance(info, ControllerInfo)

@@ -59,7 +59,7 @@ def _table_in_a_fresh_interpreter(summary_json: Path, hash_seed: str) -> str:
             "s = json.loads(open(sys.argv[1], encoding='utf-8').read()); "
             "sys.stdout.buffer.write(table_markdown(s, s['meta']).encode('utf-8'))")
     out = subprocess.run([sys.executable, "-c", code, str(summary_json)], capture_output=True,
-                         env={**os.environ, "PYTHONHASHSEED": hash_seed}, timeout=120)
+                         env={**os.environ, "PYTHONHASHSEED": hash_seed}, timeout=600)
     assert out.returncode == 0, out.stderr.decode(errors="replace")
     return out.stdout.decode("utf-8")
 

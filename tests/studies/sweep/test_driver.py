@@ -177,13 +177,15 @@ axes:
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     parts = out / "parts"
-    deadline = time.monotonic() + 60
+    # a guard against a hang, not a speed check: on a loaded 2-core machine the first part
+    # has taken over 60 s (a CPU-bound sweep worker among a dozen runnable processes)
+    deadline = time.monotonic() + 600
     while not list(parts.glob("*.parquet")):
         assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline, "no part file within 60 s"
+        assert time.monotonic() < deadline, "no part file within 600 s"
         time.sleep(0.05)
     proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=600)
     assert proc.returncode == 3, err
     assert "interrupted" in err and "of 5 tasks done" in err and "--resume" in err
     before = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in parts.glob("*.parquet")}
@@ -191,7 +193,7 @@ axes:
     assert json.loads((out / "manifest.json").read_text())["status"] == "interrupted"
 
     done = subprocess.run(cmd + ["--resume"], cwd=ROOT, env=env, capture_output=True,
-                          text=True, timeout=120)
+                          text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     after = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in parts.glob("*.parquet")}
     assert len(after) == 5

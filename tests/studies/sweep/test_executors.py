@@ -16,9 +16,9 @@ def test_abort_terminates_a_running_task():
     ex = LocalExecutor(1, task=time.sleep)  # the "task" sleeps for its spec's seconds
     try:
         fut = ex.submit(120)
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 600  # a hang guard, not a speed check
         while not ex.workers():
-            assert time.monotonic() < deadline, "no worker reported its pid within 60 s"
+            assert time.monotonic() < deadline, "no worker reported its pid within 600 s"
             time.sleep(0.05)
         procs = ex.workers()
         assert len(procs) == 1 and procs[0].is_alive() and not fut.done()
