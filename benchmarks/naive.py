@@ -12,10 +12,13 @@ both solve):
   (`state_scaling`) and by the norm s of the scaled state (the problem is homogeneous), the
   cost rows by om = gamma_hint^-1/2 with gamma_hint the naive controller's own previous
   scaled gamma (1 at the first solve);
-* the same Clarabel settings as hftpc's first attempt (`CLARABEL_FIRST`), then Clarabel's
-  defaults if that is not acceptable (hftpc's second attempt).
+* the same Clarabel settings as hftpc's: the option sets of Clarabel's record
+  (backends/sdp.py, `attempts`: `CLARABEL_FIRST`, then Clarabel's defaults if that is not
+  acceptable).
 
-The blocks are written out here on purpose, not taken from lmi_problem's builder. Everything
+The blocks are written out here on purpose, not taken from lmi_problem's builder, except the
+output-bound blocks, which have one builder (`output_bound_lmis`) so the baseline cannot
+drift from hftpc's problem there. Everything
 else (vertex sets, targets, the numpy certificate) is HFTPC's own, so a ratio of the two
 measures the solving path only: canonicalization every step and the textbook cone sizes,
 against the prebuilt direct path.
@@ -25,15 +28,18 @@ from __future__ import annotations
 
 import time
 import warnings
+from dataclasses import dataclass
 
 import cvxpy as cp
 import numpy as np
 
+from hftpc_bench.backends.sdp import sdp_backend
 from hftpc_bench.controllers.hftpc.certificate import certify
 from hftpc_bench.controllers.hftpc.lmi_problem import (
     MARGIN,
     VERTEX_MARGIN,
     KothareProblem,
+    output_bound_lmis,
     scaled_vertices,
     state_scaling,
 )
@@ -44,23 +50,34 @@ from hftpc_bench.controllers.hftpc.lmi_records import (
     SolveOutcome,
 )
 from hftpc_bench.controllers.hftpc.online import HFTPC
-from hftpc_bench.controllers.hftpc.solve_attempts import (
-    SOLVER_ATTEMPTS,
-    CertifiedSolve,
-    acceptable,
-)
+from hftpc_bench.controllers.hftpc.solve_attempts import CertifiedSolve, acceptable
+
+CLARABEL = sdp_backend("clarabel")  # the solver of the baseline, and its facts
 
 
 def _psd(M) -> cp.Constraint:
     return 0.5 * (M + M.T) >> 0
 
 
-def naive_solve(struct: LMIStructure, data: LMIData, gamma_hint: float = 1.0,
-                options: dict | None = None) -> tuple[SolveOutcome, float]:
-    """Build the textbook problem with constants in hftpc's scaled coordinates and solve it.
+@dataclass(frozen=True)
+class NaiveProblem:
+    """The textbook problem of one step, with its variables and the scalings to undo."""
 
-    Returns (outcome in the model's coordinates, the scaled gamma for the next hint)."""
-    t0 = time.perf_counter()
+    problem: cp.Problem
+    Q: cp.Variable
+    Y: cp.Variable
+    g: cp.Variable
+    W: cp.Variable | None
+    T: cp.Variable | None
+    X: cp.Variable | None
+    Z: cp.Variable | None
+    d: np.ndarray  # the state scaling (state_scaling)
+    sn: float  # the norm of the scaled state the data were divided by
+    om: float  # the cost rows' scale: gamma = g / om^2
+
+
+def naive_problem(struct: LMIStructure, data: LMIData, gamma_hint: float = 1.0) -> NaiveProblem:
+    """The textbook problem with constants in hftpc's scaled coordinates (module docstring)."""
     vs = struct.vset
     nz, m = vs.nz, vs.m
     d = state_scaling(struct)
@@ -120,22 +137,23 @@ def naive_solve(struct: LMIStructure, data: LMIData, gamma_hint: float = 1.0,
         pb = len(struct.y_rows)
         Z = cp.Variable((pb, pb), symmetric=True)
         Dy = np.diag(np.asarray(data.y_inv, float) * sn)
-        for j in range(vs.size):
-            Cb = Dy @ Cs[j][list(struct.y_rows)]
-            CAQBY = Cb @ (As[j] @ Q + Bs[j] @ Y)
-            if struct.lk:
-                CAdW = (Cb @ Ads[j]) @ W
-                M = cp.bmat([[Z, CAQBY, CAdW], [CAQBY.T, Q, z((nz, nz))],
-                             [CAdW.T, z((nz, nz)), W]])
-            else:
-                M = cp.bmat([[Z, CAQBY], [CAQBY.T, Q]])
-            cons.append(_psd(M))
-        cons.append(cp.diag(Z) <= 1.0 - MARGIN)
-    problem = cp.Problem(cp.Minimize(g), cons)
+        cons += output_bound_lmis(struct, (As, Bs, Ads, Cs), range(vs.size), Dy, Q, Y, W, Z)
+    return NaiveProblem(cp.Problem(cp.Minimize(g), cons), Q, Y, g, W, T, X, Z, d, sn, om)
+
+
+def naive_solve(struct: LMIStructure, data: LMIData, gamma_hint: float = 1.0,
+                options: dict | None = None) -> tuple[SolveOutcome, float]:
+    """Build the textbook problem with constants in hftpc's scaled coordinates and solve it.
+
+    Returns (outcome in the model's coordinates, the scaled gamma for the next hint)."""
+    t0 = time.perf_counter()
+    npb = naive_problem(struct, data, gamma_hint)
+    problem, Q, Y, g = npb.problem, npb.Q, npb.Y, npb.g
+    W, T, X, Z, d, sn, om = npb.W, npb.T, npb.X, npb.Z, npb.d, npb.sn, npb.om
     try:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-            problem.solve(solver=cp.CLARABEL, **(options or {}))
+            problem.solve(solver=CLARABEL.cvxpy_name, **(options or {}))
         status, err = str(problem.status), ""
     except Exception as exc:  # noqa: BLE001 - recorded like HFTPC does
         status, err = "solver_error", f"{type(exc).__name__}: {exc}"
@@ -156,7 +174,7 @@ def naive_solve(struct: LMIStructure, data: LMIData, gamma_hint: float = 1.0,
     stats = problem.solver_stats if not err else None
     st = getattr(stats, "solve_time", None)
     it = getattr(stats, "num_iters", None)
-    return SolveOutcome("clarabel", status, sol, float(st) if st is not None else wall,
+    return SolveOutcome(CLARABEL.name, status, sol, float(st) if st is not None else wall,
                         int(it) if it is not None else -1,
                         float(problem.compilation_time or np.nan) if not err else np.nan,
                         np.nan, wall, err, "naive-cvxpy"), g_scaled
@@ -172,13 +190,14 @@ class NaiveHFTPC(HFTPC):
         hints = self.__dict__.setdefault("_naive_hints", {})
         tried: list[str] = []
         first = None
-        for opts in SOLVER_ATTEMPTS["clarabel"]:
-            out, g = naive_solve(prob.struct, data, hints.get(id(prob), 1.0), opts)
+        for opts in CLARABEL.attempts:
+            out, g = naive_solve(prob.struct, data, hints.get(id(prob), 1.0), dict(opts))
             if np.isfinite(g) and g > 0:
                 hints[id(prob)] = g
             cert = certify(prob.struct, out.solution, data, self.settings.certificate_tol,
-                           radii="rejected") if out.solution else None
-            tried.append(f"clarabel:{out.status}")
+                           radii="rejected", scaled_tol=CLARABEL.certificate_scaled_tol) \
+                if out.solution else None
+            tried.append(f"{CLARABEL.name}:{out.status}")
             first = first or (out, cert)
             if acceptable(out, cert, self.settings.accept_certified_inaccurate):
                 return CertifiedSolve(out, cert, True, False, tried)
@@ -186,4 +205,4 @@ class NaiveHFTPC(HFTPC):
         return CertifiedSolve(out, cert, False, False, tried)
 
 
-__all__ = ["NaiveHFTPC", "naive_solve"]
+__all__ = ["NaiveHFTPC", "NaiveProblem", "naive_problem", "naive_solve"]

@@ -1,9 +1,11 @@
-"""Plugin files: extra controllers and plants in .py files named in HFTPC_BENCH_PLUGINS.
+"""Plugin files: extra controllers, plants and SDP solvers in .py files named in
+HFTPC_BENCH_PLUGINS.
 
 The CLI's `--plugin FILE.py` puts the files into the environment variable (os.pathsep
 between them), so fresh processes and pool workers load the same plugins as their parent.
 Each file is executed once per process; it registers through the public registries
-(`hftpc_bench.controllers.registry.register`, `hftpc_bench.world.plants.registry.register`).
+(`hftpc_bench.controllers.registry.register`, `hftpc_bench.world.plants.registry.register`,
+`hftpc_bench.backends.sdp.register_sdp_backend`).
 See docs/extending.md.
 """
 
@@ -120,7 +122,8 @@ def load_plugins() -> None:
                     else f"{type(exc).__name__}: {str(exc)[:300]}")
             raise InputError(f"the plugin failed to import: {what}", file=raw) from None
         if _registrations["count"] == before:
-            raise InputError("the plugin registers no controller and no plant (call "
-                             "hftpc_bench.controllers.registry.register or "
-                             "hftpc_bench.world.plants.registry.register; docs/extending.md)",
-                             file=raw)
+            raise InputError("the plugin registers no controller and no plant, nor an SDP "
+                             "solver (call hftpc_bench.controllers.registry.register, "
+                             "hftpc_bench.world.plants.registry.register or "
+                             "hftpc_bench.backends.sdp.register_sdp_backend; "
+                             "docs/extending.md)", file=raw)

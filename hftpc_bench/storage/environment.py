@@ -11,8 +11,9 @@ from importlib import metadata
 from pathlib import Path
 
 from hftpc_bench.backends.qp import backend_packages
+from hftpc_bench.backends.sdp import sdp_backend_packages
 
-VERSIONED = tuple(dict.fromkeys(("numpy", "scipy", "cvxpy", "qpsolvers", "clarabel", "scs",
+VERSIONED = tuple(dict.fromkeys(("numpy", "scipy", "cvxpy", "qpsolvers", *sdp_backend_packages(),
                                  *backend_packages(), "pandas", "pyarrow", "matplotlib")))
 
 

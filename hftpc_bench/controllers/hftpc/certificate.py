@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hftpc_bench.backends.sdp import CLARABEL_SCALED_TOL
 from hftpc_bench.controllers.hftpc.certified_bound import certified_bound
 from hftpc_bench.controllers.hftpc.lmi_records import (
     CertifyPlan,
@@ -212,15 +213,12 @@ def _scaled_min_eigs(p: CertifyPlan, S: np.ndarray, sol: LMISolution) -> np.ndar
     return np.linalg.eigvalsh(0.5 * (T + np.swapaxes(T, 1, 2)))[:, 0]
 
 
-#: tolerance of the check in the scale of the unknowns (`_scaled_min_eigs`). Measured on the
-#: shipped problems: a solve that lands on the strict-feasibility boundary carries the
-#: solver's feasibility residual (Clarabel 1e-8 in its own scaling), which reads up to
-#: 6e-5 after the congruence by a Q whose smallest eigenvalue is 5e-4 (Cuzzola spring-mass,
-#: pendulum); the infeasible points the check must reject read -4e-3 (x'Q^-1 x = 1.0087)
-#: and -5e-2 (the spring-mass vertex blocks at gamma 275.39). It screens for solver trouble;
-#: it is NOT a bound on the reported gamma (1e-4 in Q's scale can be ~2 % of gamma): the
-#: reported gamma and the bounds come from certified_bound.py, which is exact.
-SCALED_TOL = 1e-4
+#: default tolerance of the check in the scale of the unknowns (`_scaled_min_eigs`): the
+#: figure calibrated on Clarabel (backends/sdp.py's CLARABEL_SCALED_TOL says how). A solve
+#: is certified with its solver's own figure, its record's `certificate_scaled_tol`
+#: (solve_attempts.py). It screens for solver trouble; it is NOT a bound on the reported
+#: gamma: the reported gamma and the bounds come from certified_bound.py, which is exact.
+SCALED_TOL = CLARABEL_SCALED_TOL
 
 
 def certify(struct: LMIStructure, sol: LMISolution, data: LMIData,

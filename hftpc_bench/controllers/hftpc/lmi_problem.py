@@ -43,6 +43,7 @@ from typing import Any
 import cvxpy as cp
 import numpy as np
 
+from hftpc_bench.backends.sdp import ROUTES, sdp_backend
 from hftpc_bench.controllers.hftpc.lmi_records import (
     LMIData,
     LMISolution,
@@ -50,16 +51,11 @@ from hftpc_bench.controllers.hftpc.lmi_records import (
     SolveOutcome,
 )
 from hftpc_bench.controllers.hftpc.route_cvxpy import solve_cvxpy
-from hftpc_bench.controllers.hftpc.route_direct import (
-    TIME_LIMIT_SETTING,
-    ClarabelDirect,
-    solve_direct,
-)
+from hftpc_bench.controllers.hftpc.route_direct import ClarabelDirect, solve_direct
 from hftpc_bench.errors import DesignError
 
 Form = str  # "split" | "kothare"
-BACKENDS = ("auto", "direct", "cvxpy")
-SOLVER_TIME_LIMIT_KEY = {"clarabel": TIME_LIMIT_SETTING, "scs": "time_limit_secs"}
+BACKENDS = ("auto", *ROUTES)
 Y_BOUND2_CAP = 1e6  # cap of the squared scaled output bound of the L-K split form
 #: margin of the normalised constraints (docs/methods.md "What the certificate certifies"):
 #: the solve asks x'Q^-1 x (+ tr T) <= 1 - MARGIN and every normalised bound <= 1 - MARGIN.
@@ -122,6 +118,36 @@ def scaled_vertices(vs: Any, d: np.ndarray) -> tuple[list, list, list, list]:
     Ads = [a * d[None, :] / d[:, None] for a in vs.Ad]
     Cs = [c * d[None, :] for c in vs.C]
     return As, Bs, Ads, Cs
+
+
+def output_bound_lmis(struct: LMIStructure, verts: tuple[list, list, list, list], rows: Any,
+                      Dy: Any, Q: Any, Y: Any, W: Any, Z: Any) -> list[cp.Constraint]:
+    """The normalised output-bound LMIs (docs/formulations.md section 2), one block per
+    vertex in `rows`, then diag(Z) <= 1 - MARGIN:
+
+        [Z, Dy C (A_j Q + B_j Y); ., Q] >= 0, and for L-K
+        [Z, Dy C (A_j Q + B_j Y), Dy C Ad_j W; ., Q, 0; ., 0, W] >= 0,
+
+    with `verts` the (A, B, Ad, C) vertex lists in the problem's coordinates
+    (scaled_vertices) and Dy the diagonal of inverse bounds (a cvxpy Parameter's diag in
+    KothareProblem, numbers in the naive baseline, benchmarks/naive.py): one builder, so
+    the two cannot drift apart."""
+    Avs, Bvs, Advs, Cvs = verts
+    nz = struct.vset.nz
+    zero = np.zeros((nz, nz))
+    cons: list[cp.Constraint] = []
+    for j in rows:
+        Cb = Cvs[j][list(struct.y_rows)]
+        CAQBY = Dy @ (Cb @ (Avs[j] @ Q + Bvs[j] @ Y))
+        CAd = Cb @ Advs[j]
+        if struct.lk:
+            CAdW = Dy @ (CAd @ W)
+            M = cp.bmat([[Z, CAQBY, CAdW], [CAQBY.T, Q, zero], [CAdW.T, zero, W]])
+        else:
+            M = cp.bmat([[Z, CAQBY], [CAQBY.T, Q]])
+        cons.append(_psd(M))
+    cons.append(cp.diag(Z) <= 1.0 - MARGIN)
+    return cons
 
 
 def state_scaling(struct: LMIStructure, clip: float = 1e3) -> np.ndarray:
@@ -308,19 +334,8 @@ class KothareProblem:
             else:
                 y_inv = cp.Parameter(pb, nonneg=True, name="y_inv")
                 self.y_inv = y_inv
-                Dy = cp.diag(y_inv)
-                for j in rows:
-                    Cb = Cvs[j][list(struct.y_rows)]
-                    CAQBY = Dy @ (Cb @ (Avs[j] @ Q + Bvs[j] @ Y))
-                    CAd = Cb @ Advs[j]
-                    if struct.lk:
-                        CAdW = Dy @ (CAd @ W)
-                        M = cp.bmat([[Z, CAQBY, CAdW], [CAQBY.T, Q, z((nz, nz))],
-                                     [CAdW.T, z((nz, nz)), W]])
-                    else:
-                        M = cp.bmat([[Z, CAQBY], [CAQBY.T, Q]])
-                    cons.append(_psd(M))
-                cons.append(cp.diag(Z) <= 1.0 - MARGIN)
+                cons += output_bound_lmis(struct, (Avs, Bvs, Advs, Cvs), rows, cp.diag(y_inv),
+                                          Q, Y, W, Z)
         if struct.nested:
             Qp = cp.Parameter((nz, nz), name="Q_prev")
             self.Q_prev = Qp
@@ -427,10 +442,8 @@ class KothareProblem:
 
     @staticmethod
     def backend_for(solver: str, backend: str = "auto") -> str:
-        """The backend a solve with `solver` uses: direct exists for Clarabel only."""
-        if backend not in BACKENDS:
-            raise ValueError(f"unknown backend '{backend}'; known: {', '.join(BACKENDS)}")
-        return "direct" if (backend in ("auto", "direct") and solver == "clarabel") else "cvxpy"
+        """The backend a solve with `solver` uses: direct where the solver's record has it."""
+        return sdp_backend(solver).route(backend)
 
     def direct(self) -> ClarabelDirect:
         """The direct route's Clarabel data, built on first use."""
@@ -451,16 +464,17 @@ class KothareProblem:
         Both backends go through `self.problem.solve` (the direct one as a registered cvxpy
         solve method), so there is one entry point to observe or replace.
         """
-        which = self.backend_for(solver, backend)
+        rec = sdp_backend(solver)
+        which = rec.route(backend)
         opts = dict(options or {})
-        key = SOLVER_TIME_LIMIT_KEY.get(solver)
+        key = rec.time_limit_option
         if time_limit_s is not None and key:
             opts[key] = float(time_limit_s)
         t0 = time.perf_counter()
         if which == "direct":
-            out = solve_direct(self, data, opts, t0)
+            out = solve_direct(self, data, opts, t0, rec)
         else:
-            out = solve_cvxpy(self, data, solver, opts, warm_start, t0)
+            out = solve_cvxpy(self, data, rec, opts, warm_start, t0)
         self.n_solves += 1
         g = getattr(self, "last_scaled_gamma", float("nan"))
         if out.solution is not None and np.isfinite(g) and g > 0:
@@ -481,5 +495,5 @@ def settle_gc() -> None:
     gc.freeze()
 
 
-__all__ = ["BACKENDS", "SOLVER_TIME_LIMIT_KEY", "KothareProblem", "output_rows_unique",
+__all__ = ["BACKENDS", "KothareProblem", "output_bound_lmis", "output_rows_unique",
            "settle_gc", "state_scaling"]

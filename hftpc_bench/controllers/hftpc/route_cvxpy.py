@@ -1,7 +1,8 @@
 """The cvxpy route of the LMI problem: `problem.solve` with any installed SDP solver.
 
-docs/formulations.md section 2. Used for every solver but Clarabel, and for Clarabel when the
-backend "cvxpy" is asked for; cvxpy canonicalizes the DPP problem and calls the solver.
+docs/formulations.md section 2. Used for every solver whose record (backends/sdp.py) has no
+direct route, and for Clarabel when the backend "cvxpy" is asked for; cvxpy canonicalizes the
+DPP problem and calls the solver by the record's `cvxpy_name`.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from typing import Protocol
 import cvxpy as cp
 import numpy as np
 
+from hftpc_bench.backends.sdp import SDPBackend
 from hftpc_bench.controllers.hftpc.lmi_records import LMIData, LMISolution, SolveOutcome
 
 
@@ -29,18 +31,18 @@ class CvxpyProgram(Protocol):
     def to_solution(self, get: Callable[[str], np.ndarray | None]) -> LMISolution | None: ...
 
 
-def solve_cvxpy(kp: CvxpyProgram, data: LMIData, solver: str, opts: dict, warm_start: bool,
-                t0: float) -> SolveOutcome:
-    """One solve through cvxpy; failure is an outcome (status 'solver_error')."""
+def solve_cvxpy(kp: CvxpyProgram, data: LMIData, rec: SDPBackend, opts: dict,
+                warm_start: bool, t0: float) -> SolveOutcome:
+    """One solve through cvxpy with the solver of `rec`; failure is an outcome (status
+    'solver_error'). cvxpy's warm start only where the record says it helps
+    (`cvxpy_warm_start`: not Clarabel's)."""
     kp.set_data(data)
-    # Clarabel is an interior-point method: cvxpy's warm start only re-uses the solver
-    # object through update(), and Clarabel then reports the *earlier* setup time again
-    # in every solve_time. A fresh object makes its reported time this call's own.
-    warm = bool(warm_start and solver != "clarabel")
+    solver = rec.name
+    warm = bool(warm_start and rec.cvxpy_warm_start)
     try:
         with warnings.catch_warnings():  # the status is recorded; no console noise
             warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-            kp.problem.solve(solver=solver.upper(), warm_start=warm, **opts)
+            kp.problem.solve(solver=rec.cvxpy_name, warm_start=warm, **opts)
         status, err = str(kp.problem.status), ""
     except Exception as exc:  # cvxpy.SolverError, numerical errors inside a backend
         status, err = "solver_error", f"{type(exc).__name__}: {exc}"

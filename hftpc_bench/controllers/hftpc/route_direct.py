@@ -19,6 +19,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as spa
 
+from hftpc_bench.backends.sdp import SDPBackend, sdp_backend
 from hftpc_bench.controllers.hftpc.lmi_records import LMIData, LMISolution, SolveOutcome
 from hftpc_bench.errors import DesignError
 
@@ -28,8 +29,9 @@ DIRECT_METHOD = "hftpc_clarabel_direct"  # name of the registered cvxpy solve me
 # machine whose cores are shared) and no presolve (it only drops infinite bounds, of which
 # these problems have none, and it would forbid data updates)
 DIRECT_DEFAULTS: dict[str, Any] = {"max_threads": 1, "presolve_enable": False}
-TIME_LIMIT_SETTING = "time_limit"  # Clarabel's own time-limit setting
-# Clarabel solver objects kept per problem (one per option set: SOLVER_ATTEMPTS has two)
+# Clarabel's own time-limit setting, from its record (backends/sdp.py)
+TIME_LIMIT_SETTING = sdp_backend("clarabel").time_limit_option
+# Clarabel solver objects kept per problem (one per option set: its record has two attempts)
 MAX_SOLVER_OBJECTS = 4
 DENSE_MAP_MAX = 200_000  # entries of the parameter -> (A, b) map kept dense
 # cvxpy's word for each Clarabel status (as cvxpy's own Clarabel interface maps them)
@@ -55,8 +57,12 @@ class DirectProgram(Protocol):
     def to_solution(self, get: Callable[[str], np.ndarray | None]) -> LMISolution | None: ...
 
 
-def solve_direct(kp: DirectProgram, data: LMIData, opts: dict, t0: float) -> SolveOutcome:
-    """One solve by the direct route; failure is an outcome (status 'solver_error')."""
+def solve_direct(kp: DirectProgram, data: LMIData, opts: dict, t0: float,
+                 rec: SDPBackend | None = None) -> SolveOutcome:
+    """One solve by the direct route; failure is an outcome (status 'solver_error'). The
+    outcome names the solver of `rec` (a record with the direct route: Clarabel under its
+    own or another name; default the shipped Clarabel record)."""
+    solver = (rec or sdp_backend("clarabel")).name
     _register_direct()
     try:
         direct = kp.direct()
@@ -67,10 +73,10 @@ def solve_direct(kp: DirectProgram, data: LMIData, opts: dict, t0: float) -> Sol
         res, err = None, f"{type(exc).__name__}: {exc}"
     wall = time.perf_counter() - t0
     if res is None:
-        return SolveOutcome("clarabel", "solver_error", None, wall, -1, float("nan"),
+        return SolveOutcome(solver, "solver_error", None, wall, -1, float("nan"),
                             float("nan"), wall, err, "direct")
     sol = kp.to_solution(res.value) if res.has_solution else None
-    return SolveOutcome("clarabel", res.status, sol, res.solver_s, res.iterations,
+    return SolveOutcome(solver, res.status, sol, res.solver_s, res.iterations,
                         float("nan"), res.setup_s, wall, "", "direct", res.reported_s)
 
 

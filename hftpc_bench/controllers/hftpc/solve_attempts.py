@@ -3,7 +3,9 @@
 docs/formulations.md section 2 and docs/methods.md. A solve counts only when the solver's
 status is "optimal" (or, if allowed, "optimal_inaccurate") AND the numpy certificate
 (certificate.py) holds; otherwise the next attempt (other options, then the fallback
-solver) is tried, within the step's one time budget.
+solver) is tried, within the step's one time budget. The option sets of a solver and the
+tolerance of the certificate's scaled check are its record's (backends/sdp.py: `attempts`,
+`certificate_scaled_tol`).
 """
 
 from __future__ import annotations
@@ -11,35 +13,20 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+from hftpc_bench.backends.sdp import sdp_backend
 from hftpc_bench.controllers.hftpc.certificate import Certificate, certify
 from hftpc_bench.controllers.hftpc.lmi_problem import KothareProblem
 from hftpc_bench.controllers.hftpc.lmi_records import LMIData, SolveOutcome
 
-# Options tried in turn for one solver before the configured fallback solver. Clarabel first
-# without chordal decomposition (these small dense LMIs do not decompose; it only costs) and
-# without its Ruiz equilibration: a PSD cone can only be scaled as a whole, which undoes the
-# scaling lmi_problem applies inside the cones (measured on the pendulum's L-K problem: with
-# equilibration NumericalError after 11-13 iterations, without it solved in ~20). The data
-# are then updated in place from step to step. The duality gap is asked to 1e-7 (relative
-# and absolute; Clarabel's default 1e-8): gamma is then within 1e-7 of its optimum and the
-# pendulum's solves take 23 instead of 25 iterations (median, 25 captured steps); feasibility
-# keeps Clarabel's 1e-8. No iterative refinement of the KKT solves: same iteration counts,
-# gammas and certificates on every shipped problem, 15-45 % less time per solve (its
-# accuracy is what the numpy certificate checks). If that attempt fails, once more with
-# Clarabel's defaults (equilibration, refinement, chordal decomposition) from a fresh object.
-CLARABEL_FIRST = {"chordal_decomposition_enable": False, "equilibrate_enable": False,
-                  "tol_gap_rel": 1e-7, "tol_gap_abs": 1e-7,
-                  "iterative_refinement_enable": False}
-SOLVER_ATTEMPTS: dict[str, tuple[dict, ...]] = {"clarabel": (CLARABEL_FIRST, {})}
-
 
 def solver_attempts(solver: str, fallback: str | None = None,
                     extra: dict[str, dict] | None = None) -> list[tuple[str, dict, bool, bool]]:
-    """(solver, options, warm start, is the fallback) in the order they are tried."""
+    """(solver, options, warm start, is the fallback) in the order they are tried: each
+    solver's record's option sets (`attempts`), with `extra[solver]` on top of each."""
     names = [solver] + ([fallback] if fallback and fallback != solver else [])
     out = []
     for k, name in enumerate(names):
-        for i, opts in enumerate(SOLVER_ATTEMPTS.get(name, ({},))):
+        for i, opts in enumerate(sdp_backend(name).attempts):
             out.append((name, {**opts, **(extra or {}).get(name, {})}, i == 0, k > 0))
     return out
 
@@ -96,7 +83,8 @@ def certified_solve(prob: KothareProblem, data: LMIData,
             budget = max(budget, 1e-4)
         out = prob.solve(data, name, budget, opts, warm_start=warm, backend=backend)
         t_cert = time.perf_counter()
-        cert = certify(prob.struct, out.solution, data, tol, radii="rejected") \
+        cert = certify(prob.struct, out.solution, data, tol, radii="rejected",
+                       scaled_tol=sdp_backend(name).certificate_scaled_tol) \
             if out.solution else None
         certify_s += time.perf_counter() - t_cert
         spent[0] += out.solve_time_s
@@ -114,5 +102,5 @@ def certified_solve(prob: KothareProblem, data: LMIData,
 
 
 
-__all__ = ["CLARABEL_FIRST", "SOLVER_ATTEMPTS", "CertifiedSolve", "acceptable",
+__all__ = ["CertifiedSolve", "acceptable",
            "certified_solve", "solver_attempts"]

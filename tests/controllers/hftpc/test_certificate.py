@@ -7,11 +7,11 @@ import dataclasses
 import numpy as np
 import pytest
 
+from hftpc_bench.backends.sdp import CLARABEL_FIRST
 from hftpc_bench.controllers.hftpc.certificate import SCALED_TOL, certify
 from hftpc_bench.controllers.hftpc.lmi_problem import KothareProblem
 from hftpc_bench.controllers.hftpc.lmi_records import LMIData, LMISolution
 from hftpc_bench.controllers.hftpc.online import build
-from hftpc_bench.controllers.hftpc.solve_attempts import CLARABEL_FIRST
 from hftpc_bench.controllers.hftpc.step_data import lmi_structure, scaled_data
 from hftpc_bench.controllers.hftpc.textbook_blocks import lmi_blocks
 from hftpc_bench.spec.scenario import load_scenario

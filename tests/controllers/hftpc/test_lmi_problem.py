@@ -7,11 +7,11 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
+from hftpc_bench.backends.sdp import CLARABEL_FIRST
 from hftpc_bench.controllers.hftpc.certificate import certify
 from hftpc_bench.controllers.hftpc.lmi_problem import KothareProblem, state_scaling
 from hftpc_bench.controllers.hftpc.online import HFTPC, build
 from hftpc_bench.controllers.hftpc.polytope import build_vertex_set
-from hftpc_bench.controllers.hftpc.solve_attempts import CLARABEL_FIRST
 from hftpc_bench.controllers.hftpc.step_data import lmi_structure
 from hftpc_bench.model.records import with_settings
 from hftpc_bench.spec.scenario import load_scenario, load_scenario_text

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 import scipy.sparse as spa
 
+from hftpc_bench.backends.sdp import CLARABEL_FIRST
 from hftpc_bench.controllers.hftpc.lmi_problem import KothareProblem
 from hftpc_bench.controllers.hftpc.lmi_records import LMIData
 from hftpc_bench.controllers.hftpc.online import HFTPC, build
 from hftpc_bench.controllers.hftpc.route_direct import MAX_SOLVER_OBJECTS
-from hftpc_bench.controllers.hftpc.solve_attempts import CLARABEL_FIRST
 from hftpc_bench.controllers.hftpc.step_data import scaled_data
 from hftpc_bench.model.records import with_settings
 from hftpc_bench.spec.scenario import load_scenario
