@@ -72,3 +72,46 @@ def test_comparison_is_over_the_steps_both_solved() -> None:
     assert out["gamma_rel_diff_max"] == pytest.approx(2e-4)
     assert out["gamma_agree_1e-3"] is True
     assert out["naive_status_counts"] == {"failed_kept_previous": 1, "optimal": 3}
+
+
+def _set_variables(kp, values: dict[str, np.ndarray]) -> None:
+    """Give KothareProblem's vector variables the values of the matrices in `values`."""
+    for name, M in values.items():
+        v, _shape, E = kp.variables[name]
+        v.value = M if E is None else (E.T @ M.reshape(-1, order="F")) / E.sum(axis=0)
+
+
+@pytest.mark.parametrize("method", ["augmented", "lk"])
+def test_naive_baseline_and_hftpc_build_the_same_output_blocks(method: str) -> None:
+    """The pendulum's faulty vertex set at x(0): the output-bound LMIs of the naive problem
+    and of hftpc's textbook-form problem are the same matrices at the same Q, Y, W, Z."""
+    from benchmarks.naive import naive_problem
+    from hftpc_bench.controllers.hftpc.lmi_problem import KothareProblem
+    from tests.controllers.hftpc.lmi_cases import pendulum_step_data
+
+    struct, data, _ = pendulum_step_data(method)
+    assert struct.y_rows and struct.lk == (method == "lk")
+    kp = KothareProblem(struct, form="kothare")
+    kp.set_data(data)
+    nb = naive_problem(struct, data, kp.gamma_hint)
+    vs, pb = struct.vset, len(struct.y_rows)
+    rng = np.random.default_rng(0)
+
+    def spd(k: int) -> np.ndarray:
+        G = rng.standard_normal((k, k))
+        return G @ G.T + k * np.eye(k)
+
+    values = {"Q": spd(vs.nz), "Y": rng.standard_normal((vs.m, vs.nz)), "Z": spd(pb)}
+    if struct.lk:
+        values["W"] = spd(vs.nz)
+    _set_variables(kp, values)
+    for name, M in values.items():
+        getattr(nb, name).value = M
+    n_out = vs.size + 1  # one block per vertex, then diag(Z) <= 1 - MARGIN: the last ones
+    ours, theirs = kp.problem.constraints[-n_out:], nb.problem.constraints[-n_out:]
+    order = pb + vs.nz * (2 if struct.lk else 1)
+    assert all(c.args[0].shape == (order, order) for c in ours[:-1])
+    for a, b in zip(ours, theirs, strict=True):
+        A, B = np.asarray(a.args[0].value), np.asarray(b.args[0].value)
+        assert A.shape == B.shape and np.abs(A).max() > 0
+        assert np.allclose(A, B, rtol=1e-12, atol=1e-12 * np.abs(A).max())

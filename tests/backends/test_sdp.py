@@ -3,10 +3,17 @@ errors for unknown names, a registered record's facts reaching a real hftpc run.
 
 from __future__ import annotations
 
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
 from types import MappingProxyType
 
 import cvxpy as cp
 import numpy as np
+import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
@@ -143,3 +150,37 @@ def test_an_hftpc_run_uses_a_registered_records_facts(scs_coarse, monkeypatch) -
     assert int(np.sum(log.certified)) >= 3  # SCS at 1e-6 solves Kothare's example
     gammas = np.asarray(log.gamma, float)
     assert np.isfinite(gammas).sum() >= 3
+
+
+def _cli_run(tmp_path: Path, plugin: Path, solver: str) -> Path:
+    """`hftpc-bench run` in a fresh process, hftpc only, 6 steps; the run directory."""
+    out = tmp_path / f"run-{solver}"
+    env = {**os.environ, "MPLBACKEND": "Agg", "HFTPC_BENCH_CACHE": str(tmp_path / "cache")}
+    env.pop("HFTPC_BENCH_PLUGINS", None)
+    res = subprocess.run([sys.executable, "-m", "hftpc_bench", "run", str(ANGULAR), "--plugin",
+                          str(plugin), "--controller", "hftpc", "--sdp-solver", solver,
+                          "--steps", "6", "--no-plots", "--quiet", "--out", str(out)],
+                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    return out
+
+
+@pytest.mark.slow
+def test_the_documented_sdp_solver_plugin_runs_through_the_cli(tmp_path) -> None:
+    """docs/extending.md's record, as a plugin file: the run solves with it (its name in the
+    manifest, the cvxpy route) and its tighter tolerances take SCS more iterations on every
+    step than SCS's own record, with the same certified steps."""
+    text = (ROOT / "docs" / "extending.md").read_text(encoding="utf-8")
+    found = re.search(r"<!-- extending-example: sdp-solver -->\s*```python\n(.*?)```", text,
+                      re.S)
+    assert found, "no sdp-solver example in docs/extending.md"
+    plugin = tmp_path / "scs_tight.py"
+    plugin.write_text(found.group(1), encoding="utf-8")
+    tight, plain = _cli_run(tmp_path, plugin, "scs-tight"), _cli_run(tmp_path, plugin, "scs")
+    manifest = json.loads((tight / "manifest.json").read_text())
+    assert manifest["solvers_used"] == {"hftpc": "scs-tight"}
+    design = json.loads((tight / "summary.json").read_text())["controllers"]["hftpc"]["design"]
+    assert design["sdp_solver"] == "scs-tight" and design["backend"] == "cvxpy"
+    a, b = pd.read_parquet(tight / "steps.parquet"), pd.read_parquet(plain / "steps.parquet")
+    assert len(a) == len(b) == 6 and a.certified.all() and b.certified.all()
+    assert (a.iterations.to_numpy() > b.iterations.to_numpy()).all()
