@@ -56,7 +56,8 @@ class HFTPCSettings(ReblendSettings):
     certificate_tol: FiniteFloat = Field(1e-6, gt=0)  # relative smallest eigenvalue accepted
     per_mode_remedy: bool = True  # if the all-modes set is infeasible, solve per active mode
     time_limit_s: FiniteFloat | None = Field(None, gt=0)  # the step's solve budget
-    backend: Literal["auto", "direct", "cvxpy"] = "auto"  # auto: direct for clarabel
+    # auto: direct where the solver's record has it (backends/sdp.py: Clarabel), else cvxpy
+    backend: Literal["auto", "direct", "cvxpy"] = "auto"
     # regulate to the reference trajectory or the static target (as qp-mpc's `target`)
     target: Literal["trajectory", "static", "auto"] = "auto"
     # the reference samples beyond k the trajectory target is computed over (20: the value
