@@ -1,4 +1,6 @@
-"""Augmented-state fault observer (docs/formulations.md section 5) and the fault detector.
+"""Augmented-state fault observer (docs/formulations.md section 5), registered as the
+observer designs `kalman`, `poles` and `lmi` (estimation/registry.py): one estimator, three
+ways of computing its gain.
 
 z = [x; f] with f the additive actuator fault (through E) or the additive sensor fault,
 modelled as a random walk. Filter form: the controller at step k gets x(k|k), f(k|k).
@@ -8,23 +10,19 @@ Delayed states enter as known inputs Ad x_hat(k-d_nom) (d_nom = the delay bounds
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import solve_discrete_are
 from scipy.signal import place_poles
 
 from hftpc_bench.errors import DesignError
+from hftpc_bench.estimation.base import Estimate
+from hftpc_bench.estimation.registry import SettingsProblem, register
 from hftpc_bench.model.records import ControllerModel, Mode, ObserverSettings
 from hftpc_bench.model.systems import unobservable_modes
 
-
-@dataclass(frozen=True, slots=True)
-class Estimate:
-    x_hat: np.ndarray
-    fa_hat: np.ndarray  # (m,) zeros unless the observer estimates actuator faults
-    fs_hat: np.ndarray  # (p,) zeros unless it estimates sensor faults
-    residual: float  # ||y - C z(k|k-1)||
+#: the gain designs of the augmented observer (the `observer.design` names it registers)
+DESIGNS = ("kalman", "poles", "lmi")
 
 
 def augmented_pair(mode: Mode, estimate: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -77,8 +75,11 @@ def _filter_gain(Abar, Cbar, settings: ObserverSettings, n: int, mode_name: str)
             raise DesignError(f"observer design 'poles' needs {N} poles (augmented state), got "
                               f"{len(poles)}")
         L = place_poles(Abar.T, Cbar.T, poles).gain_matrix.T
-    else:
+    elif settings.design == "lmi":
         L = _lmi_predictor_gain(Abar, Cbar, settings.decay_rate)
+    else:
+        raise DesignError(f"the augmented fault observer has no design '{settings.design}' "
+                          f"(its designs: {', '.join(DESIGNS)})")
     try:
         return np.linalg.solve(Abar, L)
     except np.linalg.LinAlgError:
@@ -117,17 +118,6 @@ class AugmentedFaultObserver:
         self.d_nom = model.delay.nominal
         self.hist: deque[np.ndarray] = deque([np.array(x0_hat, float)] * (self.d_nom + 1),
                                              maxlen=self.d_nom + 1)
-        self.measured = settings.design == "measured_state"
-        if self.measured:
-            for md in model.modes:
-                if np.linalg.matrix_rank(md.C) < self.n:
-                    raise DesignError(f"observer design 'measured_state' needs the whole state "
-                                      f"measured, but C of mode '{md.name}' has rank "
-                                      f"{np.linalg.matrix_rank(md.C)} < {self.n}")
-            if settings.estimate != "none":
-                raise DesignError("observer design 'measured_state' estimates no faults; set "
-                                  "observer.estimate: none")
-            return
         problems = detectability_report(model, settings.estimate)
         if problems:
             raise DesignError("; ".join(problems) + ". Choose observer.estimate: none (or a "
@@ -153,11 +143,6 @@ class AugmentedFaultObserver:
         return (*parts, M, Ad, c)
 
     def step(self, y: np.ndarray, u_prev: np.ndarray, k: int, weights: np.ndarray) -> Estimate:
-        if self.measured:
-            md = self.model.modes[int(np.argmax(weights))]
-            x_hat = np.linalg.lstsq(md.C, y, rcond=None)[0]
-            self.hist.appendleft(x_hat)
-            return Estimate(x_hat, np.zeros(self.m), np.zeros(self.p), 0.0)
         Abar, Bbar, Cbar, M, Ad, c = self._blend(weights)
         if self.started:
             known = np.zeros(self.N)
@@ -176,20 +161,32 @@ class AugmentedFaultObserver:
         return Estimate(x_hat, np.array(fa), np.array(fs), float(np.linalg.norm(innovation)))
 
 
-class FaultDetector:
-    """Fires when ||f_hat|| stays above `threshold` for `hold` consecutive steps; then latches."""
+def _pole_problems(settings: ObserverSettings, model: ControllerModel) -> list[SettingsProblem]:
+    """Design `poles` with poles given: one per augmented state, none repeated more often
+    than there are outputs (place_poles cannot place it)."""
+    poles = settings.poles
+    if settings.design != "poles" or not poles:
+        return []
+    n_aug = model.n + {"actuator": model.m, "sensor": model.p}.get(settings.estimate, 0)
+    if len(poles) != n_aug:
+        return [SettingsProblem(f"observer design 'poles' needs {n_aug} poles (the augmented "
+                                f"state with estimate '{settings.estimate}'), found "
+                                f"{len(poles)}", ("poles",), dimension=True)]
+    worst = max(poles.count(v) for v in poles)
+    if worst > model.p:
+        return [SettingsProblem(f"a pole repeated {worst} times cannot be placed with "
+                                f"{model.p} output(s)", ("poles",))]
+    return []
 
-    def __init__(self, threshold: float, hold: int) -> None:
-        self.threshold = threshold
-        self.hold = hold
-        self.count = 0
-        self.fired_at: int | None = None
 
-    def step(self, f_hat: np.ndarray, k: int) -> bool:
-        if self.fired_at is not None:
-            return True
-        self.count = self.count + 1 if float(np.linalg.norm(f_hat)) > self.threshold else 0
-        if self.count >= self.hold:
-            self.fired_at = k
-            return True
-        return False
+def _detectability(model: ControllerModel, settings: ObserverSettings) -> list[str]:
+    return detectability_report(model, settings.estimate)
+
+
+def _augmented(model: ControllerModel, settings: ObserverSettings,
+               x0_hat: np.ndarray) -> AugmentedFaultObserver:
+    return AugmentedFaultObserver(model, settings, x0_hat)
+
+
+for _design in DESIGNS:
+    register(_design, check=_pole_problems, warnings=_detectability)(_augmented)

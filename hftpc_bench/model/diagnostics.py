@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hftpc_bench.estimation.observer import detectability_report
+from hftpc_bench.estimation.registry import estimator_entry
 from hftpc_bench.model.records import Scenario
 from hftpc_bench.model.systems import ctrb_rank, obsv_rank, spectral_radius, uncontrollable_modes
 
@@ -47,8 +47,8 @@ def diagnose(sc: Scenario) -> Diagnosis:
         ro = obsv_rank(md.A, md.C)
         if ro < n:
             d.warnings.append(f"{label} is not observable from y (rank {ro} of {n})")
-    if sc.observer.design != "measured_state":
-        d.warnings.extend(detectability_report(model, sc.observer.estimate))
+    # what the estimator design says of the model (the augmented observer: detectability)
+    d.warnings.extend(estimator_entry(sc.observer.design).warnings(model, sc.observer))
     if model.delay.delayed:
         d.facts.append(f"state delay in [{model.delay.d_min}, {model.delay.d_max}] samples")
     if np.any(model.loe_max > 0):

@@ -296,9 +296,12 @@ class NoiseSpec:
 
 @dataclass(frozen=True)
 class ObserverSettings:
-    """Augmented-state fault observer (docs/formulations.md section 5)."""
+    """A controller loop's estimator and fault detector: `design` names the estimator (the
+    augmented-state fault observer of docs/formulations.md section 5 for kalman, poles, lmi),
+    the rest are its settings."""
 
-    design: Literal["kalman", "poles", "lmi", "measured_state"] = "kalman"
+    # a registered estimator design (estimation/registry.py): kalman, poles, lmi, measured_state
+    design: str = "kalman"
     estimate: Literal["actuator", "sensor", "none"] = "actuator"
     poles: tuple[float, ...] = ()
     process_cov_state: float = 1e-4

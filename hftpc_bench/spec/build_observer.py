@@ -1,6 +1,7 @@
 """The observer's settings from the YAML: the scenario's `observer:` and a controller's own
 `controllers.<name>.observer:` (the keys that differ from the scenario's), both checked
-against the model's dimensions. Errors name file, key path and line."""
+against the estimator registry (`design` names a registered estimator) and the model's
+dimensions. Errors name file, key path and line."""
 
 from __future__ import annotations
 
@@ -9,7 +10,9 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from hftpc_bench.errors import DimensionError
+from hftpc_bench.errors import DimensionError, ScenarioError
+from hftpc_bench.estimation.registry import entries as estimation_entries
+from hftpc_bench.estimation.registry import unknown_message
 from hftpc_bench.model.records import ControllerModel, ObserverSettings
 from hftpc_bench.spec.schema import MAX_ENTRY, ObserverIn
 from hftpc_bench.spec.yaml_source import SourceDoc
@@ -17,8 +20,13 @@ from hftpc_bench.spec.yaml_source import SourceDoc
 
 def observer_settings(doc: SourceDoc, ob: ObserverIn, model: ControllerModel,
                       path: tuple = ("observer",)) -> ObserverSettings:
-    """`ob` checked against the model (measurement_cov entries, poles, measured_state)."""
-    n, m, p = model.n, model.m, model.p
+    """`ob` checked against the model: a registered design (estimation/registry.py), the
+    measurement_cov entries, then the design's own checks (poles, measured_state, ...)."""
+    designs = estimation_entries()
+    if ob.design not in designs:
+        raise doc.error(unknown_message(ob.design), path + ("design",))
+    entry = designs[ob.design]
+    p = model.p
     mcov = ob.measurement_cov
     if isinstance(mcov, list) and len(mcov) != p:
         raise doc.error(f"observer.measurement_cov has {len(mcov)} entries; the model has {p} "
@@ -31,28 +39,13 @@ def observer_settings(doc: SourceDoc, ob: ObserverIn, model: ControllerModel,
         raise doc.error(f"observer.measurement_cov beyond {MAX_ENTRY:g} overflows the observer "
                         "design (rescale the units)", path + ("measurement_cov",))
     mcov = tuple(float(v) for v in mcov) if isinstance(mcov, list) else float(mcov)
-    if ob.design == "poles" and ob.poles:
-        n_aug = n + {"actuator": m, "sensor": p}.get(ob.estimate, 0)
-        if len(ob.poles) != n_aug:
-            raise doc.error(f"observer design 'poles' needs {n_aug} poles (the augmented state "
-                            f"with estimate '{ob.estimate}'), found {len(ob.poles)}",
-                            path + ("poles",), DimensionError)
-        worst = max(ob.poles.count(v) for v in ob.poles)
-        if worst > p:
-            raise doc.error(f"a pole repeated {worst} times cannot be placed with {p} "
-                            "output(s)", path + ("poles",))
-    if ob.design == "measured_state":
-        if ob.estimate != "none":
-            raise doc.error("observer design 'measured_state' estimates no faults; set "
-                            "observer.estimate: none", path + ("estimate",))
-        for i, md in enumerate(model.modes):
-            if np.linalg.matrix_rank(md.C) < n:
-                raise doc.error(f"observer design 'measured_state' needs the whole state "
-                                f"measured, but C has rank {np.linalg.matrix_rank(md.C)} < {n}",
-                                ("model", "modes", i, "C"))
-    return ObserverSettings(ob.design, ob.estimate, tuple(float(v) for v in ob.poles),
-                            ob.process_cov_state, ob.process_cov_fault, mcov,
-                            ob.decay_rate, ob.detection_threshold, ob.detection_hold)
+    settings = ObserverSettings(ob.design, ob.estimate, tuple(float(v) for v in ob.poles),
+                                ob.process_cov_state, ob.process_cov_fault, mcov,
+                                ob.decay_rate, ob.detection_threshold, ob.detection_hold)
+    for problem in entry.check(settings, model):  # the design's own checks (its file's)
+        raise doc.error(problem.message, problem.key if problem.from_top else path + problem.key,
+                        DimensionError if problem.dimension else ScenarioError)
+    return settings
 
 
 def controller_observers(doc: SourceDoc, ob: ObserverIn, model: ControllerModel,

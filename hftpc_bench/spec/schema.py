@@ -239,7 +239,7 @@ class NoiseIn(_Strict):
 
 
 class ObserverIn(_Strict):
-    design: Literal["kalman", "poles", "lmi", "measured_state"] = "kalman"
+    design: str = "kalman"  # a registered estimator (estimation/registry.py)
     estimate: Literal["actuator", "sensor", "none"] = "actuator"
     poles: list[Number] = []
     process_cov_state: FiniteFloat = Field(1e-4, gt=0)

@@ -6,11 +6,8 @@ import numpy as np
 import pytest
 
 from hftpc_bench.errors import DesignError
-from hftpc_bench.estimation.observer import (
-    AugmentedFaultObserver,
-    FaultDetector,
-    detectability_report,
-)
+from hftpc_bench.estimation.detector import FaultDetector
+from hftpc_bench.estimation.observer import AugmentedFaultObserver, detectability_report
 from hftpc_bench.model.records import ObserverSettings
 from hftpc_bench.spec.scenario import load_scenario_text
 

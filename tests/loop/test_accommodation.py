@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import hftpc_bench.loop.closed_loop as loop
+import hftpc_bench.loop.fault_estimation as estimation
 from hftpc_bench.loop.closed_loop import simulate_controller
 from hftpc_bench.model.records import with_settings
 from hftpc_bench.spec.scenario import load_scenario_text
@@ -104,7 +105,7 @@ def test_without_the_estimate_the_controller_is_handed_none(sc, seen):
 
 def test_each_loop_builds_its_own_observer_and_detector(sc, monkeypatch):
     made = {"observer": [], "detector": []}
-    real_obs, real_det = loop.AugmentedFaultObserver, loop.FaultDetector
+    real_obs, real_det = estimation.make_estimator, estimation.FaultDetector
 
     def observer(*a, **k):
         made["observer"].append(real_obs(*a, **k))
@@ -114,8 +115,8 @@ def test_each_loop_builds_its_own_observer_and_detector(sc, monkeypatch):
         made["detector"].append(real_det(*a, **k))
         return made["detector"][-1]
 
-    monkeypatch.setattr(loop, "AugmentedFaultObserver", observer)
-    monkeypatch.setattr(loop, "FaultDetector", detector)
+    monkeypatch.setattr(estimation, "make_estimator", observer)
+    monkeypatch.setattr(estimation, "FaultDetector", detector)
     alone = simulate_controller(sc, "plain")
     simulate_controller(sc, "qp-mpc")
     after = simulate_controller(sc, "plain")
