@@ -1,9 +1,11 @@
-"""Plugin files: extra controllers and plants in .py files named in HFTPC_BENCH_PLUGINS.
+"""Plugin files: extra controllers, plants and estimators in .py files named in
+HFTPC_BENCH_PLUGINS.
 
 The CLI's `--plugin FILE.py` puts the files into the environment variable (os.pathsep
 between them), so fresh processes and pool workers load the same plugins as their parent.
 Each file is executed once per process; it registers through the public registries
-(`hftpc_bench.controllers.registry.register`, `hftpc_bench.world.plants.registry.register`).
+(`hftpc_bench.controllers.registry.register`, `hftpc_bench.world.plants.registry.register`,
+`hftpc_bench.estimation.registry.register`).
 See docs/extending.md.
 """
 
@@ -121,6 +123,7 @@ def load_plugins() -> None:
             raise InputError(f"the plugin failed to import: {what}", file=raw) from None
         if _registrations["count"] == before:
             raise InputError("the plugin registers no controller and no plant (call "
-                             "hftpc_bench.controllers.registry.register or "
-                             "hftpc_bench.world.plants.registry.register; docs/extending.md)",
+                             "hftpc_bench.controllers.registry.register, "
+                             "hftpc_bench.world.plants.registry.register or, for an estimator, "
+                             "hftpc_bench.estimation.registry.register; docs/extending.md)",
                              file=raw)
