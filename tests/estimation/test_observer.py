@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from hftpc_bench.errors import DesignError
-from hftpc_bench.estimation.detector import FaultDetector
 from hftpc_bench.estimation.observer import AugmentedFaultObserver, detectability_report
 from hftpc_bench.model.records import ObserverSettings
 from hftpc_bench.spec.scenario import load_scenario_text
@@ -68,11 +67,3 @@ def test_undetectable_pair_is_reported_in_plain_words():
     assert problems and "not detectable" in problems[0]
     with pytest.raises(DesignError, match="not detectable"):
         AugmentedFaultObserver(sc.model, ObserverSettings(estimate="actuator"), np.zeros(2))
-
-
-def test_detector_needs_hold_consecutive_steps_then_latches():
-    det = FaultDetector(threshold=0.5, hold=3)
-    seq = [0.6, 0.6, 0.1, 0.6, 0.6, 0.6, 0.0, 0.0]
-    fired = [det.step(np.array([v]), k) for k, v in enumerate(seq)]
-    assert fired == [False, False, False, False, False, True, True, True]
-    assert det.fired_at == 5

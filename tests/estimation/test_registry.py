@@ -156,7 +156,8 @@ def test_a_controller_runs_its_own_plugin_estimator_through_the_cli(tmp_path, lu
     own, base = df[df.controller == "own"], df[df.controller == "qp-mpc"]
     assert len(own) == len(base) == 40
     sc = load_scenario_text(text)
-    assert sc.observer_of("own").design == "luenberger" and sc.observer_of("qp-mpc").design == "kalman"
+    assert sc.observer_of("own").design == "luenberger"
+    assert sc.observer_of("qp-mpc").design == "kalman"
     err = (own[["x_0", "x_1"]].to_numpy() - own[["xhat_0", "xhat_1"]].to_numpy())
     assert np.linalg.norm(err[20]) < 1e-2 * np.linalg.norm(err[0])
     assert not np.allclose(own["xhat_1"].to_numpy()[1:5], base["xhat_1"].to_numpy()[1:5])
