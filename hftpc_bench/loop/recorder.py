@@ -79,15 +79,22 @@ class Recorder:
         self.sig = {key: np.empty((steps, size)) for key, size in
                     (("y_true", p), ("y_faulty", p), ("y_meas", p), ("x", n), ("x_hat", n),
                      ("u", m), ("u_eff", m), ("fa_hat", m), ("fs_hat", p))}
-        # the columns by the record's field order, for `append`
-        self._order = [self.cols.get(f) if f in self.cols else self.sig[f]
-                       for f in StepRecord._fields]
+        # the columns in the record's field order, for `append`
+        self._order = tuple(self.cols[f] if f in self.cols else self.sig[f]
+                            for f in StepRecord._fields)
 
     def append(self, rec: StepRecord) -> None:
-        """Record the next step (rows are in step order: the k-th call is step k)."""
+        """Record the next step (rows are in step order: the k-th call is step k). Written
+        out field by field: a loop over the fields costs a third more per step."""
         k = self.count
-        for col, value in zip(self._order, rec):  # noqa: B905 - one column per field
-            col[k] = value
+        (mode, mode_ctrl, y_true, y_faulty, y_meas, x, x_hat, u, u_eff, fa_hat, fs_hat, delay,
+         solve_ms, step_ms, step_cpu_ms, plant_ms, gamma, certified, residual, iterations,
+         failed, fault_detected, status, solver_status, error, vertex_set, gain) = self._order
+        (mode[k], mode_ctrl[k], y_true[k], y_faulty[k], y_meas[k], x[k], x_hat[k], u[k],
+         u_eff[k], fa_hat[k], fs_hat[k], delay[k], solve_ms[k], step_ms[k], step_cpu_ms[k],
+         plant_ms[k], gamma[k], certified[k], residual[k], iterations[k], failed[k],
+         fault_detected[k], status[k], solver_status[k], error[k], vertex_set[k],
+         gain[k]) = rec
         self.count = k + 1
 
     def log(self) -> StepLog:
