@@ -1,10 +1,11 @@
-"""Plugin files: extra controllers, plants, metrics and SDP solvers in .py files named in
-HFTPC_BENCH_PLUGINS.
+"""Plugin files: extra controllers, plants, estimators, metrics and SDP solvers in .py files
+named in HFTPC_BENCH_PLUGINS.
 
 The CLI's `--plugin FILE.py` puts the files into the environment variable (os.pathsep
 between them), so fresh processes and pool workers load the same plugins as their parent.
 Each file is executed once per process; it registers through the public registries
 (`hftpc_bench.controllers.registry.register`, `hftpc_bench.world.plants.registry.register`,
+`hftpc_bench.estimation.registry.register`,
 `hftpc_bench.evaluation.metric_catalog.register_metric`,
 `hftpc_bench.backends.sdp.register_sdp_backend`).
 See docs/extending.md.
@@ -123,9 +124,10 @@ def load_plugins() -> None:
                     else f"{type(exc).__name__}: {str(exc)[:300]}")
             raise InputError(f"the plugin failed to import: {what}", file=raw) from None
         if _registrations["count"] == before:
-            raise InputError("the plugin registers no controller, plant, metric or SDP solver "
-                             "(call hftpc_bench.controllers.registry.register, "
+            raise InputError("the plugin registers no controller, plant, estimator, metric or "
+                             "SDP solver (call hftpc_bench.controllers.registry.register, "
                              "hftpc_bench.world.plants.registry.register, "
+                             "hftpc_bench.estimation.registry.register, "
                              "hftpc_bench.evaluation.metric_catalog.register_metric or "
                              "hftpc_bench.backends.sdp.register_sdp_backend; "
                              "docs/extending.md)", file=raw)
