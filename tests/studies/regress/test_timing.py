@@ -24,8 +24,10 @@ def test_two_identical_runs_are_not_flagged(baseline: Path) -> None:
         rep = run_regress(baseline, scenarios=[SCEN])
         assert rep.exit_code == 0, rep.render()
         assert not rep.failures
+        # any verdict of the gate's vocabulary (which one depends on the load: a flag left
+        # unconfirmed by busy confirmation passes is "unconfirmed"), never a failure
         assert {t.verdict for t in rep.timing} <= {"same", "busy", "slower", "faster",
-                                                     "moved"}, rep.render()
+                                                     "moved", "unconfirmed"}, rep.render()
         assert rep.settings["steps"] == {SCEN: STEPS}  # taken from the baseline
 
 
