@@ -25,6 +25,11 @@ PLUGIN_HELP = ("a .py file registering extra controllers or plants (repeatable; 
                "docs/extending.md); workers and fresh processes load it too")
 
 
+COMPARE_HELP = ("SUBJECT,REFERENCE: the two controllers the ratios and Findings compare "
+                "(default: the scenario's controllers.compare, else hftpc,qp-mpc when both "
+                "run)")
+
+
 def _plugin_option():
     return typer.Option(None, "--plugin", help=PLUGIN_HELP)
 
@@ -69,6 +74,7 @@ def run(
                                                         "list) or a variant label the "
                                                         "scenario defines (repeatable; "
                                                         "default: the scenario's)"),
+    compare: str | None = typer.Option(None, "--compare", help=COMPARE_HELP),
     qp_solver: str | None = typer.Option(None, help="QP backend for qp-mpc (default daqp)"),
     sdp_solver: str | None = typer.Option(None, help="SDP solver for hftpc (default clarabel)"),
     horizon: int | None = typer.Option(None, help="horizon N of every controller that has "
@@ -102,7 +108,8 @@ def run(
             _use_plugins(plugin)
             sc = load_scenario(scenario)
             sc = override_settings(sc, qp_solver=qp_solver, sdp_solver=sdp_solver,
-                                   horizon=horizon, controllers=controller, steps=steps)
+                                   horizon=horizon, controllers=controller, steps=steps,
+                                   compare=compare)
             outcome = run_scenario(sc, list(controller) if controller else None, out=out,
                                    steps=steps, seed=seed, plots=not no_plots, force=force,
                                    progress_factory=StepProgress(not quiet),
@@ -258,6 +265,8 @@ def sweep(
     force: bool = typer.Option(False, "--force", help="remove a previous sweep's results in "
                                                       "the output directory and start anew"),
     steps: int | None = typer.Option(None, help="steps per task (overrides the sweep's)"),
+    compare: str | None = typer.Option(None, "--compare", help=COMPARE_HELP.replace(
+        "scenario's controllers.compare", "sweep's compare:, else its base scenario's")),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar, no summary"),
     plugin: list[Path] | None = _plugin_option(),
 ) -> None:
@@ -267,7 +276,7 @@ def sweep(
     from hftpc_bench.studies.sweep.spec import load_sweep
 
     try:
-        sw = load_sweep(sweep_file, steps=steps)
+        sw = load_sweep(sweep_file, steps=steps, compare=compare)
         outcome = run_sweep(sw, workers=workers, scheduler=scheduler, out=out, resume=resume,
                             force=force,
                             progress_factory=StepProgress(not quiet, unit="tasks"),

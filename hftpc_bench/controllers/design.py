@@ -7,16 +7,16 @@ from hftpc_bench.model.records import Scenario
 
 
 def design_notes(sc: Scenario) -> list[str]:
-    from hftpc_bench.controllers import make_controller
+    """Every controller the scenario runs (variants too), each by its registry entry's design
+    check (controllers/registry.py: by default the controller built, its info's notes)."""
+    from hftpc_bench.controllers.registry import design_notes as notes_of
 
     notes: list[str] = []
     for name in sc.controllers:
-        if name != "hftpc":
-            continue
         try:
-            ctrl = make_controller(name, sc)
+            own = notes_of(sc, name)
         except DesignError as exc:
             notes.append(f"{name}: design infeasible: {exc}")
             continue
-        notes.extend(f"{name}: {msg}" for msg in ctrl.info().design_notes)
+        notes.extend(f"{name}: {msg}" for msg in own)
     return notes

@@ -10,7 +10,7 @@ docs/extending.md shows a complete controller in one file.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +23,9 @@ from hftpc_bench.model.records import Scenario
 ENTRY_POINT_GROUP = "hftpc_bench.controllers"
 
 ControllerFactory = Callable[[Scenario], Controller]
+#: `validate`'s design check of one controller: its design notes on a scenario (the
+#: scenario holds the controller's Settings under its registered name)
+DesignCheck = Callable[[Scenario], Sequence[str]]
 
 
 @dataclass(frozen=True)
@@ -33,6 +36,13 @@ class ControllerEntry:
     settings: type[ControllerSettings]
     factory: ControllerFactory
     aliases: tuple[str, ...] = ()
+    design_check: DesignCheck | None = None  # None: build it, read info().design_notes
+
+    def design_notes(self, scenario: Scenario) -> tuple[str, ...]:
+        """What `validate` says of its design on `scenario` (DesignError: infeasible)."""
+        if self.design_check is not None:
+            return tuple(self.design_check(scenario))
+        return tuple(self.factory(scenario).info().design_notes)
 
     @property
     def section_keys(self) -> tuple[str, ...]:
@@ -46,11 +56,14 @@ _state = {"builtins": False, "discovering": False}
 
 
 def register(name: str, *, settings: type[ControllerSettings], aliases: tuple[str, ...] = (),
-             replace: bool = False) -> Callable[[ControllerFactory], ControllerFactory]:
+             replace: bool = False, design_check: DesignCheck | None = None,
+             ) -> Callable[[ControllerFactory], ControllerFactory]:
     """Decorator for a controller's factory `factory(scenario) -> controller`.
 
     A name that is registered already is refused unless `replace=True` (a plugin that wraps
-    or substitutes a shipped controller says so)."""
+    or substitutes a shipped controller says so). `design_check(scenario) -> notes` is
+    what `validate` runs (default: build the controller, read `info().design_notes`); a
+    controller whose construction is too costly for a check passes a cheaper one."""
     if not (isinstance(settings, type) and issubclass(settings, ControllerSettings)):
         raise InputError(f"controller '{name}': settings must be a ControllerSettings "
                          "subclass (hftpc_bench.controllers.settings)")
@@ -60,7 +73,7 @@ def register(name: str, *, settings: type[ControllerSettings], aliases: tuple[st
         if name in _entries and not replace:
             raise InputError(f"controller '{name}' is registered already; pass replace=True "
                              "to substitute it")
-        _entries[name] = ControllerEntry(name, settings, factory, tuple(aliases))
+        _entries[name] = ControllerEntry(name, settings, factory, tuple(aliases), design_check)
         plugins.note_registration()
         return factory
 
@@ -134,16 +147,30 @@ def check_name(sc: Scenario, name: str, key: str = "controller") -> None:
         raise UnknownNameError(unknown_message(name, [lb for lb, _ in sc.variants]), key=key)
 
 
-def make_controller(name: str, scenario: Scenario) -> Controller:
-    """Controller `name`; a labelled variant is its base's factory given the variant's
-    Settings in the base's place (so a variant with its base's settings is that base)."""
+def _as_base(name: str, scenario: Scenario) -> tuple[ControllerEntry, Scenario]:
+    """The registry entry behind `name` and the scenario its factory reads: a labelled
+    variant's Settings in its base's place (so a variant with its base's settings is that
+    base)."""
     base = scenario.base_of(name)
     if base != name:
         from dataclasses import replace
 
         own = scenario.controller_settings.with_item(base, scenario.settings_of(name))
         scenario = replace(scenario, controller_settings=own)
-    return entry(base).factory(scenario)
+    return entry(base), scenario
+
+
+def make_controller(name: str, scenario: Scenario) -> Controller:
+    """Controller `name` (a labelled variant: its base's factory on its own Settings)."""
+    found, scenario = _as_base(name, scenario)
+    return found.factory(scenario)
+
+
+def design_notes(scenario: Scenario, name: str) -> tuple[str, ...]:
+    """Controller `name`'s design notes for `validate` (a variant: its base's check on its
+    own Settings); DesignError when the design is infeasible."""
+    found, scenario = _as_base(name, scenario)
+    return found.design_notes(scenario)
 
 
 def controller_designs(sc: Scenario, names: list[str]) -> dict[str, dict[str, str]]:

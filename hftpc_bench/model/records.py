@@ -388,6 +388,9 @@ class Scenario:
     # labelled variants (label, base): `controllers.<label>: {base: <registered name>, ...}`,
     # whose Settings are controller_settings[label] (spec/variants.py)
     variants: tuple[tuple[str, str], ...] = ()
+    # (subject, reference) the ratios compare: `controllers.compare` or --compare; None:
+    # hftpc / qp-mpc when both run (evaluation/comparison.py)
+    compare: tuple[str, str] | None = None
 
     # a controller's own observer (its `observer:` setting), else `observer` (observer_of)
     controller_observers: SettingsMap = field(default_factory=lambda: SettingsMap({}))

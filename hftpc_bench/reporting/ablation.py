@@ -2,10 +2,11 @@
 
 Two controllers of a run form an ablation pair when they have the same base controller and
 the same other settings (summary.json `meta.designs`, controllers/registry.py) and one is
-handed the observer's fault estimate, the other not. With a pair on each of two bases
-(hftpc and qp-mpc) the Findings split the gap of the dissertation's comparison — hftpc with
-the estimate against qp-mpc without it — into the part of the estimator and the part of
-the controller, in IAE. Pure functions of (summary, meta), as table.py.
+handed the observer's fault estimate, the other not. With a pair on each of two bases (the
+bases of the run's subject and reference: hftpc and qp-mpc by default) the Findings split
+the gap of the dissertation's comparison — hftpc with the estimate against qp-mpc without
+it — into the part of the estimator and the part of the controller, in IAE. Pure
+functions of (summary, meta), as table.py.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+from hftpc_bench.evaluation.comparison import DEFAULT, as_comparison
 from hftpc_bench.reporting.cells import DASH, as_float, general, value_at
 
 ESTIMATE, NONE = "estimate", "none"
@@ -70,11 +72,17 @@ def ablation_section(ctrls: Mapping[str, Mapping], meta: Mapping, names: list[st
     return lines
 
 
-def _ordered(pairs: list[AblationPair]) -> tuple[AblationPair, AblationPair] | None:
-    """The two pairs the attribution compares: hftpc's and qp-mpc's, else the first two."""
+def _ordered(pairs: list[AblationPair], meta: Mapping
+             ) -> tuple[AblationPair, AblationPair] | None:
+    """The two pairs the attribution compares: those on the bases of the run's subject and
+    reference (meta `compare`, else hftpc and qp-mpc; evaluation/comparison.py), else the
+    first two."""
     by_base = {p.base: p for p in pairs}
-    if "hftpc" in by_base and "qp-mpc" in by_base:
-        return by_base["hftpc"], by_base["qp-mpc"]
+    named = as_comparison(meta.get("compare")) or DEFAULT
+    designs = meta.get("designs") if isinstance(meta.get("designs"), Mapping) else {}
+    bases = [str((designs.get(n) or {}).get("base", n)) for n in named.names]
+    if bases[0] != bases[1] and all(b in by_base for b in bases):
+        return by_base[bases[0]], by_base[bases[1]]
     return (pairs[0], pairs[1]) if len(pairs) >= 2 else None
 
 
@@ -102,7 +110,7 @@ def ablation_findings(ctrls: Mapping[str, Mapping], meta: Mapping, names: list[s
             effect = f"{a / b:.3g} times higher with it" if b > 0 else "higher with it"
         out.append(f"Fault estimate on {p.base}: IAE {general(a)} with it ({p.with_estimate}) "
                    f"against {general(b)} without it ({p.without}): {effect}.")
-    two = _ordered(pairs)
+    two = _ordered(pairs, meta)
     if two is None:
         return out
     A, B = two

@@ -1,5 +1,6 @@
-"""The CPU-time side of the comparison table: rows beside the wall-time rows, the hftpc /
-qp-mpc ratio by CPU time (wall beside it), and the machine-load lines with the busy warning.
+"""The CPU-time side of the comparison table: rows beside the wall-time rows, the subject /
+reference ratio by CPU time (wall beside it; reporting/pair_rows.py), and the machine-load
+lines with the busy warning.
 
 A step's wall time on a shared machine includes waiting for a core; its thread CPU time
 (`timing.step_cpu_ms`, evaluation/timing.py) does not, so it is the figure two runs can
@@ -50,9 +51,9 @@ def _median(c: Mapping, key: str) -> float:
     return as_float(value_at(c, "timing", key, "median"))
 
 
-def ratio_cell(ctrls: Mapping[str, Mapping], a: str = "hftpc", b: str = "qp-mpc") -> str:
-    """"r by CPU time (wall w)", or the wall ratio alone (as printed before) for a summary
-    without CPU times."""
+def ratio_cell(ctrls: Mapping[str, Mapping], a: str, b: str) -> str:
+    """`a` / `b` (the run's subject / reference): "r by CPU time (wall w)", or the wall
+    ratio alone (as printed before) for a summary without CPU times."""
     wall = step_time_ratio(_median(ctrls[a], "step_ms"), _median(ctrls[b], "step_ms"))
     cpu = step_time_ratio(_median(ctrls[a], "step_cpu_ms"), _median(ctrls[b], "step_cpu_ms"))
     if cpu is None:

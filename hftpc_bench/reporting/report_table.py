@@ -12,6 +12,7 @@ from collections.abc import Mapping
 
 from markupsafe import Markup, escape
 
+from hftpc_bench.evaluation.comparison import DEFAULT_REFERENCE, DEFAULT_SUBJECT
 from hftpc_bench.reporting import row_values as RV
 from hftpc_bench.reporting.table import (
     ALL_STEPS_ROW,
@@ -23,8 +24,9 @@ from hftpc_bench.reporting.table import (
     table_rows,
 )
 
-#: the dissertation's column -> the controller of this suite it compares with
-_DISSERTATION_CONTROLLER = {"MPC approach": "qp-mpc", "HFTPC": "hftpc"}
+#: the dissertation's column -> the controller of this suite it compares with: its figures
+#: are of HFTPC and QP-MPC, whichever pair the run compares (evaluation/comparison.py)
+_DISSERTATION_CONTROLLER = {"MPC approach": DEFAULT_REFERENCE, "HFTPC": DEFAULT_SUBJECT}
 
 
 def _dissertation(meta: Mapping, canonical: str, label: str) -> dict[str, str]:

@@ -15,7 +15,7 @@ from hftpc_bench.evaluation.metrics import METRIC_DEFINITIONS
 from hftpc_bench.evaluation.statuses import run_status_text
 from hftpc_bench.evaluation.timing import step_time_ratio
 from hftpc_bench.evaluation.tracking import TRACKING_DEFINITIONS
-from hftpc_bench.reporting import cpu_rows
+from hftpc_bench.reporting import cpu_rows, pair_rows
 from hftpc_bench.reporting.ablation import ablation_findings, ablation_section
 from hftpc_bench.reporting.cells import (
     DASH,
@@ -83,7 +83,7 @@ TRACKING_ROWS = (
     "Recovery into ε/4 after each fault onset (s)",
 )
 
-RATIO_ROW = "Per-step time ratio hftpc / qp-mpc (solver steps)"
+RATIO_ROW = pair_rows.ratio_row_name()  # of the default pair; a named pair's names it
 STABILITY_ROW = "Closed loop: verdict (growth per step, last half)"
 RHO_ROW = "Spectral radius of the true closed loop"
 COUNTS_ROW = "Timed steps: solver called / solved / at target / failed (of n)"
@@ -259,15 +259,6 @@ def _solver_steps_text(c: Mapping) -> str:
     return f"{count(k.get('solver_called'))} of {count(k.get('timed'))} timed steps"
 
 
-def _pair(names: list[str]) -> tuple[str, str] | None:
-    """The two controllers the sentences compare: hftpc vs qp-mpc, else the first two."""
-    if "hftpc" in names and "qp-mpc" in names:
-        return "hftpc", "qp-mpc"
-    if len(names) >= 2:
-        return names[0], names[1]
-    return None
-
-
 def _speed_sentence(ctrls: Mapping[str, Mapping], a: str, b: str) -> str:
     ta, tb = _median_step(ctrls[a]), _median_step(ctrls[b])
     if not (math.isfinite(ta) and math.isfinite(tb)) or ta <= 0 or tb <= 0:
@@ -353,17 +344,9 @@ def table_rows(summary: Mapping, meta: Mapping) -> list[tuple[str, list[str]]]:
         (STABILITY_ROW, per(_stability)),
         (RHO_ROW, per(lambda c: general(value_at(c, "stability", "spectral_radius"), 6))),
     ]
-    if "hftpc" in ctrls and "qp-mpc" in ctrls:
-        ratio = cpu_rows.ratio_cell(ctrls)
-        rows.append(
-            (
-                RATIO_ROW,
-                [
-                    ratio if n == "hftpc" else ("1 (reference)" if n == "qp-mpc" else "")
-                    for n in names
-                ],
-            )
-        )
+    ratio = pair_rows.ratio_row(ctrls, names, meta)  # the run's subject / reference
+    if ratio is not None:
+        rows.append(ratio)
     rows.append((STATUS_ROW, per(_status)))
     return rows
 
@@ -454,7 +437,7 @@ def table_markdown(summary: Mapping, meta: Mapping) -> str:
     # plain sentences, whichever way they go
     lines.append("## Findings")
     lines.append("")
-    pair = _pair(names)
+    pair = pair_rows.findings_pair(names, meta)
     if pair is None:
         lines.append("Only one controller ran; there is nothing to compare.")
     else:

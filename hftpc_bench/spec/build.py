@@ -155,6 +155,8 @@ def scenario_from_doc(doc: SourceDoc) -> Scenario:
         labels=labels,
         controller_settings=SettingsMap(settings),
         variants=tuple((label, base) for label, (base, _) in variants.items()),
+        compare=(None if sc.controllers.compare is None else
+                 (sc.controllers.compare.subject, sc.controllers.compare.reference)),
         controller_observers=SettingsMap(observers),
     )
     from hftpc_bench.loop.guards import message, too_large

@@ -257,6 +257,7 @@ def check_controller_names(doc: SourceDoc, sc: ScenarioIn, settings: dict[str, A
             raise doc.error(unknown_message(name, labels), ("controllers", "run", i))
         if name in sc.controllers.run[:i]:
             raise doc.error(f"controller '{name}' is listed twice", ("controllers", "run", i))
+    check_compare(doc, sc, known, labels)
     section = doc.data.get("controllers") if isinstance(doc.data, dict) else None
     section = section if isinstance(section, dict) else {}
     checks = {"qp_solver": check_qp_solver, "sdp_solver": check_sdp_solver,
@@ -272,3 +273,25 @@ def check_controller_names(doc: SourceDoc, sc: ScenarioIn, settings: dict[str, A
                 path = ("controllers", name if name in labels else section_key(section, name),
                         key)
                 raise doc.error(exc.detail, path) from None
+
+
+def check_compare(doc: SourceDoc, sc: ScenarioIn, known: list[str],
+                  labels: tuple[str, ...]) -> None:
+    """`controllers.compare` names two different controllers of `controllers.run`."""
+    from hftpc_bench.controllers.registry import unknown_message
+
+    pair = sc.controllers.compare
+    if pair is None:
+        return
+    run = sc.controllers.run
+    for side in ("subject", "reference"):
+        name = getattr(pair, side)
+        if name not in known:
+            raise doc.error(unknown_message(name, labels), ("controllers", "compare", side))
+        if name not in run:
+            raise doc.error(f"the {side} '{name}' of the comparison is not run (controllers."
+                            f"run: {', '.join(run)}); compare two controllers the scenario "
+                            "runs", ("controllers", "compare", side))
+    if pair.subject == pair.reference:
+        raise doc.error(f"the subject and the reference are both '{pair.subject}'; a "
+                        "comparison needs two controllers", ("controllers", "compare"))

@@ -251,10 +251,19 @@ class ObserverIn(_Strict):
     detection_hold: Count = Field(3, ge=1)
 
 
+class CompareIn(_Strict):
+    """`controllers.compare`: the pair the ratios and Findings compare (names checked
+    against `run` in build_world.check_controller_names; evaluation/comparison.py)."""
+
+    subject: str
+    reference: str
+
+
 class ControllersBaseIn(_Strict):
     """`controllers:` without the registry's sections (`scenario_schema` adds them)."""
 
     run: list[str] = Field(["hftpc", "qp-mpc"], min_length=1)
+    compare: CompareIn | None = None
 
 
 class MetricsIn(_Strict):

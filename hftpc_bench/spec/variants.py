@@ -48,8 +48,8 @@ def split_variants(doc: SourceDoc) -> tuple[Any, dict[str, dict]]:
     for key, value in section.items():
         if not (isinstance(value, dict) and BASE_KEY in value):
             continue
-        if key == "run":
-            raise doc.error("'run' is the list of controllers to run (a variant needs a "
+        if key in ("run", "compare"):
+            raise doc.error(f"'{key}' is a key of `controllers:` itself (a variant needs a "
                             "label of its own)", ("controllers", key))
         if key in registered:
             raise doc.error(f"'{key}' is the name of a registered controller "

@@ -85,7 +85,15 @@ def scenario_record(sc: Scenario, controllers: list[str]) -> ScenarioMeta:
             "units": {k: sc.labels.units_of(k, size) for k, size in _sizes(sc).items()}},
         "designs": controller_designs(sc, controllers),  # controllers/registry.py
         "figures": figure_meta(sc),
+        "compare": named_pair(sc, controllers),
     })
+
+
+def named_pair(sc: Scenario, controllers: list[str]) -> list[str] | None:
+    """The scenario's own pair (controllers.compare or --compare) when both of it run."""
+    if sc.compare is None or not set(sc.compare) <= set(controllers):
+        return None
+    return list(sc.compare)
 
 
 def scenario_meta(sc: Scenario, controllers: list[str]) -> dict:
@@ -426,7 +434,8 @@ def build_run_summary(sc: Scenario, runs: list[ControllerRun], status: str,
                      sc.steps)
         ctrls[r.controller] = c if c is not None else SummaryFailure(
             r.status, r.message, errors[-1], r.steps_run, sc.steps)
-    ratios = _guarded(errors, "step-time ratios", StepTimeRatios.of, ctrls)
+    ratios = _guarded(errors, "step-time ratios", StepTimeRatios.of, ctrls,
+                      named_pair(sc, [r.controller for r in runs]))
     return RunSummary(sc.name, sc.content_hash, sc.seed, status, meta, ctrls, ratios,
                       list(errors) or None, load)
 

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from hftpc_bench.evaluation.comparison import Comparison, comparison_of
 from hftpc_bench.evaluation.json_values import json_safe
 from hftpc_bench.evaluation.summary import ControllerSummary
 from hftpc_bench.evaluation.timing import step_time_ratio
@@ -50,6 +51,9 @@ class ScenarioMeta:
     # [onset, end or None] of every fault event (tracking.fault_phases); None in a summary
     # written before it was recorded
     fault_windows: list[list[float | None]] | None = None
+    # [subject, reference] the run names (evaluation/comparison.py); None: the default pair,
+    # and then no key in summary.json (as before the pair could be named)
+    compare: list[str] | None = None
 
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> ScenarioMeta:
@@ -57,7 +61,8 @@ class ScenarioMeta:
         return cls(**json_safe(dict(values)))
 
     def to_dict(self) -> dict[str, Any]:
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if not (f.name == "compare" and self.compare is None)}
 
 
 @dataclass(frozen=True)
@@ -80,31 +85,39 @@ class SummaryFailure:
 
 @dataclass(frozen=True)
 class StepTimeRatios:
-    """hftpc / qp-mpc median step time, each over its solver steps (their n beside it), by
-    wall time and by the step's own thread CPU time (which other load cannot inflate)."""
+    """subject / reference median step time (evaluation/comparison.py: hftpc / qp-mpc
+    unless the run names its pair), each over its solver steps (their n beside it), by wall
+    time and by the step's own thread CPU time (which other load cannot inflate)."""
 
-    step_time_hftpc_over_qp_mpc: float | None
+    pair: Comparison
+    step_time: float | None
     step_set: str
     faster_per_solved_step: str | None
     solver_steps: dict[str, int | None]
-    step_cpu_time_hftpc_over_qp_mpc: float | None = None
+    step_cpu_time: float | None = None
 
     @classmethod
-    def of(cls, controllers: Mapping[str, ControllerSummary | SummaryFailure]
-           ) -> StepTimeRatios | None:
-        """None unless both hftpc and qp-mpc ran."""
-        if "hftpc" not in controllers or "qp-mpc" not in controllers:
+    def of(cls, controllers: Mapping[str, ControllerSummary | SummaryFailure],
+           named: object = None) -> StepTimeRatios | None:
+        """None unless both controllers of the pair ran (`named`: the run's own pair)."""
+        pair = comparison_of(list(controllers), named)
+        if pair is None:
             return None
-        a, n_a = _median_step(controllers["hftpc"])
-        b, n_b = _median_step(controllers["qp-mpc"])
-        ca, _ = _median_step(controllers["hftpc"], "step_cpu_ms")
-        cb, _ = _median_step(controllers["qp-mpc"], "step_cpu_ms")
-        return cls(step_time_ratio(a, b), "solver_steps",
-                   None if a is None or not b or a == b else "hftpc" if a < b else "qp-mpc",
-                   {"hftpc": n_a, "qp-mpc": n_b}, step_time_ratio(ca, cb))
+        s, r = pair.names
+        a, n_a = _median_step(controllers[s])
+        b, n_b = _median_step(controllers[r])
+        ca, _ = _median_step(controllers[s], "step_cpu_ms")
+        cb, _ = _median_step(controllers[r], "step_cpu_ms")
+        return cls(pair, step_time_ratio(a, b), "solver_steps",
+                   None if a is None or not b or a == b else s if a < b else r,
+                   {s: n_a, r: n_b}, step_time_ratio(ca, cb))
 
     def to_dict(self) -> dict[str, Any]:
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        """The keys name the pair (step_time_hftpc_over_qp_mpc for the default)."""
+        return {self.pair.key("step_time"): self.step_time, "step_set": self.step_set,
+                "faster_per_solved_step": self.faster_per_solved_step,
+                "solver_steps": dict(self.solver_steps),
+                self.pair.key("step_cpu_time"): self.step_cpu_time}
 
 
 def _median_step(c: ControllerSummary | SummaryFailure, key: str = "step_ms"
@@ -121,7 +134,7 @@ def _median_step(c: ControllerSummary | SummaryFailure, key: str = "step_ms"
 @dataclass(frozen=True)
 class RunSummary:
     """summary.json: the run's identity, the scenario facts, every controller's summary and
-    the hftpc / qp-mpc ratio; `errors` lists what failed after the loops."""
+    the subject / reference ratio; `errors` lists what failed after the loops."""
 
     scenario: str
     scenario_hash: str

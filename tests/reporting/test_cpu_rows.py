@@ -41,7 +41,7 @@ def test_a_summary_without_cpu_times_keeps_the_wall_ratio() -> None:
     s = _summary(None)
     for c in s["controllers"].values():
         del c["timing"]["step_cpu_ms"]
-    assert ratio_cell(s["controllers"]) == "200"
+    assert ratio_cell(s["controllers"], "hftpc", "qp-mpc") == "200"
     assert dict(table_rows(s, {}))[CPU_MEDIAN_ROW] == ["—", "—"]
 
 

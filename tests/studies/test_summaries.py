@@ -26,12 +26,25 @@ def test_ratio_over_the_solver_steps_with_their_n() -> None:
                            "step_cpu_time_hftpc_over_qp_mpc": None}  # no CPU times recorded
     by_cpu = StepTimeRatios.of({"hftpc": _timed([2.0, 4.0], [1.0, 2.0]),
                                 "qp-mpc": _timed([1.0, 1.0, 1.0], [0.5, 0.5, 0.5])})
-    assert by_cpu.step_cpu_time_hftpc_over_qp_mpc == 3.0  # 1.5 / 0.5, the wall ratio beside
-    assert by_cpu.step_time_hftpc_over_qp_mpc == 3.0
+    assert by_cpu.step_cpu_time == 3.0  # 1.5 / 0.5, the wall ratio beside
+    assert by_cpu.step_time == 3.0
     assert StepTimeRatios.of({"hftpc": _timed([1.0])}) is None
     failed = SummaryFailure("failed", "boom", "summary of qp-mpc: boom", 3, 3)
     r = StepTimeRatios.of({"hftpc": _timed([1.0]), "qp-mpc": failed})
-    assert r.step_time_hftpc_over_qp_mpc is None and r.solver_steps["qp-mpc"] is None
+    assert r.step_time is None and r.solver_steps["qp-mpc"] is None
+
+
+def test_a_named_pair_is_the_ratio_with_keys_that_name_it() -> None:
+    ctrls = {"hftpc": _timed([9.0]), "qp-mpc": _timed([1.0, 1.0]), "tube-mpc": _timed([4.0])}
+    r = StepTimeRatios.of(ctrls, ["qp-mpc", "tube-mpc"])  # the reference may be any of them
+    assert r.to_dict() == {"step_time_qp_mpc_over_tube_mpc": 0.25, "step_set": "solver_steps",
+                           "faster_per_solved_step": "qp-mpc",
+                           "solver_steps": {"qp-mpc": 2, "tube-mpc": 1},
+                           "step_cpu_time_qp_mpc_over_tube_mpc": None}
+    assert StepTimeRatios.of(ctrls).step_time == 9.0  # none named: hftpc / qp-mpc
+    # a named pair that did not both run falls back to the default pair
+    assert StepTimeRatios.of({"hftpc": _timed([2.0]), "qp-mpc": _timed([1.0])},
+                             ["tube-mpc", "qp-mpc"]).step_time == 2.0
 
 
 def test_run_summary_keys_in_summary_json_order() -> None:

@@ -27,6 +27,8 @@ from hftpc_bench.studies.regress import timing_gate as tg
 from hftpc_bench.studies.regress.benchmark_set import (
     CONTROLLERS,
     DEFAULT_REPEATS,
+    PAIR,
+    PAIR_LABEL,
     scenario_file,
 )
 from hftpc_bench.studies.regress.measure import clean_samples, pass_timing, per_repeat
@@ -220,7 +222,8 @@ def ab_rows(names: Sequence[str], first: Mapping[tuple[str, str], dict],
             min_share: float) -> list[TimingCheck]:
     """The report rows: per (scenario, controller, signal) the reference's and the current
     normalized medians of the first pass, the per-pass ratios and the confirmed verdict; per
-    scenario the hftpc/qp-mpc step ratio now against the reference's (reported only)."""
+    scenario the subject/reference step ratio (benchmark_set.PAIR) now against the
+    reference's (reported only)."""
     out = []
     for name in names:
         steps = {}
@@ -247,9 +250,9 @@ def ab_rows(names: Sequence[str], first: Mapping[tuple[str, str], dict],
                                        final, threshold, verdicts, [j.change for j in js],
                                        "; ".join(notes)))
         if len(steps) == 2 and all(s[2] is not None for s in steps.values()):
-            (rh, ch, dh), (rq, cq, dq) = steps["hftpc"], steps["qp-mpc"]
+            (rh, ch, dh), (rq, cq, dq) = steps[PAIR.subject], steps[PAIR.reference]
             change = (1.0 + dh) / (1.0 + dq) - 1.0
-            out.append(TimingCheck(name, "hftpc/qp-mpc", "step", rh / rq, ch / cq, change, None,
+            out.append(TimingCheck(name, PAIR_LABEL, "step", rh / rq, ch / cq, change, None,
                                    "moved" if abs(change) > threshold else "same", threshold))
     return out
 

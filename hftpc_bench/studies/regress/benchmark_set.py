@@ -1,7 +1,7 @@
 """The regression set: which scenarios, controllers, step counts and seed `regress` runs.
 
 Fixed so that a baseline recorded once stays comparable: a short run of each seed scenario
-and each validation scenario, both controllers, one seed.
+and each validation scenario, the two controllers of PAIR, one seed.
 """
 
 from __future__ import annotations
@@ -10,8 +10,13 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from hftpc_bench.errors import InputError
+from hftpc_bench.evaluation.comparison import DEFAULT, Comparison
 
-CONTROLLERS: tuple[str, ...] = ("hftpc", "qp-mpc")
+#: the set's two controllers, subject then reference: the per-scenario "subject/reference"
+#: step ratio compares them (any registered controllers; the baseline records these)
+PAIR: Comparison = DEFAULT
+CONTROLLERS: tuple[str, ...] = PAIR.names
+PAIR_LABEL = f"{PAIR.subject}/{PAIR.reference}"  # the ratio row's subject: hftpc/qp-mpc
 
 #: the benchmark set: name -> (file relative to the checkout, default steps). Short runs, but
 #: long enough that switched_process and hybrid_arm cross a fault onset after the start. The

@@ -9,7 +9,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from hftpc_bench.studies.regress import timing_gate as tg
-from hftpc_bench.studies.regress.benchmark_set import CONTROLLERS, REPEAT_BUDGET_S
+from hftpc_bench.studies.regress.benchmark_set import (
+    CONTROLLERS,
+    PAIR_LABEL,
+    REPEAT_BUDGET_S,
+)
 from hftpc_bench.studies.regress.deterministic import (
     CROSS_ENVIRONMENT,
     DETERMINISTIC_ITERATIONS,
@@ -312,7 +316,7 @@ def render_tables(rep: RegressReport, lines: list[str]) -> str:
                          "solver steps of each step's fastest repeat, both / the same "
                          "calibration median; change and per pass: now / reference - 1, the "
                          "ratio of the medians, the gate's statistic; detects >: the threshold "
-                         "on it; hftpc/qp-mpc: the ratio of their step times, now against the "
+                         f"on it; {PAIR_LABEL}: the ratio of their step times, now against the "
                          "reference's, reported only)")
         else:
             lines.append("Timing (signal: step = the whole controller step, solve = the solver "
@@ -320,7 +324,7 @@ def render_tables(rep: RegressReport, lines: list[str]) -> str:
                          "steps, now = first pass; change: now / baseline - 1 (ratio of the "
                          "medians); paired: the gate's statistic, the median of per-step "
                          "ratios, per pass; detects >: the pair's threshold on it, the "
-                         "smallest slowdown flagged; hftpc/qp-mpc: ratio of step times in the "
+                         f"smallest slowdown flagged; {PAIR_LABEL}: ratio of step times in the "
                          "same run, reported only)")
         trows = []
         for t_ in rep.timing:

@@ -12,7 +12,7 @@ import numpy as np
 
 from hftpc_bench.evaluation.timing import step_time_ratio
 from hftpc_bench.studies.regress import timing_gate as tg
-from hftpc_bench.studies.regress.benchmark_set import CONTROLLERS
+from hftpc_bench.studies.regress.benchmark_set import CONTROLLERS, PAIR, PAIR_LABEL
 
 #: timing gate defaults
 DEFAULT_TIMING_THRESHOLD = tg.DEFAULT_FLOOR  # the floor of every pair's threshold
@@ -91,7 +91,8 @@ def timing_rows(name: str, base_sd: Mapping, judged: Mapping[tuple[str, str, str
                 first: Mapping[tuple[str, str], dict], shares: Mapping[tuple[str, str], list],
                 floor: float, alpha: float, min_share: float) -> list[TimingCheck]:
     """The report rows of one scenario: each (controller, signal) with its confirmed verdict,
-    and the hftpc/qp-mpc step ratio of the first pass (reported, never failing)."""
+    and the subject/reference step ratio (benchmark_set.PAIR) of the first pass (reported,
+    never failing)."""
     out = []
     medians: dict[str, tuple[float, float]] = {}
     for ctrl in CONTROLLERS:
@@ -125,11 +126,12 @@ def timing_rows(name: str, base_sd: Mapping, judged: Mapping[tuple[str, str, str
             out.append(TimingCheck(name, ctrl, sig, bm, cm, js[0].change, js[0].p_value, final,
                                    thr, verdicts, [j.change for j in js], "; ".join(notes)))
     if len(medians) == 2 and all(b > 0 and c > 0 for b, c in medians.values()):
-        rb = step_time_ratio(medians["hftpc"][0], medians["qp-mpc"][0])
-        rc = step_time_ratio(medians["hftpc"][1], medians["qp-mpc"][1])
+        subj, ref = PAIR.names
+        rb = step_time_ratio(medians[subj][0], medians[ref][0])
+        rc = step_time_ratio(medians[subj][1], medians[ref][1])
         rows = {t.subject: t for t in out if t.signal == "step"}
         if any(rows[c].passes[0] == "busy" for c in CONTROLLERS):
-            out.append(TimingCheck(name, "hftpc/qp-mpc", "step", rb, rc, None, None, "busy",
+            out.append(TimingCheck(name, PAIR_LABEL, "step", rb, rc, None, None, "busy",
                                    note="a controller's timing was not judged"))
         else:
             ch = [rows[c].change for c in CONTROLLERS]
@@ -138,6 +140,6 @@ def timing_rows(name: str, base_sd: Mapping, judged: Mapping[tuple[str, str, str
             p = min(ps) if ps else None
             moved = (change is not None and abs(change) > floor and p is not None
                      and p < alpha)
-            out.append(TimingCheck(name, "hftpc/qp-mpc", "step", rb, rc, change, p,
+            out.append(TimingCheck(name, PAIR_LABEL, "step", rb, rc, change, p,
                                    "moved" if moved else "same", floor))
     return out

@@ -1,5 +1,6 @@
 """Statistics across a sweep's points: per controller the success rate and the distribution
-(median, p10, p90) of every metric over the tasks, and aggregate.md, the tables people read.
+(median, p10, p90) of every metric over the tasks, the step-time ratio of the sweep's
+subject and reference, and aggregate.md, the tables people read.
 """
 
 from __future__ import annotations
@@ -8,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from hftpc_bench.evaluation.comparison import Comparison, comparison_of
 from hftpc_bench.evaluation.timing import step_time_ratio
 from hftpc_bench.reporting.cells import fmt_value
 
@@ -87,10 +89,22 @@ def aggregate(plan: dict, tasks: pd.DataFrame | None) -> dict:
                                                                      SGM_SHIFT_MS)
         agg["controllers"][c] = entry
     sg = {c: agg["controllers"][c].get("step_ms_median_sgm") for c in controllers}
-    if sg.get("hftpc") and sg.get("qp-mpc"):
-        agg["step_time_sgm_ratio_hftpc_over_qp_mpc"] = step_time_ratio(sg["hftpc"],
-                                                                       sg["qp-mpc"])
+    pair = comparison_of(controllers, plan.get("compare"))  # evaluation/comparison.py
+    if pair is not None and sg.get(pair.subject) and sg.get(pair.reference):
+        # step_time_sgm_ratio_hftpc_over_qp_mpc for the default pair
+        agg[pair.key(SGM_RATIO)] = step_time_ratio(sg[pair.subject], sg[pair.reference])
     return agg
+
+
+SGM_RATIO = "step_time_sgm_ratio"
+
+
+def sgm_ratio(agg: dict, plan: dict) -> tuple[Comparison, float] | None:
+    """(the pair, its shifted-geometric-mean step-time ratio) of an aggregate, if any."""
+    pair = comparison_of(list(agg["controllers"]), plan.get("compare"))
+    if pair is None or agg.get(pair.key(SGM_RATIO)) is None:
+        return None
+    return pair, agg[pair.key(SGM_RATIO)]
 
 
 def markdown(agg: dict, tasks: pd.DataFrame | None, plan: dict) -> str:
@@ -124,9 +138,9 @@ def markdown(agg: dict, tasks: pd.DataFrame | None, plan: dict) -> str:
               "controller step time:", ""]
     for c in ctrls:
         lines.append(f"* {c}: {fmt_value(agg['controllers'][c].get('step_ms_median_sgm'))} ms")
-    if agg.get("step_time_sgm_ratio_hftpc_over_qp_mpc") is not None:
-        lines.append(f"* ratio hftpc / qp-mpc: "
-                     f"{fmt_value(agg['step_time_sgm_ratio_hftpc_over_qp_mpc'])}")
+    ratio = sgm_ratio(agg, plan)
+    if ratio is not None:
+        lines.append(f"* ratio {ratio[0].label}: {fmt_value(ratio[1])}")
     if agg["figures"]:
         lines += ["", "## Figures", ""] + [f"![{f}]({f})" for f in agg["figures"]]
     if tasks is not None and len(tasks):

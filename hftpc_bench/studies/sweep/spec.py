@@ -22,6 +22,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from hftpc_bench.errors import InputError
+from hftpc_bench.spec.schema import CompareIn
 from hftpc_bench.spec.yaml_source import SourceDoc, format_path
 
 Scalar = Union[float, int, str, bool]  # noqa: UP007 (a runtime alias on 3.10)
@@ -55,6 +56,7 @@ class SweepIn(_Strict):
     max_wall_s: float | None = Field(None, gt=0)
     set: dict[str, Any] = {}
     axes: list[AxisIn] = Field(min_length=1)
+    compare: CompareIn | None = None  # default: the base scenario's controllers.compare
 
 
     @field_validator("name")
@@ -128,6 +130,8 @@ class Sweep:
     tasks: tuple[Task, ...]
     seed_from_axis: bool = False
     fixed: tuple[tuple[tuple, Any], ...] = ()  # the sweep file's `set:` overrides
+    # (subject, reference) of the aggregate's ratio; None: hftpc / qp-mpc when both run
+    compare: tuple[str, str] | None = None
 
     def overrides(self, point: Point) -> list[tuple[tuple, Any]]:
         """The `set:` overrides, then this point's axis values."""
@@ -265,10 +269,12 @@ def _task_id(controller: str, point: Point, steps: int | None, max_wall_s: float
     return f"{controller}-{hashlib.sha256(payload.encode()).hexdigest()[:12]}"
 
 
-def load_sweep(path: str | Path, *, steps: int | None = None) -> Sweep:
+def load_sweep(path: str | Path, *, steps: int | None = None,
+               compare: str | None = None) -> Sweep:
     """Read and validate a sweep file and every point's scenario (InputError, exit 2).
 
-    `steps` (the command line's --steps) overrides the sweep's and the scenario's steps.
+    `steps` (the command line's --steps) overrides the sweep's and the scenario's steps;
+    `compare` (--compare SUBJECT,REFERENCE) the sweep's and the base scenario's pair.
     """
     from hftpc_bench.controllers.registry import controller_names, unknown_message
     from hftpc_bench.spec.scenario import resolve_shipped, scenario_from_doc
@@ -299,6 +305,7 @@ def load_sweep(path: str | Path, *, steps: int | None = None) -> Sweep:
         if name in spec.controllers[:i]:
             raise doc.error(f"controller '{name}' is listed twice", ("controllers", i),
                             InputError)
+    pair = _sweep_pair(doc, spec, base_sc, compare)
 
     base_hash = _doc_hash(base.data)
     # set: fixed overrides of every point, applied to the base before the axes
@@ -400,7 +407,38 @@ def load_sweep(path: str | Path, *, steps: int | None = None) -> Sweep:
         base_file=str(base_path), base_text=base.text, base_hash=base_hash,
         controllers=tuple(spec.controllers), steps=steps or spec.steps, seed=spec.seed,
         max_wall_s=spec.max_wall_s, axes=tuple(axes), points=tuple(points), tasks=tasks,
-        seed_from_axis=seed_from_axis, fixed=tuple(fixed))
+        seed_from_axis=seed_from_axis, fixed=tuple(fixed), compare=pair)
+
+
+def _sweep_pair(doc: SourceDoc, spec: SweepIn, base_sc: Any,
+                compare: str | None) -> tuple[str, str] | None:
+    """The pair the aggregate compares: --compare, else the sweep's `compare:`, else the
+    base scenario's (when both of it run in the sweep); each checked against `controllers`."""
+    from hftpc_bench.evaluation.comparison import parse_compare
+
+    if compare is not None:
+        try:
+            names = parse_compare(compare).names
+        except ValueError as exc:
+            raise InputError(str(exc), key="--compare") from None
+        for name in names:
+            if name not in spec.controllers:
+                raise InputError(f"'{name}' is not among the sweep's controllers "
+                                 f"({', '.join(spec.controllers)})", key="--compare")
+        return names
+    if spec.compare is not None:
+        names = (spec.compare.subject, spec.compare.reference)
+        for side, name in zip(("subject", "reference"), names, strict=True):
+            if name not in spec.controllers:
+                raise doc.error(f"the {side} '{name}' of the comparison is not among the "
+                                f"sweep's controllers ({', '.join(spec.controllers)})",
+                                ("compare", side), InputError)
+        if names[0] == names[1]:
+            raise doc.error("the subject and the reference are the same controller",
+                            ("compare",), InputError)
+        return names
+    own = base_sc.compare
+    return own if own is not None and set(own) <= set(spec.controllers) else None
 
 
 def _same(a: Any, b: Any) -> bool:

@@ -39,13 +39,16 @@ def write_part(parts: Path, row: dict) -> Path:
 def plan_doc(sweep: Sweep) -> dict:
     from hftpc_bench.evaluation.metrics import json_safe
 
-    return json_safe({
+    plan = {
         "sweep": sweep.name, "controllers": list(sweep.controllers),
         "axes": [{"key": a.key, "column": a.column, "kind": a.kind, "values": list(a.values)}
                  for a in sweep.axes],
         "tasks": [{"task_id": t.task_id, "point": t.point.index, "controller": t.controller,
                    "seed": t.point.seed, "axes": sweep.axis_row(t.point)} for t in sweep.tasks],
-    })
+    }
+    if sweep.compare is not None:  # the default pair writes no key (as before it existed)
+        plan["compare"] = list(sweep.compare)
+    return json_safe(plan)
 
 
 #: what a sweep writes into its directory (all that --force removes)
