@@ -260,6 +260,10 @@ class HFTPCOffline:
         if hist.shape[0] < d + 1:
             hist = np.vstack([hist, np.repeat(hist[-1:], d + 1 - hist.shape[0], axis=0)])
         z = lmi_state(self.vset, hist[:d + 1] - x_ss)
+        if not np.all(np.isfinite(z)):  # no ellipsoid holds a NaN: never "interpolated"
+            u = np.clip(u_center, self._u_min, self._u_max)
+            return ControlResult(u, "failed", 0.0, 0, False, float("nan"), True, "healthy",
+                                 {"ellipsoid": -1}, error="the state estimate is not finite")
         t0 = time.perf_counter()
         F, i, alpha, steps = self.lookup(z)
         u = u_center + F @ z
