@@ -190,8 +190,9 @@ def step_set_timing(solve_ms: Any, step_ms: Any, *, statuses: Sequence[str], fai
 
 
 def step_time_ratio(numerator_ms: float | None, denominator_ms: float | None) -> float | None:
-    """numerator / denominator of two median step times (hftpc over qp-mpc everywhere it is
-    printed: the run summary, the report, the regression gate, the sweep); None when either
+    """numerator / denominator of two median step times (the run's subject over its
+    reference everywhere it is printed: the run summary, the report, the regression gate,
+    the sweep; evaluation/comparison.py); None when either
     is missing or not finite, or the denominator is not positive."""
     if numerator_ms is None or denominator_ms is None:
         return None

@@ -23,11 +23,18 @@ from tests.conftest import SCENARIOS
 from tests.spec.test_scenario import MINIMAL
 
 
+SHIPPED = {"hftpc": HFTPCSettings, "hftpc-offline": OfflineSettings, "qp-mpc": QPMPCSettings,
+           "robust-qp-mpc": RobustQPSettings}
+
+
 def test_the_shipped_controllers_and_their_settings_models() -> None:
-    assert controller_names() == ["hftpc", "hftpc-offline", "qp-mpc", "robust-qp-mpc"]
-    assert {n: type(s) for n, s in default_settings().items()} == {
-        "hftpc": HFTPCSettings, "hftpc-offline": OfflineSettings, "qp-mpc": QPMPCSettings,
-        "robust-qp-mpc": RobustQPSettings}
+    """The package's own four are registered, each with its Settings model (a plugin may
+    add more: every other test reads the registry, not this list)."""
+    names = controller_names()
+    assert names == sorted(names) and set(SHIPPED) <= set(names)
+    settings = default_settings()
+    assert set(settings) == set(names)
+    assert {n: type(settings[n]) for n in SHIPPED} == SHIPPED
     assert entry("qp-mpc").section_keys == ("qp-mpc", "qp_mpc")
     with pytest.raises(UnknownNameError, match="unknown controller 'qp-mcp' \\(did you mean"):
         entry("qp-mcp")
@@ -57,7 +64,10 @@ def test_every_controller_gets_settings_defaults_for_the_unmentioned() -> None:
 
 def test_each_controller_sizes_its_own_preview() -> None:
     sc = load_scenario_text(MINIMAL)
-    assert [preview_steps(sc, n) for n in controller_names()] == [20, 0, 20, 20]
+    assert {n: preview_steps(sc, n) for n in SHIPPED} == {
+        "hftpc": 20, "hftpc-offline": 0, "qp-mpc": 20, "robust-qp-mpc": 20}
+    for name in controller_names():  # every registered one: its Settings' own length
+        assert preview_steps(sc, name) == sc.settings_of(name).preview_steps() >= 0
     sc = with_settings(with_settings(sc, "qp-mpc", horizon=7), "hftpc", trajectory_window=5)
     assert preview_steps(sc, "qp-mpc") == 7 and preview_steps(sc, "hftpc") == 5
     assert preview_steps(sc, "robust-qp-mpc") == 20  # no longer follows qp-mpc's horizon
@@ -163,3 +173,30 @@ def test_overrides_reach_variants() -> None:
 def test_every_controller_has_fault_accommodation() -> None:
     for name, st in default_settings().items():
         assert st.fault_accommodation == "estimate", name
+
+
+def test_design_notes_come_from_the_registry_entry_or_its_check() -> None:
+    """`validate`'s notes: by default the built controller's info(); a registration may
+    pass a cheaper `design_check` (a variant reaches its base's check with its settings)."""
+    from hftpc_bench.controllers.registry import design_notes
+
+    sc = load_scenario_text(_VARIANTS)
+    assert design_notes(sc, "qp-mpc") == ()  # qp-mpc has no design-time notes
+    original = entry("qp-mpc")
+    seen = []
+
+    def check(scenario):
+        seen.append(scenario.settings_of("qp-mpc").horizon)
+        return ["checked"]
+
+    try:
+        register("qp-mpc", settings=QPMPCSettings, aliases=("qp_mpc",), replace=True,
+                 design_check=check)(original.factory)
+        assert design_notes(sc, "short") == ("checked",) and seen == [4]  # short's horizon
+        from hftpc_bench.controllers.design import design_notes as validate_notes
+
+        assert validate_notes(sc) == ["qp-mpc: checked", "short: checked"]
+    finally:
+        register("qp-mpc", settings=QPMPCSettings, aliases=("qp_mpc",), replace=True)(
+            original.factory)
+    assert entry("qp-mpc") == original

@@ -1,5 +1,7 @@
 """`Controller.reset()`: an instance handed to the closed loop again runs exactly like a
-fresh one (the loop calls reset before step 0), for every shipped controller."""
+fresh one (the loop calls reset before step 0), over whole runs for the two controllers
+with the most step state (hftpc's vertex set and gain, qp-mpc's blended prediction); every
+registered controller's reset is checked by tests/controllers/test_conformance.py."""
 
 from __future__ import annotations
 
