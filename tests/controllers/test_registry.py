@@ -22,7 +22,6 @@ from hftpc_bench.spec.scenario import load_scenario, load_scenario_text, overrid
 from tests.conftest import SCENARIOS
 from tests.spec.test_scenario import MINIMAL
 
-
 SHIPPED = {"hftpc": HFTPCSettings, "hftpc-offline": OfflineSettings, "qp-mpc": QPMPCSettings,
            "robust-qp-mpc": RobustQPSettings}
 
