@@ -13,6 +13,7 @@ from typing import Any, Literal
 import numpy as np
 
 from hftpc_bench.errors import UnknownNameError
+from hftpc_bench.evaluation.comparison import DEFAULT
 
 
 def frozen_array(value, ndim: int | None = None) -> np.ndarray:
@@ -379,7 +380,7 @@ class Scenario:
     noise: NoiseSpec
     observer: ObserverSettings
     metrics: MetricSettings
-    controllers: tuple[str, ...] = ("hftpc", "qp-mpc")
+    controllers: tuple[str, ...] = DEFAULT.names  # the default run: the default pair
     annotations: dict = field(default_factory=dict)
     labels: SignalLabels = field(default_factory=SignalLabels)
     # every registered controller's Settings (controllers/registry.py), from the YAML's

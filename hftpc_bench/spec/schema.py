@@ -20,6 +20,7 @@ from pydantic import (
 )
 
 from hftpc_bench.controllers.settings import Count
+from hftpc_bench.evaluation.comparison import DEFAULT
 
 MATRIX_HINT = "a number, a list of numbers or a list of rows of numbers"
 MAX_ENTRY = 1e12  # model matrices and weights: larger entries overflow ctrb/obsv/Riccati work
@@ -262,7 +263,7 @@ class CompareIn(_Strict):
 class ControllersBaseIn(_Strict):
     """`controllers:` without the registry's sections (`scenario_schema` adds them)."""
 
-    run: list[str] = Field(["hftpc", "qp-mpc"], min_length=1)
+    run: list[str] = Field(list(DEFAULT.names), min_length=1)  # the default pair
     compare: CompareIn | None = None
 
 
