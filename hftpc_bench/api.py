@@ -144,8 +144,12 @@ def load(scenario: str | Path) -> Scenario:
 
 def run(scenario: Scenario | str | Path, controllers: Sequence[str] | None = None, *,
         steps: int | None = None, seed: int | None = None, out: str | Path | None = None,
-        plots: bool = True, force: bool = False) -> Result:
+        plots: bool = True, force: bool = False,
+        compare: Sequence[str] | str | None = None) -> Result:
     """Run the controllers (default: the scenario's) in turn on the same plant.
+
+    `compare`: (subject, reference), or "SUBJECT,REFERENCE", the pair the ratios compare
+    (default: the scenario's controllers.compare, else hftpc / qp-mpc when both run).
 
     Without `out` nothing is written; with `out` the run directory is written as
     `hftpc-bench run --out` writes it (`plots` and `force` as there). Every argument is
@@ -155,6 +159,11 @@ def run(scenario: Scenario | str | Path, controllers: Sequence[str] | None = Non
 
     sc = checked_scenario(scenario)
     names = controller_list(controllers)
+    if compare is not None:
+        from hftpc_bench.spec.overrides import override_compare
+
+        text = compare if isinstance(compare, str) else ",".join(map(str, compare))
+        sc = override_compare(sc, text, names, key="compare")
     if out is not None:
         from hftpc_bench.storage.run_dir import out_path
         from hftpc_bench.studies.run import run_scenario

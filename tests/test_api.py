@@ -55,6 +55,17 @@ def test_bad_names_are_input_errors():
         api.load("hybrid_armm")
 
 
+def test_the_pair_compared_is_an_argument():
+    sc = api.load("kothare1996_angular")
+    res = api.run(sc, steps=6, compare=("qp-mpc", "hftpc"))  # the default pair reversed
+    assert res.summary["meta"]["compare"] == ["qp-mpc", "hftpc"]
+    assert "step_time_qp_mpc_over_hftpc" in res.summary["ratios"]
+    assert "Per-step time ratio qp-mpc / hftpc (solver steps)" in dict(res.table)
+    with pytest.raises(InputError, match="'hftpc' is not run") as err:
+        api.run(sc, ["qp-mpc"], steps=3, compare="hftpc,qp-mpc")
+    assert err.value.key == "compare"
+
+
 def test_the_readme_example_runs(tmp_path, monkeypatch, capsys):
     text = (ROOT / "README.md").read_text(encoding="utf-8")
     block = re.search(r"<!-- api-example -->\s*```python\n(.*?)```", text, re.S)
