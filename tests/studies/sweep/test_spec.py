@@ -107,6 +107,34 @@ axes:
     assert sw.seed_from_axis and [p.seed for p in sw.points] == [3, 4]
 
 
+def test_the_sweeps_pair_from_the_file_the_command_line_or_the_base(tmp_path):
+    from hftpc_bench.studies.sweep.store import plan_doc
+
+    text = f"""\
+name: s
+base: {KOTHARE}
+controllers: [qp-mpc, hftpc]
+COMPARE
+axes:
+  - key: seed
+    values: [3]
+"""
+    f = _write(tmp_path / "s.yaml", text.replace("COMPARE", ""))
+    assert load_sweep(f).compare is None and "compare" not in plan_doc(load_sweep(f))
+    assert load_sweep(f, compare="qp-mpc,hftpc").compare == ("qp-mpc", "hftpc")
+    with pytest.raises(InputError, match="not among the sweep's controllers") as err:
+        load_sweep(f, compare="robust-qp-mpc,hftpc")
+    assert err.value.key == "--compare"
+    f = _write(tmp_path / "s.yaml", text.replace(
+        "COMPARE", "compare: {subject: qp-mpc, reference: hftpc}"))
+    assert plan_doc(load_sweep(f))["compare"] == ["qp-mpc", "hftpc"]
+    f = _write(tmp_path / "s.yaml", text.replace(
+        "COMPARE", "compare: {subject: qp-mpc, reference: robust-qp-mpc}"))
+    with pytest.raises(InputError, match="the reference 'robust-qp-mpc'") as err:
+        load_sweep(f)
+    assert (err.value.key, err.value.line) == ("compare.reference", 4)
+
+
 # ----------------------------------------------------------------------------- bad input
 
 
