@@ -13,6 +13,7 @@ from typing import Any, Literal
 import numpy as np
 
 from hftpc_bench.errors import UnknownNameError
+from hftpc_bench.evaluation.comparison import DEFAULT
 
 
 def frozen_array(value, ndim: int | None = None) -> np.ndarray:
@@ -382,7 +383,7 @@ class Scenario:
     noise: NoiseSpec
     observer: ObserverSettings
     metrics: MetricSettings
-    controllers: tuple[str, ...] = ("hftpc", "qp-mpc")
+    controllers: tuple[str, ...] = DEFAULT.names  # the default run: the default pair
     annotations: dict = field(default_factory=dict)
     labels: SignalLabels = field(default_factory=SignalLabels)
     # every registered controller's Settings (controllers/registry.py), from the YAML's
@@ -391,6 +392,9 @@ class Scenario:
     # labelled variants (label, base): `controllers.<label>: {base: <registered name>, ...}`,
     # whose Settings are controller_settings[label] (spec/variants.py)
     variants: tuple[tuple[str, str], ...] = ()
+    # (subject, reference) the ratios compare: `controllers.compare` or --compare; None:
+    # hftpc / qp-mpc when both run (evaluation/comparison.py)
+    compare: tuple[str, str] | None = None
 
     # a controller's own observer (its `observer:` setting), else `observer` (observer_of)
     controller_observers: SettingsMap = field(default_factory=lambda: SettingsMap({}))

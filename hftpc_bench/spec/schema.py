@@ -20,6 +20,7 @@ from pydantic import (
 )
 
 from hftpc_bench.controllers.settings import Count
+from hftpc_bench.evaluation.comparison import DEFAULT
 
 MATRIX_HINT = "a number, a list of numbers or a list of rows of numbers"
 MAX_ENTRY = 1e12  # model matrices and weights: larger entries overflow ctrb/obsv/Riccati work
@@ -251,10 +252,19 @@ class ObserverIn(_Strict):
     detection_hold: Count = Field(3, ge=1)
 
 
+class CompareIn(_Strict):
+    """`controllers.compare`: the pair the ratios and Findings compare (names checked
+    against `run` in build_world.check_controller_names; evaluation/comparison.py)."""
+
+    subject: str
+    reference: str
+
+
 class ControllersBaseIn(_Strict):
     """`controllers:` without the registry's sections (`scenario_schema` adds them)."""
 
-    run: list[str] = Field(["hftpc", "qp-mpc"], min_length=1)
+    run: list[str] = Field(list(DEFAULT.names), min_length=1)  # the default pair
+    compare: CompareIn | None = None
 
 
 class MetricsIn(_Strict):
