@@ -35,7 +35,7 @@ class HostileQPMPC(QPMPC):
         if MODE == "sleep" and ctx.k == 3:
             time.sleep(3600)
         if MODE == "fail" and ctx.k >= 1:
-            return dataclasses.replace(res, status="failed", failed=True)
+            return dataclasses.replace(res, status="failed")
         if MODE == "negative":
             return dataclasses.replace(res, solve_time_s=-5.0)
         if MODE == "print":

@@ -89,7 +89,7 @@ class DoMPCPeer:
                        float).ravel()
         dt = time.perf_counter() - t0
         ok = bool(self._mpc.solver_stats.get("success", True))
-        return ControlResult(u, "optimal" if ok else "failed", dt, failed=not ok,
+        return ControlResult(u, "optimal" if ok else "failed", dt,
                              vertex_set="both vertices")
 
     def info(self) -> Any:

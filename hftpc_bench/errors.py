@@ -56,6 +56,13 @@ class RunFailedError(HftpcError):
     exit_code = 3
 
 
+class UnknownStatusError(HftpcError, ValueError):
+    """A step status word that is not a `StepStatus` (evaluation/statuses.py): a plugin's own
+    word, or a steps.parquet of another version. Never counted silently. Exit code 3."""
+
+    exit_code = 3
+
+
 class NoBaselineError(InputError):
     """`regress` has no usable baseline. Exit code 2."""
 

@@ -25,21 +25,9 @@ from hftpc_bench.storage.run_dir import write_json, write_parquet
 from hftpc_bench.studies.run import RunOutcome, run_scenario
 
 from .conftest import SLOW_QP_MPC_PLUGIN
+from .scenario_text import minimal_scenario
 
-TINY = """\
-name: tiny
-Ts: 0.1
-steps: 12
-model:
-  modes:
-    - A: [[1.0, 0.1], [0.0, 0.9]]
-      B: [[0.0], [0.1]]
-      C: [[1.0, 0.0]]
-  weights:
-    Q0: [[1.0, 0.0], [0.0, 1.0]]
-    R0: 1.0
-  bounds: {u_max: [5.0]}
-"""
+TINY = minimal_scenario(steps=12, model_extra="  bounds: {u_max: [5.0]}\n")
 
 # a template for the run-time failures: one stable 2-state loop unless told otherwise
 RUNTIME = """\

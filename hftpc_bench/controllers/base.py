@@ -13,6 +13,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from hftpc_bench.evaluation.statuses import StepStatus
+
 
 @dataclass(frozen=True, slots=True)
 class ControlContext:
@@ -39,23 +41,31 @@ class ControlContext:
 class ControlResult:
     """One step's decision and what it cost.
 
-    The closed loop reads only the typed fields; `info` is the controller's own free-form
-    detail (objective, attempts, certificate figures, ...), for tests and diagnosis, never
-    read by the loop."""
+    The closed loop reads only the typed fields; `failed` follows from `status`. `info` is
+    the controller's own free-form detail (objective, attempts, certificate figures, ...),
+    for tests and diagnosis, never read by the loop."""
 
     u: np.ndarray
-    status: str  # "optimal" | "inaccurate" | "infeasible" | "failed" | "fallback" | ...
+    status: StepStatus  # a status word (evaluation/statuses.py); a plain str is converted
     solve_time_s: float = float("nan")  # the solver's own figure (or perf_counter around it)
     iterations: int = -1
     certified: bool | None = None  # None: no certificate applies (QP)
     gamma: float = float("nan")
-    failed: bool = False  # the step could not use a fresh solution
     vertex_set: str = ""
     info: dict = field(default_factory=dict)
     event: str | None = field(default=None, kw_only=True)  # e.g. "switched_to_faulty_set"
     error: str | None = field(default=None, kw_only=True)  # why the step failed
     solver_status: str | None = field(default=None, kw_only=True)  # the backend's own word
     gain: np.ndarray | None = field(default=None, kw_only=True)  # the applied feedback F
+
+    def __post_init__(self) -> None:
+        self.status = StepStatus.of(self.status)  # an unknown word raises here, in the step
+
+    @property
+    def failed(self) -> bool:
+        """The step could not use a fresh solution: derived from `status` (its group is
+        infeasible or failed), so the two cannot disagree."""
+        return self.status.failed
 
 
 @dataclass(frozen=True)

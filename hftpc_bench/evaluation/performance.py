@@ -23,6 +23,7 @@ from hftpc_bench.evaluation.signals import (
     pair_signal,
     window_mask,
 )
+from hftpc_bench.evaluation.stability import Stability
 
 
 def reference_amplitude(r: Any, e: Any) -> float:
@@ -177,8 +178,9 @@ GROWTH_FACTOR = 2.0
 
 
 def closed_loop_growth(x: Any, *, tail: float = GROWTH_TAIL, factor: float = GROWTH_FACTOR,
-                       min_points: int = 20) -> dict[str, Any]:
-    """Growth rate per step of the closed loop, fitted over the last `tail` of the run.
+                       min_points: int = 20) -> Stability:
+    """Growth rate per step of the closed loop, fitted over the last `tail` of the run (a
+    Stability; its spectral_radius is the caller's, None here).
 
     Fitted on d(k) = ||x(k+1) - x(k)|| (least squares on log d against k): for a closed loop
     x+ = A_cl x + c with a constant target (a fixed point x* = A_cl x* + c),
@@ -193,26 +195,21 @@ def closed_loop_growth(x: Any, *, tail: float = GROWTH_TAIL, factor: float = GRO
     """
     X = as_2d(x, "x")
     X = X[np.all(np.isfinite(X), axis=1)] if X.size else X
-    out: dict[str, Any] = {"growth_rate": NAN, "verdict": "undefined", "window_steps": 0}
     d = np.linalg.norm(np.diff(X, axis=0), axis=1) if X.shape[0] > 1 else np.zeros(0)
     n = int(math.ceil(tail * d.size))
     if n < min_points:
-        return out
+        return Stability(NAN, "undefined", 0)
     w = d[-n:]
     floor = 1e-12 * max(1.0, float(np.max(np.linalg.norm(X, axis=1))))
-    out["window_steps"] = int(n)
     if np.max(w[-max(1, n // 10):]) <= floor:  # at rest: the state stopped moving
-        out["verdict"] = "converging"
-        return out
+        return Stability(NAN, "converging", n)
     k = np.arange(n, dtype=float)
     slope = float(np.polyfit(k, np.log(np.maximum(w, floor)), 1)[0])
-    out["growth_rate"] = math.exp(slope)
     change = slope * (n - 1)
     earlier = float(np.max(d[:-n])) if d.size > n else 0.0
     grows = change >= math.log(factor) and float(w[-1]) > earlier
-    out["verdict"] = ("growing" if grows else
-                      "converging" if change <= -math.log(factor) else "bounded")
-    return out
+    return Stability(math.exp(slope), "growing" if grows else
+                     "converging" if change <= -math.log(factor) else "bounded", n)
 
 
 # --------------------------------------------------------------------------- faults

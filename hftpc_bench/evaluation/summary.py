@@ -30,7 +30,9 @@ from hftpc_bench.evaluation.performance import (
     max_violation,
     reference_amplitude,
 )
+from hftpc_bench.evaluation.run_events import RunEvent
 from hftpc_bench.evaluation.signals import NAN, check_ts
+from hftpc_bench.evaluation.stability import Stability
 from hftpc_bench.evaluation.statuses import mostly_failed, status_group
 from hftpc_bench.evaluation.step_log import StepLog
 from hftpc_bench.evaluation.timing import StepSetTiming, step_set_summary
@@ -80,21 +82,6 @@ class TrackingMetrics:
 
 
 @dataclass(frozen=True)
-class Stability:
-    """performance.closed_loop_growth's verdict, and rho(A + BF) where that is the loop
-    (None otherwise; studies/run.py's true_closed_loop_radius)."""
-
-    growth_rate: float
-    verdict: str
-    window_steps: int
-    spectral_radius: float | None = None
-
-    def as_dict(self) -> dict[str, Any]:
-        return {"growth_rate": self.growth_rate, "verdict": self.verdict,
-                "window_steps": self.window_steps, "spectral_radius": self.spectral_radius}
-
-
-@dataclass(frozen=True)
 class ControllerSummary:
     """One controller's entry of summary.json. `metrics`/`timing` are None when no step ran
     (written as {}); the other optional parts are written only when set: the counts by
@@ -114,7 +101,7 @@ class ControllerSummary:
     run_status: str | None = None  # the closed loop's own status (loop.ControllerRun)
     solver_status_counts: dict[str, int] | None = None  # the backends' own words
     message: str | None = None
-    events: list[dict] | None = None
+    events: Sequence[RunEvent] | None = None
     design: dict | None = None  # the controller's describe()
     wall: dict | None = None  # studies/run.py's wall_partition
 
@@ -134,7 +121,9 @@ class ControllerSummary:
                     "stability": None if self.stability is None else self.stability.as_dict(),
                     "run_status": self.run_status,
                     "solver_status_counts": self.solver_status_counts,
-                    "message": self.message, "events": self.events, "design": self.design,
+                    "message": self.message,
+                    "events": None if self.events is None else [e.to_dict() for e in self.events],
+                    "design": self.design,
                     "wall": self.wall}
         d.update({k: v for k, v in optional.items() if v is not None})
         return json_safe(d)
@@ -353,12 +342,13 @@ def summarize_controller(
         counts[s] = counts.get(s, 0) + 1
     status_counts = {k: counts[k] for k in sorted(counts)}
     groups: dict[str, int] = {}
-    for word, c in status_counts.items():
-        groups[status_group(word)] = groups.get(status_group(word), 0) + c
+    for word, c in status_counts.items():  # an unknown word raises (statuses.StepStatus);
+        g = status_group(word) if word else "failed"  # no word (no status column): failed
+        groups[g] = groups.get(g, 0) + c
 
     x = _column_major(np.asarray(log.x, dtype=float))
     nonfinite = not (np.all(np.isfinite(x)) and np.all(np.isfinite(log.y_true)))
-    stability = Stability(**closed_loop_growth(x if x.shape[1] else np.zeros((0, 1))))
+    stability = closed_loop_growth(x if x.shape[1] else np.zeros((0, 1)))
     if "diverged" in counts or nonfinite:
         run_status = "diverged"
     elif n_rows == 0 or mostly_failed(int(np.count_nonzero(failed)), n_rows):

@@ -21,6 +21,7 @@ from hftpc_bench.controllers.base import Controller, ControllerInfo
 from hftpc_bench.controllers.registry import make_controller, preview_steps
 from hftpc_bench.errors import DesignError, HftpcError, RunFailedError
 from hftpc_bench.estimation.observer import AugmentedFaultObserver, FaultDetector
+from hftpc_bench.evaluation.run_events import RunEvent
 from hftpc_bench.evaluation.step_log import StepLog
 from hftpc_bench.loop.watchdog import StepOverBudget, WallWatchdog
 from hftpc_bench.model.records import Scenario
@@ -61,7 +62,7 @@ class ControllerRun:
     status: str  # ok | diverged | failed | interrupted | timeout | design_failed
     describe: dict = field(default_factory=dict)
     info: ControllerInfo | None = None  # None: the design failed (no controller)
-    events: list[dict] = field(default_factory=list)
+    events: list[RunEvent] = field(default_factory=list)
     message: str = ""
     wall_s: float = 0.0
     controller_s: float = 0.0
@@ -250,7 +251,7 @@ def _simulate(sc: Scenario, name: str, *, steps: int | None, seed: int | None,
     status_col, word_col, error_col = cols["status"], cols["solver_status"], cols["error"]
     vset_col, gain_col = cols["vertex_set"], cols["gain"]
     ndarray, float64 = np.ndarray, np.dtype(np.float64)
-    events: list[dict] = []
+    events: list[RunEvent] = []
     status, message = "ok", ""
     ctrl_total = obs_total = 0.0
     plant_total = plant_setup_s
@@ -279,7 +280,7 @@ def _simulate(sc: Scenario, name: str, *, steps: int | None, seed: int | None,
         detected = detector.step(est.fa_hat if watch_fa else est.fs_hat, k) if detect else False
         tc = perf()
         if detected and not was_detected:
-            events.append({"k": k, "t": t, "event": "fault_detected"})
+            events.append(RunEvent("fault_detected", k, t))
             was_detected = True
         j = steps - 1 - k
         hist[j] = x_hat
@@ -296,13 +297,13 @@ def _simulate(sc: Scenario, name: str, *, steps: int | None, seed: int | None,
             u = np.asarray(res.u, float).reshape(m)
         except HftpcError as exc:  # a controller's own documented failure: recorded
             status, message = "failed", str(exc)
-            events.append({"k": k, "t": t, "event": "controller_error"})
+            events.append(RunEvent("controller_error", k, t))
             break
         except StepOverBudget:  # the watchdog stopped a step that overran the budget
             status, message = "timeout", (f"run-level wall-clock limit of {max_wall_s:g} s "
                                           f"reached inside step {k} (stopped after "
                                           f"{perf() - t0:.3g} s in the controller)")
-            events.append({"k": k, "t": t, "event": "step_over_budget"})
+            events.append(RunEvent("step_over_budget", k, t))
             break
         except KeyboardInterrupt:  # Ctrl-C, or a plugin raising it: stop the whole run
             status, message = "interrupted", f"KeyboardInterrupt in step {k} of {name}"
@@ -311,11 +312,11 @@ def _simulate(sc: Scenario, name: str, *, steps: int | None, seed: int | None,
             break
         except (Exception, SystemExit) as exc:  # noqa: BLE001 - unexpected: recorded, not lost
             status, message = "failed", f"controller step {k} raised {_raised(exc)}"
-            events.append({"k": k, "t": t, "event": "controller_error"})
+            events.append(RunEvent("controller_error", k, t))
             break
         t1, c1 = perf(), cpu()
         if res.event:
-            events.append({"k": k, "t": t, "event": res.event})
+            events.append(RunEvent(res.event, k, t))
         u_eff = injector.actuate(u, t)
         x_next = plant.step(x, u_eff, k)
         t2 = perf()
@@ -373,7 +374,7 @@ def _simulate(sc: Scenario, name: str, *, steps: int | None, seed: int | None,
             status = "diverged"
             message = (f"state diverged at step {k + 1} (||x|| = {np.linalg.norm(x):.3g} > "
                        f"{x_max:g} or not finite)")
-            events.append({"k": k + 1, "t": (k + 1) * Ts, "event": "diverged"})
+            events.append(RunEvent("diverged", k + 1, (k + 1) * Ts))
             k += 1
             break
     else:
@@ -414,7 +415,7 @@ def _guard(fn: Callable, default):
         return default
 
 
-def _solve_ms(solve_time_s, k: int, events: list[dict]) -> float:
+def _solve_ms(solve_time_s, k: int, events: list[RunEvent]) -> float:
     """The controller's own solve time in ms; a negative, non-finite or non-numeric one is
     invalid data: recorded as NaN, with one `invalid_solve_time` event."""
     try:
@@ -423,9 +424,9 @@ def _solve_ms(solve_time_s, k: int, events: list[dict]) -> float:
         v = math.nan
     if v >= 0 and v < inf_s:
         return v * 1e3
-    if not any(e["event"] == "invalid_solve_time" for e in events):
-        events.append({"k": k, "event": "invalid_solve_time",
-                       "detail": f"solve time {solve_time_s!r} s (recorded as NaN)"})
+    if not any(e.kind == "invalid_solve_time" for e in events):
+        events.append(RunEvent("invalid_solve_time", k,
+                               detail=f"solve time {solve_time_s!r} s (recorded as NaN)"))
     return math.nan
 
 

@@ -157,7 +157,7 @@ def plot_certificate(df: pd.DataFrame, meta: dict, path: Path | str) -> Path:
                         gax.plot(t[bad], g[bad], "x", color=line_color(j), ms=5,
                                  label=f"{name} uncertified step")
         if "status" in d.columns:
-            groups = [status_group(str(s)) if s is not None else "failed"
+            groups = [status_group(s) if s else "failed"
                       for s in d["status"].tolist()]
             y = np.array([_GROUP_ROWS.index(gr) if gr in _GROUP_ROWS else len(_GROUP_ROWS) - 1
                           for gr in groups], dtype=float)

@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import BinaryIO
 
 
 def _umask() -> int:
@@ -29,13 +31,14 @@ def readable_fd(fd: int) -> None:
     os.fchmod(fd, 0o666 & ~_umask())
 
 
-def write_atomic(path: Path | str, data: bytes | str) -> Path:
+def write_atomic(path: Path | str, data: bytes | str | Callable[[BinaryIO], object]) -> Path:
     """Temp file in the same directory, fsync, rename: readers see old or new, never half.
-    The file gets the mode open() would give it (0644 under umask 022)."""
+    The file gets the mode open() would give it (0644 under umask 022). `data` is the
+    content, or a function that writes it to the open binary file (a parquet writer)."""
     path = Path(path)
-    raw = data.encode("utf-8") if isinstance(data, str) else data
+    write = data if callable(data) else _content_writer(data)
     try:
-        _write_atomic(path, raw)
+        _write_atomic(path, write)
     except OSError as exc:  # a full disk, a read-only file system: name the file
         if exc.filename is None or str(exc.filename).startswith(str(path.parent / ".")):
             raise OSError(exc.errno, f"cannot write the file ({exc.strerror or exc})",
@@ -44,13 +47,18 @@ def write_atomic(path: Path | str, data: bytes | str) -> Path:
     return path
 
 
-def _write_atomic(path: Path, raw: bytes) -> None:
+def _content_writer(data: bytes | str) -> Callable[[BinaryIO], object]:
+    raw = data.encode("utf-8") if isinstance(data, str) else data
+    return lambda fh: fh.write(raw)
+
+
+def _write_atomic(path: Path, write: Callable[[BinaryIO], object]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
         readable_fd(fd)
         with os.fdopen(fd, "wb") as fh:
-            fh.write(raw)
+            write(fh)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)

@@ -5,13 +5,12 @@ from __future__ import annotations
 import json
 import os
 import platform
-import tempfile
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
 from hftpc_bench.errors import InputError
-from hftpc_bench.storage.atomic import readable_fd, write_atomic
+from hftpc_bench.storage.atomic import write_atomic
 
 
 def write_json(path: Path | str, obj: Any) -> Path:
@@ -19,23 +18,8 @@ def write_json(path: Path | str, obj: Any) -> Path:
 
 
 def write_parquet(path: Path | str, df) -> Path:
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    readable_fd(fd)
-    os.close(fd)
-    try:
-        df.to_parquet(tmp, index=False)
-        os.replace(tmp, path)
-    except OSError as exc:  # a full disk: name the file
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise OSError(exc.errno, f"cannot write the file ({exc.strerror or exc})",
-                      str(path)) from exc
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    """The frame as a parquet file, through the one atomic writer (storage/atomic.py)."""
+    return write_atomic(path, lambda fh: df.to_parquet(fh, index=False))
 
 
 def read_json(path: Path | str) -> Any:

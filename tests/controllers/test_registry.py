@@ -20,7 +20,7 @@ from hftpc_bench.errors import InputError, UnknownNameError
 from hftpc_bench.model.records import with_settings
 from hftpc_bench.spec.scenario import load_scenario, load_scenario_text, override_settings
 from tests.conftest import SCENARIOS
-from tests.spec.test_scenario import MINIMAL
+from tests.scenario_text import MINIMAL
 
 
 def test_the_shipped_controllers_and_their_settings_models() -> None:

@@ -13,6 +13,7 @@ import pytest
 from typer.testing import CliRunner
 
 from hftpc_bench.cli import app
+from hftpc_bench.errors import UnknownStatusError
 from hftpc_bench.evaluation import metrics as M
 from hftpc_bench.reporting.compare import compare_runs
 from hftpc_bench.reporting.table import table_markdown
@@ -58,25 +59,25 @@ def test_closed_loop_growth_of_a_known_linear_loop() -> None:
     for _ in range(400):
         x.append(A @ x[-1] + 0.01 * (1 - 1.0053) * np.array([1.0, 2.0]))  # a fixed point
     g = M.closed_loop_growth(np.array(x))
-    assert g["verdict"] == "growing"
-    assert g["growth_rate"] == pytest.approx(1.0053, abs=1e-6)
+    assert g.verdict == "growing"
+    assert g.growth_rate == pytest.approx(1.0053, abs=1e-6)
     g = M.closed_loop_growth(np.array(x) * 0.0 + np.array([[1.0, 2.0]]))
-    assert g["verdict"] == "converging"  # at rest
+    assert g.verdict == "converging"  # at rest
     decay = [np.array([1.0, 0.0])]
     for _ in range(100):
         decay.append(0.9 * decay[-1])
     g = M.closed_loop_growth(np.array(decay))
-    assert g["verdict"] == "converging" and g["growth_rate"] == pytest.approx(0.9)
+    assert g.verdict == "converging" and g.growth_rate == pytest.approx(0.9)
     noise = np.random.default_rng(0).normal(size=(300, 2))
-    assert M.closed_loop_growth(noise)["verdict"] == "bounded"
-    assert M.closed_loop_growth(np.zeros((10, 2)))["verdict"] == "undefined"  # too short
+    assert M.closed_loop_growth(noise).verdict == "bounded"
+    assert M.closed_loop_growth(np.zeros((10, 2))).verdict == "undefined"  # too short
 
 
 def test_start_up_transient_is_not_growth() -> None:
     # a fast overshoot, then a slow growth that never reaches the early peak: not an instability
     d = np.concatenate([[10.0], np.geomspace(1e-3, 1e-1, 100)])
     x = np.cumsum(np.concatenate([[0.0], d]))[:, None]  # increments: d
-    assert M.closed_loop_growth(x)["verdict"] == "bounded"
+    assert M.closed_loop_growth(x).verdict == "bounded"
 
 
 def test_detection_delay_is_undefined_when_the_only_alarm_is_false() -> None:
@@ -87,13 +88,14 @@ def test_detection_delay_is_undefined_when_the_only_alarm_is_false() -> None:
     assert M.detection_delay(t, relatch, 1.2) == pytest.approx(0.3)
 
 
-def test_status_groups_are_documented_and_unknown_words_are_failures() -> None:
+def test_status_groups_are_documented_and_unknown_words_raise() -> None:
     assert M.status_group("optimal") == "solution"
     assert M.status_group("inaccurate_certified") == "inaccurate"
     assert M.status_group("at_target") == "skipped"
     assert M.status_group("target_infeasible") == "infeasible"
     assert M.status_group("uncertified_kept_previous") == "failed"
-    assert M.status_group("no such word") == "failed"
+    with pytest.raises(UnknownStatusError, match="no such word"):
+        M.status_group("no such word")
     assert "certified" not in M.STATUS_GROUPS  # the old ambiguous word is gone
     assert "inaccurate_certified" in M.METRIC_DEFINITIONS["status_groups"]
     assert "at_target" in M.METRIC_DEFINITIONS["step_sets"]
@@ -258,8 +260,8 @@ def test_converging_needs_the_stated_factor_over_the_window(factor_over_window, 
     d = r ** np.arange(200)  # constant ratio over the whole run: no start-up transient
     x = np.cumsum(np.concatenate([[0.0], d]))[:, None]
     g = M.closed_loop_growth(x)
-    assert g["window_steps"] == n_win
-    assert g["verdict"] == verdict
+    assert g.window_steps == n_win
+    assert g.verdict == verdict
 
 
 @pytest.mark.slow

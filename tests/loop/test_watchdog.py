@@ -37,7 +37,7 @@ def test_a_hung_step_is_stopped_by_the_wall_budget():
     assert time.perf_counter() - t0 < 60  # not the 120 s of the sleep
     assert run.status == "timeout" and run.steps_run == 3
     assert "inside step 3" in run.message
-    assert [e["event"] for e in run.events] == ["step_over_budget"]
+    assert [e.kind for e in run.events] == ["step_over_budget"]
 
 
 def test_the_watchdog_is_off_outside_its_block():
@@ -74,7 +74,7 @@ def test_a_negative_solve_time_is_invalid_data():
     run = simulate.simulate_controller(sc, "qp-mpc", controller=_misbehaving(
         sc, lambda res: dataclasses.replace(res, solve_time_s=-5.0), at=0))
     assert all(math.isnan(v) for v in run.log.solve_ms)
-    assert [e["event"] for e in run.events] == ["invalid_solve_time"]
+    assert [e.kind for e in run.events] == ["invalid_solve_time"]
 
 
 def test_the_first_stop_reason_is_kept():

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import textwrap
-
 import numpy as np
 import pytest
 from typer.testing import CliRunner
@@ -12,20 +10,7 @@ from hftpc_bench.cli import app
 from hftpc_bench.errors import DimensionError, InputError
 from hftpc_bench.spec.scenario import load_scenario, load_scenario_text
 from tests.conftest import SCENARIOS
-
-MINIMAL = textwrap.dedent("""\
-    name: tiny
-    Ts: 0.1
-    steps: 20
-    model:
-      modes:
-        - A: [[1.0, 0.1], [0.0, 0.9]]
-          B: [[0.0], [0.1]]
-          C: [[1.0, 0.0]]
-      weights:
-        Q0: [[1.0, 0.0], [0.0, 1.0]]
-        R0: 1.0
-    """)
+from tests.scenario_text import MINIMAL
 
 
 def all_shipped():

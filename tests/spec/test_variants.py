@@ -11,9 +11,9 @@ from hftpc_bench.cli import app
 from hftpc_bench.errors import InputError
 from hftpc_bench.spec.scenario import load_scenario, load_scenario_text
 from tests.conftest import SCENARIOS
-from tests.spec.test_scenario import MINIMAL
+from tests.scenario_text import MINIMAL
 
-BASE = MINIMAL  # the minimal scenario of tests/spec/test_scenario.py, without controllers
+BASE = MINIMAL  # the minimal scenario (tests/scenario_text.py), without controllers
 
 
 def _doc(controllers: str) -> str:

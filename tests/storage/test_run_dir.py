@@ -7,6 +7,7 @@ import stat
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
 from hftpc_bench.storage.run_dir import write_atomic, write_json, write_parquet
 
@@ -34,3 +35,25 @@ def test_atomic_files_follow_the_umask(tmp_path):
         assert _mode(write_atomic(tmp_path / "d.txt", "x")) == 0o600
     finally:
         os.umask(old)
+
+
+def test_a_parquet_write_that_fails_leaves_the_old_file_and_no_temp(tmp_path: Path) -> None:
+    p = write_parquet(tmp_path / "steps.parquet", pd.DataFrame({"a": [1.0, 2.0]}))
+    before = p.read_bytes()
+    bad = pd.DataFrame({"a": [object(), object()]})  # pyarrow cannot convert it
+    with pytest.raises(Exception, match="object"):
+        write_parquet(p, bad)
+    assert p.read_bytes() == before
+    assert [x.name for x in tmp_path.iterdir()] == ["steps.parquet"]
+    assert pd.read_parquet(p)["a"].tolist() == [1.0, 2.0]
+
+
+def test_a_writer_failing_with_oserror_names_the_file(tmp_path: Path) -> None:
+    def full_disk(fh) -> None:
+        fh.write(b"half")
+        raise OSError(28, "No space left on device")
+
+    with pytest.raises(OSError, match="cannot write the file") as exc:
+        write_atomic(tmp_path / "x.parquet", full_disk)
+    assert exc.value.filename == str(tmp_path / "x.parquet")
+    assert list(tmp_path.iterdir()) == []

@@ -273,7 +273,7 @@ class HFTPCOffline:
             status = "interpolated"
             inside = True
         return ControlResult(u, status, lookup_s, steps, bool(self.certified and inside),
-                             float(self.gamma[max(i, 0)]), not inside, "healthy", info, gain=F)
+                             float(self.gamma[max(i, 0)]), "healthy", info, gain=F)
 
     def reset(self) -> None:
         """The table is the design; only the blended-model cache carries over steps."""

@@ -57,6 +57,7 @@ from hftpc_bench.controllers.hftpc.targets import TargetCache, TrajectoryTargets
 from hftpc_bench.controllers.registry import register
 from hftpc_bench.controllers.trajectory import resolve_target
 from hftpc_bench.errors import DesignError
+from hftpc_bench.evaluation.statuses import StepStatus
 from hftpc_bench.model.records import Mode, Scenario
 from hftpc_bench.model.systems import uncontrollable_modes, unobservable_modes
 
@@ -397,9 +398,9 @@ class HFTPC:
         info["u_comp"] = u_comp.tolist()
         dev = self._deviation_history(ctx, x_ss)
 
-        def result(u, status, *, certified, failed, gamma=float("nan"), solve_time=float("nan"),
+        def result(u, status, *, certified, gamma=float("nan"), solve_time=float("nan"),
                    iterations=-1, F=None):
-            if failed:
+            if StepStatus.of(status).failed:
                 self.counts["failed"] += 1
             if certified is False:
                 self.counts["uncertified"] += 1
@@ -408,24 +409,23 @@ class HFTPC:
             info.setdefault("spectral_radius_max", float("nan"))
             info["step_s"] = time.perf_counter() - t_start
             return ControlResult(np.asarray(u, float), status, solve_time, iterations, certified,
-                                 gamma, failed, vs.name, info, event=info.get("event"),
+                                 gamma, vs.name, info, event=info.get("event"),
                                  error=info.get("error"), gain=F,
                                  solver_status=info.get("solver_status") or None)
 
         v, w = deviation_bounds(self.model, prob.struct, mode, center, x_ss)
         if (v <= 0).any() or (w <= 0).any():
             return result(self._apply(None, vs, dev, center), "target_infeasible",
-                          certified=False, failed=True)
+                          certified=False)
         data, s = scaled_data(prob.struct, dev, v, w)
         if s < AT_TARGET_NORM:
             return result(self._apply(self._F, vs, dev, center), "at_target",
-                          certified=True if self._F is not None else None, failed=False,
-                          F=self._F)
+                          certified=True if self._F is not None else None, F=self._F)
         if self.operation == "per-mode" and mode_i in self.uncertifiable_modes:
             info["reason"] = self.uncertifiable_modes[mode_i]
             status = ("uncertified_kept_previous" if self._F is not None else "failed_no_gain")
             return result(self._apply(self._F, vs, dev, center), status, certified=False,
-                          failed=True, F=self._F)
+                          F=self._F)
         fa = np.asarray(ctx.fa_hat, float)
         c = self._certified
         if c is not None and c.holds((faulty, modes), mode, data.x * s,
@@ -433,7 +433,7 @@ class HFTPC:
                                      v, w):
             self.counts["reused"] += 1
             return result(self._apply(c.F, vs, dev, center), "reused_certified", certified=True,
-                          failed=False, gamma=c.gamma, F=c.F)
+                          gamma=c.gamma, F=c.F)
         self.counts["solves"] += 1
         res = self.solve_certified(prob, data)
         out, cert = res.outcome, res.cert
@@ -466,7 +466,7 @@ class HFTPC:
                 self.counts["fallback"] += 1
             status = ("fallback" if res.fell_back else "inaccurate_certified" if res.inaccurate
                       else "optimal")
-            return result(self._apply(F, vs, dev, center), status, certified=True, failed=False,
+            return result(self._apply(F, vs, dev, center), status, certified=True,
                           gamma=cert.gamma_certified * s ** 2, solve_time=out.solve_time_s,
                           iterations=out.iterations, F=F)
         if out.solution is not None and cert is not None and cert.q_min_eig > 0:
@@ -477,7 +477,7 @@ class HFTPC:
             status = "uncertified_kept_previous"
         else:
             status = "failed_kept_previous"
-        return result(self._apply(self._F, vs, dev, center), status, certified=False, failed=True,
+        return result(self._apply(self._F, vs, dev, center), status, certified=False,
                       solve_time=out.solve_time_s, iterations=out.iterations, F=self._F)
 
     def _delay_state(self) -> str:

@@ -190,7 +190,7 @@ class QPMPC:
             J = (2.0 * out.obj / pred.scale + sq.const if math.isfinite(out.obj)
                  else plan_cost(pred, sq, U))
             return ControlResult(self._clip(U[:m]), "optimal", out.solve_time_s,
-                                 out.iterations, None, failed=False, vertex_set=pred.mode_name,
+                                 out.iterations, None, vertex_set=pred.mode_name,
                                  info={"objective": J, "fallback": None,
                                        "warm_started": initvals is not None,
                                        "prediction_reused": reused})
@@ -199,7 +199,7 @@ class QPMPC:
                 "backend_status": out.backend_status, "warm_started": initvals is not None,
                 "prediction_reused": reused}
         return ControlResult(u, out.status, out.solve_time_s, out.iterations, None,
-                             failed=True, vertex_set=pred.mode_name, info=info,
+                             vertex_set=pred.mode_name, info=info,
                              error=out.error, solver_status=out.backend_status)
 
     def reset(self) -> None:

@@ -466,7 +466,7 @@ class RobustQPMPC:
             info.update({"objective": float(theta @ tree.H @ theta + 2 * f @ theta) / tree.scale
                          + const, "fallback": None})
             return ControlResult(self._clip(theta[:m]), "optimal", out.solve_time_s,
-                                 out.iterations, None, failed=False, vertex_set=mode.name,
+                                 out.iterations, None, vertex_set=mode.name,
                                  info=info, event=info.get("event"))
         self._theta = None
         if self._plan is not None and self._age < N - 1:
@@ -478,7 +478,7 @@ class RobustQPMPC:
             u, how = self._clip(np.asarray(ctx.u_prev, float)), "saturated_previous"
         info.update({"objective": float("nan"), "fallback": how, "error": out.error,
                      "backend_status": out.backend_status})
-        return ControlResult(u, out.status, out.solve_time_s, out.iterations, None, failed=True,
+        return ControlResult(u, out.status, out.solve_time_s, out.iterations, None,
                              vertex_set=mode.name, info=info, error=out.error,
                              solver_status=out.backend_status, event=info.get("event"))
 

@@ -17,7 +17,7 @@ from hftpc_bench.errors import InputError
 from hftpc_bench.model.records import Switching
 from hftpc_bench.model.systems import blend_modes
 from hftpc_bench.spec.scenario import load_scenario, load_scenario_text
-from tests.spec.test_scenario import MINIMAL
+from tests.scenario_text import MINIMAL
 
 from ...conftest import SCENARIOS
 from .qp_problems import context, make_mode, make_model, scenario_with
