@@ -7,7 +7,7 @@ controller reports the solver's own time inside the result.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -86,6 +86,34 @@ class ControllerInfo:
         if self.fallback_solver and self.fallback_steps > 0:
             return f"{self.solver}+{self.fallback_solver}"
         return self.solver
+
+
+@dataclass(frozen=True)
+class DesignFacts(Mapping[str, Any]):
+    """A controller's `describe()` as a run keeps it (summary.json's `design` entry): a copy
+    taken when it was read, read-only, written unchanged (`to_dict`). A plugin's describe()
+    may return any mapping; `of` refuses anything else instead of storing it."""
+
+    _facts: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, described: Mapping[str, Any]) -> DesignFacts:
+        if not isinstance(described, Mapping):
+            raise TypeError(f"describe() returned {type(described).__name__}, not a mapping")
+        return cls(dict(described))
+
+    def __getitem__(self, key: str) -> Any:
+        return self._facts[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._facts)
+
+    def __len__(self) -> int:
+        return len(self._facts)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The stored form: the mapping describe() returned, keys in its order."""
+        return dict(self._facts)
 
 
 class Controller(Protocol):

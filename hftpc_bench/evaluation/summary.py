@@ -8,7 +8,7 @@ are computed by the pure functions of performance.py, tracking.py and timing.py.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
@@ -102,7 +102,7 @@ class ControllerSummary:
     solver_status_counts: dict[str, int] | None = None  # the backends' own words
     message: str | None = None
     events: Sequence[RunEvent] | None = None
-    design: dict | None = None  # the controller's describe()
+    design: Mapping[str, Any] | None = None  # the controller's describe() (DesignFacts)
     wall: dict | None = None  # studies/run.py's wall_partition
 
     def with_run(self, **facts: Any) -> ControllerSummary:

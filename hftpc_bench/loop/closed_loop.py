@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hftpc_bench.controllers import ControlContext
-from hftpc_bench.controllers.base import Controller, ControllerInfo
+from hftpc_bench.controllers.base import Controller, ControllerInfo, DesignFacts
 from hftpc_bench.controllers.registry import make_controller, preview_steps
 from hftpc_bench.errors import DesignError, HftpcError, RunFailedError
 from hftpc_bench.estimation.observer import AugmentedFaultObserver, FaultDetector
@@ -60,7 +60,7 @@ class ControllerRun:
     log: StepLog  # the steps_run recorded rows
     steps_run: int
     status: str  # ok | diverged | failed | interrupted | timeout | design_failed
-    describe: dict = field(default_factory=dict)
+    describe: DesignFacts = field(default_factory=DesignFacts)  # the controller's describe()
     info: ControllerInfo | None = None  # None: the design failed (no controller)
     events: list[RunEvent] = field(default_factory=list)
     message: str = ""
@@ -190,8 +190,8 @@ def _simulate(sc: Scenario, name: str, *, steps: int | None, seed: int | None,
         observer = AugmentedFaultObserver(model, obs, np.asarray(sc.x0_hat))
     except DesignError as exc:
         t_end = perf()
-        return ControllerRun(name, _empty_log(sc), 0, "design_failed", {}, None, [], str(exc),
-                             wall_s=t_end - t_start, design_s=t_end - t_design)
+        return ControllerRun(name, _empty_log(sc), 0, "design_failed", DesignFacts(), None, [],
+                             str(exc), wall_s=t_end - t_start, design_s=t_end - t_design)
     except HftpcError:
         raise  # an unknown name or an invalid setting: the caller's input error
     except (Exception, SystemExit, KeyboardInterrupt) as exc:  # noqa: BLE001 - a result
@@ -200,11 +200,11 @@ def _simulate(sc: Scenario, name: str, *, steps: int | None, seed: int | None,
         if isinstance(exc, KeyboardInterrupt):
             if stop is not None:
                 stop.set("KeyboardInterrupt while designing " + name)
-            return ControllerRun(name, _empty_log(sc), 0, "interrupted", {}, None, [], why,
-                                 wall_s=t_end - t_start, design_s=t_end - t_design)
-        return ControllerRun(name, _empty_log(sc), 0, "design_failed", {}, None, [], why,
+            return ControllerRun(name, _empty_log(sc), 0, "interrupted", DesignFacts(), None,
+                                 [], why, wall_s=t_end - t_start, design_s=t_end - t_design)
+        return ControllerRun(name, _empty_log(sc), 0, "design_failed", DesignFacts(), None, [], why,
                              wall_s=t_end - t_start, design_s=t_end - t_design)
-    describe = _guard(lambda: dict(controller.describe()), {})
+    describe = _guard(lambda: DesignFacts.of(controller.describe()), DesignFacts())
     design_s = perf() - t_design
     t_plant = perf()
     plant = make_plant(sc, plant_rng)
@@ -385,7 +385,7 @@ def _simulate(sc: Scenario, name: str, *, steps: int | None, seed: int | None,
         status = "failed"
         message = "no step had a usable solution"
     # again: the counters of the run (rebuilds, ...); a plugin failing here loses nothing
-    describe = _guard(lambda: dict(controller.describe()), describe)
+    describe = _guard(lambda: DesignFacts.of(controller.describe()), describe)
     return ControllerRun(name, log, steps_run, status, describe,
                          _guard(controller.info, None), events,
                          message,
