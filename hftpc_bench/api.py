@@ -23,7 +23,7 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 from hftpc_bench.evaluation.success import bound_scale, failure_reasons
-from hftpc_bench.evaluation.summary import ControllerSummary as RunControllerSummary
+from hftpc_bench.evaluation.summary import ControllerSummary
 from hftpc_bench.evaluation.timing import TimingStats
 from hftpc_bench.model.records import Scenario
 from hftpc_bench.spec.scenario import load_scenario, shipped_names
@@ -34,7 +34,7 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
 
     from hftpc_bench.reporting.row_values import Cell
 
-__all__ = ["Stats", "ControllerSummary", "Result", "load", "run", "scenarios"]
+__all__ = ["Stats", "ControllerReport", "Result", "load", "run", "scenarios"]
 
 
 @dataclass(frozen=True)
@@ -58,9 +58,11 @@ def _finite(v: float) -> float | None:
 
 
 @dataclass(frozen=True)
-class ControllerSummary:
-    """One controller's results: status, counts, timing, and every metric by its key
-    (definitions: docs/methods.md and table.md)."""
+class ControllerReport:
+    """One controller's results as the API reports them: status, counts, timing, and every
+    metric by its key (definitions: docs/methods.md and table.md). Made from the run's
+    typed `evaluation.summary.ControllerSummary` (a different record: this one is flat,
+    with times in `Stats` and the success verdict)."""
 
     name: str
     status: str
@@ -78,8 +80,8 @@ class ControllerSummary:
     failure_reasons: tuple[str, ...] = ()
 
     @classmethod
-    def of(cls, name: str, c: RunControllerSummary | SummaryFailure,
-           scale: float = 1.0) -> ControllerSummary:
+    def of(cls, name: str, c: ControllerSummary | SummaryFailure,
+           scale: float = 1.0) -> ControllerReport:
         """From the run's typed summary of one controller (studies/summaries.py); `scale`:
         the bounds' scale a violation is measured against (success.bound_scale)."""
         if isinstance(c, SummaryFailure):
@@ -108,7 +110,7 @@ class Result:
     scenario: Scenario
     status: str
     steps: pd.DataFrame
-    controllers: Mapping[str, ControllerSummary]
+    controllers: Mapping[str, ControllerReport]
     summary: Mapping[str, Any]
     run_dir: Path | None
 
@@ -186,7 +188,7 @@ def _result(sc: Scenario, summary: RunSummary, runs: list, status: str,
 
     frames = [r.frame() for r in runs]
     df = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
-    ctrls = {n: ControllerSummary.of(n, c, bound_scale(sc))
+    ctrls = {n: ControllerReport.of(n, c, bound_scale(sc))
              for n, c in summary.controllers.items()}
     return Result(scenario=sc, status=status, steps=df, controllers=MappingProxyType(ctrls),
                   summary=MappingProxyType(summary.to_dict()), run_dir=run_dir)

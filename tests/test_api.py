@@ -24,6 +24,8 @@ def test_run_without_writing_gives_frames_and_typed_summary(tmp_path, monkeypatc
     assert res.run_dir is None and res.status == "complete"
     assert isinstance(res.steps, pd.DataFrame) and len(res.steps) == 15 * len(res.controllers)
     h = res.controllers["hftpc"]
+    assert isinstance(h, api.ControllerReport)  # not evaluation.summary's ControllerSummary
+    assert not hasattr(api, "ControllerSummary")
     assert h.steps_run == 15 and h.step_ms.n == 14  # the warm-up step is left out
     assert h.step_ms.median == pytest.approx(
         res.steps.query("controller == 'hftpc' and not warmup")["step_ms"].median())

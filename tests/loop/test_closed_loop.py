@@ -268,3 +268,25 @@ def test_runner_progress_bar_gets_every_step_and_summary_partition(tmp_path):
     total = (w["design_s"] + w["controller_s"] + w["observer_s"] + w["plant_s"] + w["flush_s"]
              + w["harness_s"])
     assert total == pytest.approx(w["total_s"])
+
+
+def test_a_step_with_an_unknown_status_word_fails_the_run_named():
+    """A plugin's own status word is no StepStatus: its ControlResult raises in the step,
+    and the loop records a failed run that names the word, keeping the steps before."""
+    import dataclasses
+
+    from benchmarks import hostile
+    from hftpc_bench.controllers.registry import make_controller
+    from hftpc_bench.evaluation.run_events import RunEvent
+    from hftpc_bench.spec.scenario import load_scenario_text
+
+    sc = load_scenario_text(hostile.tiny())
+    ctrl = make_controller("qp-mpc", sc)
+    real = ctrl.step
+    ctrl.step = lambda ctx: (dataclasses.replace(real(ctx), status="succeeded") if ctx.k >= 2
+                             else real(ctx))
+    run = simulate_controller(sc, "qp-mpc", controller=ctrl)
+    assert run.status == "failed" and run.steps_run == 2
+    assert "unknown step status 'succeeded'" in run.message
+    assert run.events == [RunEvent("controller_error", 2, 2 * sc.Ts)]
+    assert [str(s) for s in run.log.status] == ["optimal", "optimal"]
