@@ -431,12 +431,6 @@ def build_run_summary(sc: Scenario, runs: list[ControllerRun], status: str,
                       list(errors) or None, load)
 
 
-def build_summary(sc: Scenario, runs: list[ControllerRun], status: str,
-                  errors: list[str] | None = None) -> dict:
-    """`build_run_summary` as summary.json's dict."""
-    return build_run_summary(sc, runs, status, errors).to_dict()
-
-
 def vars_of(obj) -> dict:
     from dataclasses import asdict, is_dataclass
 
