@@ -8,7 +8,6 @@ import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
-from typing import BinaryIO
 
 
 def _umask() -> int:
@@ -31,14 +30,16 @@ def readable_fd(fd: int) -> None:
     os.fchmod(fd, 0o666 & ~_umask())
 
 
-def write_atomic(path: Path | str, data: bytes | str | Callable[[BinaryIO], object]) -> Path:
+def write_atomic(path: Path | str, data: bytes | str | Callable[[Path], object]) -> Path:
     """Temp file in the same directory, fsync, rename: readers see old or new, never half.
     The file gets the mode open() would give it (0644 under umask 022). `data` is the
-    content, or a function that writes it to the open binary file (a parquet writer)."""
+    content, or a function that writes the file at the (temporary) path it is given: a
+    writer that opens files by name, like pandas' to_parquet."""
     path = Path(path)
-    write = data if callable(data) else _content_writer(data)
+    content = data if callable(data) else (
+        data.encode("utf-8") if isinstance(data, str) else data)
     try:
-        _write_atomic(path, write)
+        _write_atomic(path, content)
     except OSError as exc:  # a full disk, a read-only file system: name the file
         if exc.filename is None or str(exc.filename).startswith(str(path.parent / ".")):
             raise OSError(exc.errno, f"cannot write the file ({exc.strerror or exc})",
@@ -47,18 +48,16 @@ def write_atomic(path: Path | str, data: bytes | str | Callable[[BinaryIO], obje
     return path
 
 
-def _content_writer(data: bytes | str) -> Callable[[BinaryIO], object]:
-    raw = data.encode("utf-8") if isinstance(data, str) else data
-    return lambda fh: fh.write(raw)
-
-
-def _write_atomic(path: Path, write: Callable[[BinaryIO], object]) -> None:
+def _write_atomic(path: Path, content: bytes | Callable[[Path], object]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
         readable_fd(fd)
         with os.fdopen(fd, "wb") as fh:
-            write(fh)
+            if callable(content):
+                content(Path(tmp))  # the same file, by its name; fsync below covers it
+            else:
+                fh.write(content)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)

@@ -19,7 +19,7 @@ def write_json(path: Path | str, obj: Any) -> Path:
 
 def write_parquet(path: Path | str, df) -> Path:
     """The frame as a parquet file, through the one atomic writer (storage/atomic.py)."""
-    return write_atomic(path, lambda fh: df.to_parquet(fh, index=False))
+    return write_atomic(path, lambda tmp: df.to_parquet(tmp, index=False))
 
 
 def read_json(path: Path | str) -> Any:

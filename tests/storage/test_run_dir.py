@@ -49,8 +49,8 @@ def test_a_parquet_write_that_fails_leaves_the_old_file_and_no_temp(tmp_path: Pa
 
 
 def test_a_writer_failing_with_oserror_names_the_file(tmp_path: Path) -> None:
-    def full_disk(fh) -> None:
-        fh.write(b"half")
+    def full_disk(tmp: Path) -> None:
+        tmp.write_bytes(b"half")
         raise OSError(28, "No space left on device")
 
     with pytest.raises(OSError, match="cannot write the file") as exc:
