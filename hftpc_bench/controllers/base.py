@@ -7,11 +7,13 @@ controller reports the solver's own time inside the result.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
+
+from hftpc_bench.evaluation.statuses import StepStatus
 
 
 @dataclass(frozen=True, slots=True)
@@ -39,23 +41,31 @@ class ControlContext:
 class ControlResult:
     """One step's decision and what it cost.
 
-    The closed loop reads only the typed fields; `info` is the controller's own free-form
-    detail (objective, attempts, certificate figures, ...), for tests and diagnosis, never
-    read by the loop."""
+    The closed loop reads only the typed fields; `failed` follows from `status`. `info` is
+    the controller's own free-form detail (objective, attempts, certificate figures, ...),
+    for tests and diagnosis, never read by the loop."""
 
     u: np.ndarray
-    status: str  # "optimal" | "inaccurate" | "infeasible" | "failed" | "fallback" | ...
+    status: StepStatus  # a status word (evaluation/statuses.py); a plain str is converted
     solve_time_s: float = float("nan")  # the solver's own figure (or perf_counter around it)
     iterations: int = -1
     certified: bool | None = None  # None: no certificate applies (QP)
     gamma: float = float("nan")
-    failed: bool = False  # the step could not use a fresh solution
     vertex_set: str = ""
     info: dict = field(default_factory=dict)
     event: str | None = field(default=None, kw_only=True)  # e.g. "switched_to_faulty_set"
     error: str | None = field(default=None, kw_only=True)  # why the step failed
     solver_status: str | None = field(default=None, kw_only=True)  # the backend's own word
     gain: np.ndarray | None = field(default=None, kw_only=True)  # the applied feedback F
+
+    def __post_init__(self) -> None:
+        self.status = StepStatus.of(self.status)  # an unknown word raises here, in the step
+
+    @property
+    def failed(self) -> bool:
+        """The step could not use a fresh solution: derived from `status` (its group is
+        infeasible or failed), so the two cannot disagree."""
+        return self.status.failed
 
 
 @dataclass(frozen=True)
@@ -76,6 +86,34 @@ class ControllerInfo:
         if self.fallback_solver and self.fallback_steps > 0:
             return f"{self.solver}+{self.fallback_solver}"
         return self.solver
+
+
+@dataclass(frozen=True)
+class DesignFacts(Mapping[str, Any]):
+    """A controller's `describe()` as a run keeps it (summary.json's `design` entry): a copy
+    taken when it was read, read-only, written unchanged (`to_dict`). A plugin's describe()
+    may return any mapping; `of` refuses anything else instead of storing it."""
+
+    _facts: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, described: Mapping[str, Any]) -> DesignFacts:
+        if not isinstance(described, Mapping):
+            raise TypeError(f"describe() returned {type(described).__name__}, not a mapping")
+        return cls(dict(described))
+
+    def __getitem__(self, key: str) -> Any:
+        return self._facts[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._facts)
+
+    def __len__(self) -> int:
+        return len(self._facts)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The stored form: the mapping describe() returned, keys in its order."""
+        return dict(self._facts)
 
 
 class Controller(Protocol):

@@ -18,9 +18,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hftpc_bench.controllers import ControlContext
-from hftpc_bench.controllers.base import Controller, ControllerInfo
+from hftpc_bench.controllers.base import Controller, ControllerInfo, DesignFacts
 from hftpc_bench.controllers.registry import make_controller, preview_steps
 from hftpc_bench.errors import DesignError, HftpcError, RunFailedError
+from hftpc_bench.evaluation.run_events import RunEvent
 from hftpc_bench.evaluation.step_log import StepLog
 from hftpc_bench.loop.fault_estimation import EstimateHistory, FaultEstimation
 from hftpc_bench.loop.recorder import Recorder, StepRecord, empty_log, gain_row
@@ -59,9 +60,9 @@ class ControllerRun:
     log: StepLog  # the steps_run recorded rows
     steps_run: int
     status: str  # ok | diverged | failed | interrupted | timeout | design_failed
-    describe: dict = field(default_factory=dict)
+    describe: DesignFacts = field(default_factory=DesignFacts)  # the controller's describe()
     info: ControllerInfo | None = None  # None: the design failed (no controller)
-    events: list[dict] = field(default_factory=list)
+    events: list[RunEvent] = field(default_factory=list)
     message: str = ""
     wall_s: float = 0.0
     controller_s: float = 0.0
@@ -163,7 +164,8 @@ def _simulate(sc: Scenario, name: str, *, steps: int | None, seed: int | None,
         estimation = FaultEstimation(sc, name)  # this loop's own estimator and detector
     except DesignError as exc:
         t_end = perf()
-        return ControllerRun(name, empty_log(sc), 0, "design_failed", {}, None, [], str(exc),
+        return ControllerRun(name, empty_log(sc), 0, "design_failed", DesignFacts(), None, [],
+                             str(exc),
                              wall_s=t_end - t_start, design_s=t_end - t_design)
     except HftpcError:
         raise  # an unknown name or an invalid setting: the caller's input error
@@ -173,11 +175,13 @@ def _simulate(sc: Scenario, name: str, *, steps: int | None, seed: int | None,
         if isinstance(exc, KeyboardInterrupt):
             if stop is not None:
                 stop.set("KeyboardInterrupt while designing " + name)
-            return ControllerRun(name, empty_log(sc), 0, "interrupted", {}, None, [], why,
+            return ControllerRun(name, empty_log(sc), 0, "interrupted", DesignFacts(), None,
+                                 [], why,
                                  wall_s=t_end - t_start, design_s=t_end - t_design)
-        return ControllerRun(name, empty_log(sc), 0, "design_failed", {}, None, [], why,
+        return ControllerRun(name, empty_log(sc), 0, "design_failed", DesignFacts(), None, [],
+                             why,
                              wall_s=t_end - t_start, design_s=t_end - t_design)
-    describe = _guard(lambda: dict(controller.describe()), {})
+    describe = _guard(lambda: DesignFacts.of(controller.describe()), DesignFacts())
     design_s = perf() - t_design
     t_plant = perf()
     world = Simulator(sc, steps, seed)  # plant, faults, delays, noise: the same for all
@@ -192,7 +196,7 @@ def _simulate(sc: Scenario, name: str, *, steps: int | None, seed: int | None,
     recorder = Recorder(steps, model.n, m, model.p, refs, Ts)
     u_prev = np.zeros(m)
     cpu = time.thread_time
-    events: list[dict] = []
+    events: list[RunEvent] = []
     status, message = "ok", ""
     ctrl_total = obs_total = 0.0
     plant_total = plant_setup_s
@@ -213,7 +217,7 @@ def _simulate(sc: Scenario, name: str, *, steps: int | None, seed: int | None,
         e = estimation.step(t, k, meas.y_meas, u_prev)
         tc = perf()
         if e.first_detection:
-            events.append({"k": k, "t": t, "event": "fault_detected"})
+            events.append(RunEvent("fault_detected", k, t))
         est = e.estimate
         fa, fs, detected = estimation.handed(e)
         ctx = ControlContext(k, t, est.x_hat, history.push(k, est.x_hat), fa, fs, e.weights,
@@ -225,13 +229,13 @@ def _simulate(sc: Scenario, name: str, *, steps: int | None, seed: int | None,
             u = np.asarray(res.u, float).reshape(m)
         except HftpcError as exc:  # a controller's own documented failure: recorded
             status, message = "failed", str(exc)
-            events.append({"k": k, "t": t, "event": "controller_error"})
+            events.append(RunEvent("controller_error", k, t))
             break
         except StepOverBudget:  # the watchdog stopped a step that overran the budget
             status, message = "timeout", (f"run-level wall-clock limit of {max_wall_s:g} s "
                                           f"reached inside step {k} (stopped after "
                                           f"{perf() - t0:.3g} s in the controller)")
-            events.append({"k": k, "t": t, "event": "step_over_budget"})
+            events.append(RunEvent("step_over_budget", k, t))
             break
         except KeyboardInterrupt:  # Ctrl-C, or a plugin raising it: stop the whole run
             status, message = "interrupted", f"KeyboardInterrupt in step {k} of {name}"
@@ -240,11 +244,11 @@ def _simulate(sc: Scenario, name: str, *, steps: int | None, seed: int | None,
             break
         except (Exception, SystemExit) as exc:  # noqa: BLE001 - unexpected: recorded, not lost
             status, message = "failed", f"controller step {k} raised {_raised(exc)}"
-            events.append({"k": k, "t": t, "event": "controller_error"})
+            events.append(RunEvent("controller_error", k, t))
             break
         t1, c1 = perf(), cpu()
         if res.event:
-            events.append({"k": k, "t": t, "event": res.event})
+            events.append(RunEvent(res.event, k, t))
         u_eff = world.step(u, k)
         t2 = perf()
         ctrl_total += t1 - t0
@@ -279,7 +283,7 @@ def _simulate(sc: Scenario, name: str, *, steps: int | None, seed: int | None,
             status = "diverged"
             message = (f"state diverged at step {k + 1} (||x|| = {np.linalg.norm(x):.3g} > "
                        f"{x_max:g} or not finite)")
-            events.append({"k": k + 1, "t": (k + 1) * Ts, "event": "diverged"})
+            events.append(RunEvent("diverged", k + 1, (k + 1) * Ts))
             k += 1
             break
     else:
@@ -290,7 +294,7 @@ def _simulate(sc: Scenario, name: str, *, steps: int | None, seed: int | None,
         status = "failed"
         message = "no step had a usable solution"
     # again: the counters of the run (rebuilds, ...); a plugin failing here loses nothing
-    describe = _guard(lambda: dict(controller.describe()), describe)
+    describe = _guard(lambda: DesignFacts.of(controller.describe()), describe)
     return ControllerRun(name, log, steps_run, status, describe,
                          _guard(controller.info, None), events,
                          message,
@@ -312,7 +316,7 @@ def _guard(fn: Callable, default):
         return default
 
 
-def _solve_ms(solve_time_s, k: int, events: list[dict]) -> float:
+def _solve_ms(solve_time_s, k: int, events: list[RunEvent]) -> float:
     """The controller's own solve time in ms; a negative, non-finite or non-numeric one is
     invalid data: recorded as NaN, with one `invalid_solve_time` event."""
     try:
@@ -321,9 +325,9 @@ def _solve_ms(solve_time_s, k: int, events: list[dict]) -> float:
         v = math.nan
     if v >= 0 and v < inf_s:
         return v * 1e3
-    if not any(e["event"] == "invalid_solve_time" for e in events):
-        events.append({"k": k, "event": "invalid_solve_time",
-                       "detail": f"solve time {solve_time_s!r} s (recorded as NaN)"})
+    if not any(e.kind == "invalid_solve_time" for e in events):
+        events.append(RunEvent("invalid_solve_time", k,
+                               detail=f"solve time {solve_time_s!r} s (recorded as NaN)"))
     return math.nan
 
 

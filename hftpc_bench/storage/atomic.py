@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 
@@ -29,13 +30,16 @@ def readable_fd(fd: int) -> None:
     os.fchmod(fd, 0o666 & ~_umask())
 
 
-def write_atomic(path: Path | str, data: bytes | str) -> Path:
+def write_atomic(path: Path | str, data: bytes | str | Callable[[Path], object]) -> Path:
     """Temp file in the same directory, fsync, rename: readers see old or new, never half.
-    The file gets the mode open() would give it (0644 under umask 022)."""
+    The file gets the mode open() would give it (0644 under umask 022). `data` is the
+    content, or a function that writes the file at the (temporary) path it is given: a
+    writer that opens files by name, like pandas' to_parquet."""
     path = Path(path)
-    raw = data.encode("utf-8") if isinstance(data, str) else data
+    content = data if callable(data) else (
+        data.encode("utf-8") if isinstance(data, str) else data)
     try:
-        _write_atomic(path, raw)
+        _write_atomic(path, content)
     except OSError as exc:  # a full disk, a read-only file system: name the file
         if exc.filename is None or str(exc.filename).startswith(str(path.parent / ".")):
             raise OSError(exc.errno, f"cannot write the file ({exc.strerror or exc})",
@@ -44,13 +48,16 @@ def write_atomic(path: Path | str, data: bytes | str) -> Path:
     return path
 
 
-def _write_atomic(path: Path, raw: bytes) -> None:
+def _write_atomic(path: Path, content: bytes | Callable[[Path], object]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
         readable_fd(fd)
         with os.fdopen(fd, "wb") as fh:
-            fh.write(raw)
+            if callable(content):
+                content(Path(tmp))  # the same file, by its name; fsync below covers it
+            else:
+                fh.write(content)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
