@@ -262,7 +262,7 @@ class HFTPCOffline:
         z = lmi_state(self.vset, hist[:d + 1] - x_ss)
         if not np.all(np.isfinite(z)):  # no ellipsoid holds a NaN: never "interpolated"
             u = np.clip(u_center, self._u_min, self._u_max)
-            return ControlResult(u, "failed", 0.0, 0, False, float("nan"), True, "healthy",
+            return ControlResult(u, "failed", 0.0, 0, False, float("nan"), "healthy",
                                  {"ellipsoid": -1}, error="the state estimate is not finite")
         t0 = time.perf_counter()
         F, i, alpha, steps = self.lookup(z)
