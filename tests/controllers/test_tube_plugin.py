@@ -111,7 +111,7 @@ class TubeMPC:
         x_ss, u_ss = tracking_target(self.model, self.mode, ctx.reference, ctx.fa_hat)
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(x_ss))):
             return ControlResult(np.clip(np.nan_to_num(u_ss), b.u_min, b.u_max), "failed",
-                                 time.perf_counter() - t0, failed=True,
+                                 time.perf_counter() - t0,
                                  error="the estimate or the target is not finite")
         if self.z is None or np.any(np.abs(x - self.z) > self.h_x + 1e-12):
             self.z, self.recentred = x.copy(), self.recentred + (self.z is not None)
@@ -130,7 +130,7 @@ class TubeMPC:
         if V is None:  # the nominal problem is infeasible: the ancillary law alone
             u = np.clip(u_ss + self.K @ (x - x_ss), b.u_min, b.u_max)
             self.z = None
-            return ControlResult(u, "infeasible", time.perf_counter() - t0, failed=True)
+            return ControlResult(u, "infeasible", time.perf_counter() - t0)
         v0 = u_ss + V[: self.m]
         u = np.clip(v0 + self.K @ (x - self.z), b.u_min, b.u_max)
         self.z = self.A @ self.z + self.B @ v0
