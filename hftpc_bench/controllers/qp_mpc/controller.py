@@ -8,6 +8,10 @@ For switched (one-hot) modes every matrix is built once per mode at construction
 only forms the vectors f and h. For blended T-S models they are rebuilt (block by block, the
 DARE included) when a membership has moved by more than `reblend_tolerance` since the last
 rebuild, and reused as a whole otherwise (0: rebuilt every step).
+
+While a loss of effectiveness is estimated (`loe_target`, docs/formulations.md §7c) a step
+predicts with B (I - diag(alpha_hat)) and f_add, and tracks fault_targets.py's bounded
+targets (qp_mpc/loe.py); its matrices are kept per (mode, alpha_hat).
 """
 
 from __future__ import annotations
@@ -25,8 +29,10 @@ from hftpc_bench.backends.qp_direct import DIRECT_BACKENDS, prepared_qp
 from hftpc_bench.backends.qp_solve import FEAS_TOL, QPOutcome, solve_qp
 from hftpc_bench.controllers.base import ControlContext, ControllerInfo, ControlResult
 from hftpc_bench.controllers.common import BlendKeeper
+from hftpc_bench.controllers.fault_targets import FaultTargets
 from hftpc_bench.controllers.qp_mpc.condensing import Prediction, prediction_matrices
-from hftpc_bench.controllers.qp_mpc.problem import plan_cost, step_vectors
+from hftpc_bench.controllers.qp_mpc.loe import LOEPredictions, loe_stage_targets
+from hftpc_bench.controllers.qp_mpc.problem import plan_cost, step_vectors, targeted_step_vectors
 from hftpc_bench.controllers.qp_mpc.settings import QPMPCSettings
 from hftpc_bench.controllers.registry import register
 from hftpc_bench.controllers.trajectory import resolve_target, static_target_map
@@ -100,6 +106,9 @@ class QPMPC:
         self._blend: _Blend | None = None  # the prediction of the keeper's mode
         b = self.model.bounds
         self._u_lo, self._u_hi = np.asarray(b.u_min, float), np.asarray(b.u_max, float)
+        # §7c: a loss of effectiveness in the prediction and the targets, counted once
+        self._loe = FaultTargets(self.model) if self.settings.loe_target else None
+        self._loe_preds = LOEPredictions(self.model, self.settings)
 
     # -- helpers ------------------------------------------------------------------------
 
@@ -163,7 +172,16 @@ class QPMPC:
         if preview is None or len(preview) == 0:
             preview = np.atleast_2d(ctx.reference)
         z = ctx.x_hist.ravel() if self._delayed else ctx.x_hat
-        sq = step_vectors(pred, model, mode, z, ctx.fa_hat, preview, ctx.u_prev)
+        loe, event = self._loe, None
+        if loe is not None:
+            event = loe.update(ctx.fa_hat, ctx.u_prev)
+        if loe is not None and loe.active:  # §7c: B (I - diag(alpha_hat)), f_add, targets
+            pred = self._loe_preds.get(mode, loe.alpha)
+            Zs, Us, _ = loe_stage_targets(loe, model, mode, np.asarray(preview, float), z,
+                                          pred.N, pred.nz, self.target == "trajectory")
+            sq = targeted_step_vectors(pred, z, loe.f_add, Zs, Us, ctx.u_prev)
+        else:
+            sq = step_vectors(pred, model, mode, z, ctx.fa_hat, preview, ctx.u_prev)
         problem = pred.step_problem(sq.f, sq.h, self.sparse)
         check = pred.step_check(sq.h)
         plan = self._plan
@@ -189,18 +207,22 @@ class QPMPC:
             plan.U, plan.age = U, 0
             J = (2.0 * out.obj / pred.scale + sq.const if math.isfinite(out.obj)
                  else plan_cost(pred, sq, U))
+            info = {"objective": J, "fallback": None, "warm_started": initvals is not None,
+                    "prediction_reused": reused}
+            if loe is not None and loe.active:
+                info["alpha_hat"] = loe.alpha.tolist()
             return ControlResult(self._clip(U[:m]), "optimal", out.solve_time_s,
                                  out.iterations, None, failed=False, vertex_set=pred.mode_name,
-                                 info={"objective": J, "fallback": None,
-                                       "warm_started": initvals is not None,
-                                       "prediction_reused": reused})
+                                 info=info, event=event)
         u, how = self._fallback(ctx, m)
         info = {"objective": float("nan"), "fallback": how, "error": out.error,
                 "backend_status": out.backend_status, "warm_started": initvals is not None,
                 "prediction_reused": reused}
+        if loe is not None and loe.active:
+            info["alpha_hat"] = loe.alpha.tolist()
         return ControlResult(u, out.status, out.solve_time_s, out.iterations, None,
                              failed=True, vertex_set=pred.mode_name, info=info,
-                             error=out.error, solver_status=out.backend_status)
+                             error=out.error, solver_status=out.backend_status, event=event)
 
     def reset(self) -> None:
         """Forget the previous plan, the last blended prediction and the run's counters (a
@@ -209,6 +231,8 @@ class QPMPC:
         self._blended_dare_failures = self._blended_steps = self._blended_rebuilds = 0
         self._blend = None
         self._keeper.reset()
+        if self._loe is not None:
+            self._loe.reset()
 
     def _model_update_text(self) -> str:
         tol = self._reblend_tol
@@ -261,7 +285,12 @@ class QPMPC:
             "time_limit_supported": self.time_limit_option is not None,
             "delay_model": ({"kind": "augmented (exact)", "d_nom": p0.d_nom, "d_max": d_max,
                              "state_dim": p0.nz} if d_max > 0 else {"kind": "none"}),
-            "fault_in_prediction": "E fa_hat + c held constant over the horizon",
+            "fault_in_prediction": "E fa_hat + c held constant over the horizon; while a loss "
+                                   "of effectiveness is estimated, B (I - diag(alpha_hat)) and "
+                                   "E f_add + c (docs/formulations.md §7c)",
+            "loe_target": None if self._loe is None else {
+                **self._loe.describe(), "loe_predictions_built": self._loe_preds.built,
+                "loe_dare_failures": self._loe_preds.dare_failures},
             "model_update": (self._model_update_text() if self.model.switching.kind == "fuzzy"
                              else "matrices built once per mode"),
             "cost_scale_per_mode": {pr.mode_name: pr.scale for pr in self._preds},

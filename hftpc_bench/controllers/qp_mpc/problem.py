@@ -22,7 +22,7 @@ from hftpc_bench.controllers.qp_mpc.condensing import (
 from hftpc_bench.controllers.qp_mpc.settings import QPMPCSettings
 from hftpc_bench.model.records import ControllerModel, Mode
 
-__all__ = ["StepQP", "build_qp", "plan_cost", "step_vectors"]
+__all__ = ["StepQP", "build_qp", "plan_cost", "step_vectors", "targeted_step_vectors"]
 
 
 @dataclass(slots=True)
@@ -69,19 +69,42 @@ def step_vectors(pred: Prediction, model: ControllerModel, mode: Mode, z: np.nda
         h = y[j + 1:mp.h_end] if mp.has_h else None
         slack = y[mp.h_end:] if mp.has_slack else None
     else:
-        zf = np.concatenate((z, fa_hat))
         Xs, Us = _slow_targets(pred, model, mode, preview, fa_hat)
         Zs = (Xs @ steady_tile(pred.nz, pred.n).T).ravel()
-        e_free = pred.Phi @ z + pred.Gamma_o @ (pred.E @ fa_hat + pred.c) - Zs
-        f = pred.GQ @ e_free - pred.Rs @ Us
-        const = float(e_free @ pred.qbar_times(e_free) + Us @ (pred.Rbar @ Us))
-        h = None if pred.Hw is None else pred.Hw @ zf + pred.h0
-        slack = None if pred.Xw is None else pred.Xw @ zf + pred.x0
+        f, const, h, slack = _target_vectors(pred, z, fa_hat, Zs, Us)
+    return _finish(pred, f, const, h, slack, u_prev)
+
+
+def _target_vectors(pred: Prediction, z: np.ndarray, fa_hat: np.ndarray, Zs: np.ndarray,
+                    Us: np.ndarray) -> tuple[np.ndarray, float, np.ndarray | None,
+                                             np.ndarray | None]:
+    """f, const, h and the fixed rows' slack for the stage targets Zs (N nz,), Us (N m,)."""
+    zf = np.concatenate((z, fa_hat))
+    e_free = pred.Phi @ z + pred.Gamma_o @ (pred.E @ fa_hat + pred.c) - Zs
+    f = pred.GQ @ e_free - pred.Rs @ Us
+    const = float(e_free @ pred.qbar_times(e_free) + Us @ (pred.Rbar @ Us))
+    h = None if pred.Hw is None else pred.Hw @ zf + pred.h0
+    slack = None if pred.Xw is None else pred.Xw @ zf + pred.x0
+    return f, const, h, slack
+
+
+def _finish(pred: Prediction, f: np.ndarray, const: float, h: np.ndarray | None,
+            slack: np.ndarray | None, u_prev: np.ndarray) -> StepQP:
     if pred.du_weight > 0:
         f[:pred.m] -= (pred.scale * pred.du_weight) * u_prev
         const += pred.du_weight * float(u_prev @ u_prev)
     fixed_violation = 0.0 if slack is None else max(0.0, -float(slack.min()))
     return StepQP(f, h, fixed_violation, pred.rhs_scale, const)
+
+
+def targeted_step_vectors(pred: Prediction, z: np.ndarray, fa_hat: np.ndarray,
+                          Zs: np.ndarray, Us: np.ndarray, u_prev: np.ndarray) -> StepQP:
+    """A step's vectors with the stage targets given (fault_targets.py's, qp_mpc/loe.py):
+    e = E fa_hat + c held over the horizon, Zs the targets of z_1..z_N stacked, Us of
+    u_0..u_{N-1}."""
+    f, const, h, slack = _target_vectors(pred, z, np.asarray(fa_hat, float),
+                                         np.asarray(Zs, float), np.asarray(Us, float))
+    return _finish(pred, f, const, h, slack, u_prev)
 
 
 def _augmented_state(model: ControllerModel, x_hist: np.ndarray) -> np.ndarray:

@@ -49,6 +49,7 @@ from hftpc_bench.controllers.base import ControlContext, ControllerInfo, Control
 from hftpc_bench.controllers.common import BlendKeeper, tracking_target
 from hftpc_bench.controllers.fault_targets import FaultTargets, faulty_mode
 from hftpc_bench.controllers.qp_mpc.condensing import stage_rows, terminal_weight
+from hftpc_bench.controllers.qp_mpc.loe import loe_stage_targets
 from hftpc_bench.controllers.qp_mpc.settings import RobustQPSettings
 from hftpc_bench.controllers.registry import register
 from hftpc_bench.controllers.trajectory import TrajectoryMaps, resolve_target, static_target_map
@@ -375,29 +376,6 @@ class RobustQPMPC:
                 d_nom, d_max))
         return got[1], got[2]
 
-    def _loe_targets(self, loe: FaultTargets, mode: Mode, preview: np.ndarray, z: np.ndarray,
-                     N: int, nz: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Zs (N nz,), Us (N m,), Zr (N, nz) of the fault-aware, bounded targets (§7c)."""
-        if self.target == "trajectory":
-            if preview.shape[0] < N + 1:
-                preview = np.vstack([preview, np.repeat(preview[-1:], N + 1 - preview.shape[0],
-                                                        0)])
-            tr = loe.trajectory(mode, preview, z)
-            Z = tr.z[:N + 1] if tr.z.shape[1] == nz else np.tile(tr.x[:N + 1], (1, nz // tr.n))
-            return Z[1:].ravel(), tr.u[:N].ravel(), Z[:N]
-        ix, iu = stage_rows(preview.shape[0], N)
-        got: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
-        rows = []
-        for r in preview:
-            key = r.tobytes()
-            if key not in got:
-                got[key] = loe.static(mode, r)
-            rows.append(got[key])
-        reps = nz // self.model.n
-        Xs = np.array([rows[j][0] for j in ix])
-        return (np.tile(Xs, (1, reps)).ravel(), np.concatenate([rows[j][1] for j in iu]),
-                np.tile(np.array([rows[j][0] for j in iu]), (1, reps)))
-
     def _clip(self, u: np.ndarray) -> np.ndarray:
         return np.minimum(np.maximum(u, self._u_lo), self._u_hi)
 
@@ -423,7 +401,8 @@ class RobustQPMPC:
             if ev:
                 info["event"] = ev
         if loe is not None and loe.active:  # §7c: the loss in the targets, counted once
-            Zs, Us, Zr = self._loe_targets(loe, mode, np.atleast_2d(preview), z, N, nz)
+            Zs, Us, Zr = loe_stage_targets(loe, model, mode, preview, z, N, nz,
+                                           self.target == "trajectory")
             fa = loe.f_add
             Abar, Bbar = self._nominal(faulty_mode(mode, loe.alpha))
             info["alpha_hat"] = loe.alpha.tolist()

@@ -23,6 +23,9 @@ class QPMPCSettings(ReblendSettings):
     # stage targets: "trajectory" (trajectory.py), "static" (x_ss, u_ss per preview row) or
     # "auto" (trajectory for smooth references: sine, raised cosine)
     target: Literal["trajectory", "static", "auto"] = "auto"
+    # a loss of effectiveness: predict with B (I - diag(alpha_hat)) and track the bounded
+    # targets of fault_targets.py (docs/formulations.md §7c)
+    loe_target: bool = True
 
     def preview_steps(self) -> int:
         """r(k..k+N): the N stages x_1..x_N and the trajectory's last sample."""
