@@ -32,6 +32,12 @@ actuator saturates; the sound version re-allocates the load to the healthy actua
   start there would begin from a state the faulty inputs cannot reach (measured on the arm
   at a 95 % loss: a muscle torque the muscle could no longer make, carrying the load the
   motor then did not). The fault enters the target once: the controller drops u_comp.
+* For the QP-MPCs (`FaultTargets.for_qp`) the margin is 0 and that start is the estimate at
+  every such step: their QP holds the bounds itself and predicts from the estimate, so the
+  margin only takes away torque the plant has, and a start of the target's own making runs
+  ahead of the plant when the plant lags the model (measured on the arm at a 97 % loss at
+  3.0 s: the target at 0.244 rad with the arm at 0.104; docs/formulations.md §7c). hftpc
+  keeps both: its LMI needs room around the target, and regulates x_hat - x_r itself.
 
 The LMI's fault corners (alpha in [0, loe_max]) and its certificate are unchanged.
 """
@@ -206,14 +212,22 @@ class FaultTargets:
     MAX_PROBLEMS = 16
 
     def __init__(self, model: ControllerModel, margin: float = TARGET_MARGIN,
-                 tolerance: float = ALPHA_TOLERANCE) -> None:
+                 tolerance: float = ALPHA_TOLERANCE, start: str = "previous") -> None:
+        if start not in ("previous", "estimate"):
+            raise ValueError(f"start must be 'previous' or 'estimate'; found {start!r}")
         self.model = model
         self.margin = float(margin)
+        self.start = start  # the given start where the bounds bind (module docstring)
         self.loe = LOEEstimate(model, tolerance)
         self._problems: dict[tuple[int, int], tuple[Mode, _BoundedLS]] = {}
         self.f_add = np.zeros(model.m)
         self._z_next: np.ndarray | None = None  # z_r(1) of the last trajectory
         self.qp_solves = self.qp_failures = self.rebuilds = self.pinned = 0
+
+    @classmethod
+    def for_qp(cls, model: ControllerModel) -> FaultTargets:
+        """The QP-MPCs' targets: no margin, the estimate as the start (module docstring)."""
+        return cls(model, margin=0.0, start="estimate")
 
     def reset(self) -> None:
         self.loe.reset()
@@ -265,7 +279,7 @@ class FaultTargets:
         z0, v = theta[:bp.nz], theta[bp.nz:]
         if _outside(v, lo, hi):
             self.pinned += 1
-            z0 = self._z_next
+            z0 = self._z_next if self.start == "previous" else None
             if z0 is None or z0.shape[0] != bp.nz:
                 z0 = np.asarray(z_hat, float).ravel()[:bp.nz]
             w0 = bp.QtP @ w - bp.QtMz @ z0
@@ -322,6 +336,7 @@ class FaultTargets:
     def describe(self) -> dict:
         return {"loe_channels": [int(j) + 1 for j in self.loe.channels],
                 "alpha_hat_last": self.loe.alpha.tolist(), "target_margin": self.margin,
+                "bounded_start": "previous z_r(1)" if self.start == "previous" else "estimate",
                 "alpha_tolerance": self.loe.tolerance, "bounded_qp_solves": self.qp_solves,
                 "bounded_qp_failures": self.qp_failures, "pinned_start_steps": self.pinned,
                 "least_squares_built": self.rebuilds}

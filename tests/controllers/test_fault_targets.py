@@ -120,3 +120,16 @@ def test_without_a_loss_nothing_is_active():
     ft = FaultTargets(model)
     assert ft.update(np.array([0.3, -0.2]), np.array([1.0, 1.0])) is None
     assert not ft.active
+
+
+def test_the_qp_targets_have_no_margin_and_start_at_the_estimate_where_the_bounds_bind():
+    model, mode = two_input(u_max=(2.0, 2.0))
+    ft = FaultTargets.for_qp(model)
+    estimate(ft, 0.95, np.array([1.5, 0.5]))
+    preview = np.ones((15, 1))
+    tr = ft.trajectory(mode, preview, np.array([1.0]))
+    assert tr.u[0] == pytest.approx([2.0, 0.6], abs=1e-3)  # the full box: 5 % of 2 = 0.1
+    # the next bounded trajectory starts at the estimate, not at this one's x(1)
+    tr2 = ft.trajectory(mode, preview, np.array([0.8]))
+    assert tr2.x[0, 0] == pytest.approx(0.8, abs=1e-12)
+    assert ft.describe()["bounded_start"] == "estimate"

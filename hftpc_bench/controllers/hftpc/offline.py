@@ -9,6 +9,10 @@ guarantee of the interpolation needs condition (14) of the paper,
 Q_i^-1 - (A_j + B_j F_{i+1})' Q_i^-1 (A_j + B_j F_{i+1}) > 0 for every i, j; it is checked and
 reported, and the steps are certified only when it holds for the whole table.
 
+While a loss of effectiveness is estimated (`loe_target`), the static target is the
+fault-aware, bounded one of controllers/fault_targets.py (docs/formulations.md §7c) and
+u_comp is dropped, as in hftpc; the table (designed around the target at t = 0) is unchanged.
+
 The table is cached on disk (npz, written atomically) keyed by the scenario's content hash and
 the settings, so a sweep or a second run does not solve the SDPs again.
 """
@@ -27,6 +31,7 @@ import numpy as np
 
 from hftpc_bench.backends.sdp import check_sdp_solver
 from hftpc_bench.controllers.base import ControlContext, ControllerInfo, ControlResult
+from hftpc_bench.controllers.fault_targets import FaultTargets
 from hftpc_bench.controllers.hftpc.lmi_problem import KothareProblem, settle_gc
 from hftpc_bench.controllers.hftpc.polytope import build_vertex_set, lmi_state, resolve_method
 from hftpc_bench.controllers.hftpc.settings import OfflineSettings
@@ -59,7 +64,8 @@ def cache_dir() -> Path:
 def _settings_hash(scenario: Scenario) -> str:
     st = scenario.settings_of("hftpc-offline")
     key = {"format": TABLE_FORMAT,
-           "offline": st.model_dump(exclude={"compensate", "accept_certified_inaccurate"}),
+           "offline": st.model_dump(exclude={"compensate", "accept_certified_inaccurate",
+                                             "loe_target"}),
            "delay": "augmented-reduced", "tol": CERTIFICATE_TOL,
            "accept_inaccurate": st.accept_certified_inaccurate}
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
@@ -122,6 +128,9 @@ class HFTPCOffline:
         self._u_min, self._u_max = self.model.bounds.u_min, self.model.bounds.u_max
         self._zero_u = np.zeros(self.model.m)
         self._zero_u.setflags(write=False)
+        # §7c: a loss of effectiveness moves the target (inside the bounds), not u_comp
+        self._loe = (FaultTargets(self.model) if self.settings.loe_target and self.compensate
+                     else None)
         settle_gc()
         self.design_s = time.perf_counter() - t_init  # construction (table built or loaded)
 
@@ -248,11 +257,18 @@ class HFTPCOffline:
 
     def step(self, ctx: ControlContext) -> ControlResult:
         mode = self._targets.mode_for(ctx.mode_weights)
-        x_ss, u_ss = self._targets(mode, np.asarray(ctx.reference, float))
-        u_center = u_ss
+        loe, event = self._loe, None
+        if loe is not None:
+            event = loe.update(ctx.fa_hat, ctx.u_prev)
         fa = np.asarray(ctx.fa_hat, float).reshape(-1)
         u_comp = None
-        if self.compensate and fa.size and np.any(fa):
+        if loe is not None and loe.active:  # §7c: the fault is in the target, counted once
+            x_ss, u_ss = loe.static(mode, np.asarray(ctx.reference, float))
+            u_center = u_ss
+        else:
+            x_ss, u_ss = self._targets(mode, np.asarray(ctx.reference, float))
+            u_center = u_ss
+        if (loe is None or not loe.active) and self.compensate and fa.size and np.any(fa):
             u_comp = -self._targets.pinv_B(mode) @ (mode.E @ fa)
             u_center = u_ss + u_comp
         d = self.model.delay.d_max
@@ -268,16 +284,21 @@ class HFTPCOffline:
         inside = i >= 0
         info: dict[str, Any] = {"F": F, "ellipsoid": i, "alpha": alpha,
                                 "u_comp": self._zero_u if u_comp is None else u_comp}
+        if loe is not None and loe.active:
+            info["alpha_hat"] = loe.alpha.tolist()
         status = "interpolated" if inside else "outside_table"
         if not inside and float(z @ z) < AT_TARGET_NORM ** 2:
             status = "interpolated"
             inside = True
         return ControlResult(u, status, lookup_s, steps, bool(self.certified and inside),
-                             float(self.gamma[max(i, 0)]), not inside, "healthy", info, gain=F)
+                             float(self.gamma[max(i, 0)]), not inside, "healthy", info, gain=F,
+                             event=event)
 
     def reset(self) -> None:
         """The table is the design; only the blended-model cache carries over steps."""
         self._targets = TargetCache(self.model, self.settings.reblend_tolerance)
+        if self._loe is not None:
+            self._loe.reset()
 
     def info(self) -> ControllerInfo:
         return ControllerInfo(solver=self.solver, route="table")
@@ -306,6 +327,7 @@ class HFTPCOffline:
             "certified": self.certified,
             "reblend_tolerance": self._targets.reblend_tolerance,
             "blended_models": self._targets.blends,
+            "loe_target": None if self._loe is None else self._loe.describe(),
             "notes": list(self.notes) + [
                 "table designed for the bounds around the target at t = 0 and the healthy "
                 "vertex set over all modes; LOE corners are not used after a fault"],

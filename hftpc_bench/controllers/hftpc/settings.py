@@ -80,6 +80,9 @@ class OfflineSettings(ReblendSettings):
     # were read from hftpc's settings of the same names (same defaults)
     compensate: bool = True  # add u_comp from the fault estimate
     accept_certified_inaccurate: bool = True  # an inaccurate solve with a holding certificate
+    # a loss of effectiveness: the static target of B (I - diag(alpha_hat)) inside the input
+    # bounds, u_comp dropped (docs/formulations.md §7c), as hftpc's `loe_target`
+    loe_target: bool = True
 
     def memory_estimate(self, sc: Any, name: str) -> tuple[str, float, tuple]:
         return lmi_estimate(sc, self, name)

@@ -107,7 +107,7 @@ class QPMPC:
         b = self.model.bounds
         self._u_lo, self._u_hi = np.asarray(b.u_min, float), np.asarray(b.u_max, float)
         # §7c: a loss of effectiveness in the prediction and the targets, counted once
-        self._loe = FaultTargets(self.model) if self.settings.loe_target else None
+        self._loe = FaultTargets.for_qp(self.model) if self.settings.loe_target else None
         self._loe_preds = LOEPredictions(self.model, self.settings)
 
     # -- helpers ------------------------------------------------------------------------

@@ -314,7 +314,7 @@ class RobustQPMPC:
         self._target_mode: Mode | None = None
         self._maps: dict[int, tuple[Mode, Any]] = {}
         self._nominal_of: tuple[Mode, np.ndarray, np.ndarray] | None = None
-        self._loe = FaultTargets(self.model) if self.settings.loe_target else None
+        self._loe = FaultTargets.for_qp(self.model) if self.settings.loe_target else None
 
     def _trajectory_targets(self, mode: Mode, preview: np.ndarray, fa_hat: np.ndarray,
                             N: int, nz: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -11,7 +11,8 @@ import pytest
 from hftpc_bench.controllers.base import ControlContext
 from hftpc_bench.controllers.hftpc import offline as lmi_offline
 from hftpc_bench.controllers.hftpc.offline import HFTPCOffline, build, cache_path
-from hftpc_bench.spec.scenario import load_scenario
+from hftpc_bench.model.records import with_settings
+from hftpc_bench.spec.scenario import load_scenario, load_scenario_text
 
 from .lmi_cases import VALIDATION
 
@@ -103,3 +104,55 @@ def test_online_law_respects_bounds_and_settles(cache: Path) -> None:
     outside = np.flatnonzero(np.abs(np.array(theta)) >= 0.05)
     settle = (outside.max() + 1) * sc.Ts
     assert 3.8 - sc.Ts - 1e-9 <= settle <= 4.5 + 1e-9
+
+
+TWO_INPUT_LOE = """
+name: two_input_loe
+Ts: 0.1
+steps: 20
+model:
+  modes:
+    - name: m
+      A: [[0.5]]
+      B: [[1.0, 1.0]]
+      C: [[1.0]]
+      c: [-0.2]
+  faults: {loe_max: [0.95, 0.0]}
+  weights: {Q0: 1.0, R0: [[1.0, 0.0], [0.0, 1.0]]}
+  bounds: {u_max: [2.0, 2.0]}
+reference: {kind: constant, value: 1.0}
+initial: {x0: [0.5], x0_hat: [0.5]}
+observer: {design: kalman, estimate: actuator}
+controllers: {run: [hftpc-offline], hftpc-offline: {n_ellipsoids: 6}}
+"""
+
+
+def two_input_ctx(x: float, u_prev, alpha: float, k: int) -> ControlContext:
+    """x+ = 0.5 x + u1 + u2 - 0.2 at r = 1, handed f = -alpha u1(k-1) (a loss of u1)."""
+    u_prev = np.asarray(u_prev, float)
+    xa = np.array([x])
+    return ControlContext(k, 0.1 * k, xa, xa[None], np.array([-alpha * u_prev[0], 0.0]),
+                          np.zeros(1), np.array([1.0]), np.array([1.0]), np.array([[1.0]]),
+                          alpha > 0, u_prev)
+
+
+@pytest.mark.slow
+def test_a_95_percent_loss_moves_the_static_target_to_the_healthy_input(cache: Path) -> None:
+    # known answer (test_fault_targets.py, §7c): the failed input delivers at most 5 % of
+    # 1.9 (its bound less the target's margin); the healthy one carries the rest of the
+    # 0.7 the equilibrium at r = 1 needs; at the target the law is the target, u_comp 0
+    sc = load_scenario_text(TWO_INPUT_LOE)
+    ctrl = build(sc)
+    u = np.array([0.35, 0.35])  # the fault-free target: the load split equally
+    for k in range(10):
+        res = ctrl.step(two_input_ctx(1.0, u, 0.95, k))
+        u = np.asarray(res.u, float)
+    assert res.info["alpha_hat"][0] == pytest.approx(0.95, abs=1e-9)
+    assert res.info["u_comp"] == pytest.approx([0.0, 0.0])
+    assert u == pytest.approx([1.9, 0.7 - 0.05 * 1.9], abs=1e-5)
+    assert ctrl.describe()["loe_target"]["loe_channels"] == [1]
+    # without loe_target: the fault-free target plus u_comp = -B^+ E f (E = B)
+    off = build(with_settings(sc, "hftpc-offline", loe_target=False))
+    res = off.step(two_input_ctx(1.0, [1.9, 0.605], 0.95, 0))
+    assert "alpha_hat" not in res.info
+    assert res.info["u_comp"] == pytest.approx([0.95 * 1.9 / 2] * 2, abs=1e-9)

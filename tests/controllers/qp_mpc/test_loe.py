@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hftpc_bench.controllers.fault_targets import TARGET_MARGIN, FaultTargets
+from hftpc_bench.controllers.fault_targets import FaultTargets
 from hftpc_bench.controllers.qp_mpc.controller import QPMPC
 from hftpc_bench.controllers.qp_mpc.loe import LOEPredictions, loe_stage_targets
 from hftpc_bench.controllers.qp_mpc.settings import QPMPCSettings
@@ -36,13 +36,15 @@ def closed_loop(model, alpha: float, steps: int, **settings):
 
 @pytest.mark.parametrize("target", ["static", "trajectory"])
 def test_at_a_95_percent_loss_qp_mpc_puts_the_load_on_the_healthy_actuator(target):
-    # known answer (as hftpc's target in test_fault_targets.py): |u| <= 2, so the failed
-    # actuator delivers at most 5 % of 1.9 (its bound less the target's margin) = 0.095;
-    # the healthy one carries the rest of the 0.7 the equilibrium at r = 1 needs, 0.605
+    # known answer (as hftpc's target in test_fault_targets.py, without its margin: the
+    # QP holds the bounds): |u| <= 2, so the failed actuator delivers at most 5 % of 2 =
+    # 0.1; the healthy one carries the rest of the 0.7 the equilibrium at r = 1 needs, 0.6
+    # (without §7c qp-mpc splits the commands equally, 0.667 each, the failed one
+    # delivering 0.033)
     model, _ = two_input(u_max=(2.0, 2.0))
     ctl, out = closed_loop(model, 0.95, 40, target=target)
     x, u, res = out[-1]
-    hi = 2.0 - TARGET_MARGIN * 2.0
+    hi = 2.0
     assert u[0] == pytest.approx(hi, abs=1e-4)
     assert u[1] == pytest.approx(0.7 - 0.05 * hi, abs=1e-4)
     assert x == pytest.approx(1.0, abs=1e-4)
@@ -54,7 +56,7 @@ def test_at_a_95_percent_loss_qp_mpc_puts_the_load_on_the_healthy_actuator(targe
 
 def test_the_fault_is_counted_once_the_target_trajectory_solves_the_faulty_prediction():
     model, mode = two_input(u_max=(2.0, 2.0))
-    ft = FaultTargets(model)
+    ft = FaultTargets.for_qp(model)
     u_prev = np.array([1.5, 0.5])
     estimate(ft, 0.95, u_prev)
     # an additive rest on top of the loss: f = -alpha u1 + 0.03 on actuator 1
@@ -69,7 +71,9 @@ def test_the_fault_is_counted_once_the_target_trajectory_solves_the_faulty_predi
     # part the loss explains is not added again
     e = pred.E @ ft.f_add + pred.c
     assert pred.predict(Zr[0], Us, e).ravel() == pytest.approx(Zs, abs=1e-9)
-    assert np.abs(Us).max() <= 2.0 - TARGET_MARGIN * 2.0 + 1e-7
+    assert np.abs(Us).max() <= 2.0 + 1e-7
+    assert ft.pinned > 0  # the bounds bind: the bounded target, started at the estimate
+    assert Zr[0, 0] == pytest.approx(0.3, abs=1e-12)
 
 
 def test_the_prediction_is_remade_only_when_alpha_hat_moves():
