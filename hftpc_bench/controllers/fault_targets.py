@@ -222,6 +222,7 @@ class FaultTargets:
         self._problems: dict[tuple[int, int], tuple[Mode, _BoundedLS]] = {}
         self.f_add = np.zeros(model.m)
         self._z_next: np.ndarray | None = None  # z_r(1) of the last trajectory
+        self._G: tuple[_BoundedLS, bytes, np.ndarray, np.ndarray] | None = None  # rows kept
         self.qp_solves = self.qp_failures = self.rebuilds = self.pinned = 0
 
     @classmethod
@@ -265,6 +266,16 @@ class FaultTargets:
             self.rebuilds += 1
         return got[1]
 
+    def _rows_for(self, bp: _BoundedLS, lo: np.ndarray, hi: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        """`_rows` of this problem and bounds, kept while neither changes (alpha_hat moves
+        only past its tolerance)."""
+        key = lo.tobytes() + hi.tobytes()
+        got = self._G
+        if got is None or got[0] is not bp or got[1] != key:
+            got = self._G = (bp, key, *_rows(bp.Rinv, lo, hi))
+        return got[2], got[3]
+
     def trajectory(self, mode: Mode, preview: np.ndarray, z_hat: np.ndarray) -> Trajectory:
         """The fault-aware trajectory (module docstring): z(0..L) and the commands u(0..L-1);
         `z_hat` is the estimate's history [x(k); ...; x(k-d)], the start when the bounds
@@ -286,7 +297,7 @@ class FaultTargets:
             v = bp.Rinv @ w0
             if _outside(v, lo, hi):
                 self.qp_solves += 1
-                G, h = _rows(bp.Rinv, lo, hi)
+                G, h = self._rows_for(bp, lo, hi)
                 out = solve_qp(qpsolvers.Problem(np.eye(w0.size), -w0, G, h), QP_BACKEND)
                 if out.x is not None:
                     v = bp.Rinv @ out.x
