@@ -107,7 +107,11 @@ class QPMPC:
         b = self.model.bounds
         self._u_lo, self._u_hi = np.asarray(b.u_min, float), np.asarray(b.u_max, float)
         # §7c: a loss of effectiveness in the prediction and the targets, counted once
-        self._loe = FaultTargets.for_qp(self.model) if self.settings.loe_target else None
+        loe = FaultTargets.for_qp(self.model) if self.settings.loe_target else None
+        self._loe_described = loe
+        # no channel that can lose effectiveness (loe_max = 0 everywhere): alpha_hat stays 0,
+        # so the step skips the fit (measured ~19 us of a 0.1 ms step on kothare1996_angular)
+        self._loe = loe if loe is not None and loe.loe.channels.size else None
         self._loe_preds = LOEPredictions(self.model, self.settings)
 
     # -- helpers ------------------------------------------------------------------------
@@ -288,8 +292,8 @@ class QPMPC:
             "fault_in_prediction": "E fa_hat + c held constant over the horizon; while a loss "
                                    "of effectiveness is estimated, B (I - diag(alpha_hat)) and "
                                    "E f_add + c (docs/formulations.md §7c)",
-            "loe_target": None if self._loe is None else {
-                **self._loe.describe(), "loe_predictions_built": self._loe_preds.built,
+            "loe_target": None if self._loe_described is None else {
+                **self._loe_described.describe(), "loe_predictions_built": self._loe_preds.built,
                 "loe_dare_failures": self._loe_preds.dare_failures},
             "model_update": (self._model_update_text() if self.model.switching.kind == "fuzzy"
                              else "matrices built once per mode"),
