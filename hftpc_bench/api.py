@@ -22,8 +22,8 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
+from hftpc_bench.evaluation import summary as evaluation_summary
 from hftpc_bench.evaluation.success import bound_scale, failure_reasons
-from hftpc_bench.evaluation.summary import ControllerSummary
 from hftpc_bench.evaluation.timing import TimingStats
 from hftpc_bench.model.records import Scenario
 from hftpc_bench.spec.scenario import load_scenario, shipped_names
@@ -80,7 +80,7 @@ class ControllerReport:
     failure_reasons: tuple[str, ...] = ()
 
     @classmethod
-    def of(cls, name: str, c: ControllerSummary | SummaryFailure,
+    def of(cls, name: str, c: evaluation_summary.ControllerSummary | SummaryFailure,
            scale: float = 1.0) -> ControllerReport:
         """From the run's typed summary of one controller (studies/summaries.py); `scale`:
         the bounds' scale a violation is measured against (success.bound_scale)."""

@@ -14,6 +14,7 @@ from contextlib import contextmanager
 from typing import Any
 
 from hftpc_bench.errors import InputError
+from hftpc_bench.plugins import PLUGINS_ENV
 from hftpc_bench.studies.sweep.worker import pin_threads, run_task
 
 INSTALL_HINT = "install the extra: pip install -e .[distributed]"
@@ -21,12 +22,20 @@ INSTALL_HINT = "install the extra: pip install -e .[distributed]"
 TaskFunction = Callable[[dict], dict]
 
 
-def _init_worker(pids: Any, parent: int | None = None) -> None:
+def _init_worker(pids: Any, parent: int | None = None, plugins: str | None = None) -> None:
     """Process-pool initializer: pinned threads; Ctrl-C is the parent's to handle; the pid
     put into `pids` (a SimpleQueue), so that an abort can stop a running closed loop; the
     worker exits with the process that started the pool (`parent`), even after a SIGKILL
-    of it (a worker's own parent is the forkserver, so both are watched)."""
+    of it (a worker's own parent is the forkserver, so both are watched). `plugins`: the
+    parent's HFTPC_BENCH_PLUGINS now. A forked worker inherits the forkserver's environment,
+    which is the one of the first pool this process started: a later sweep with other
+    plugins (or none) would otherwise load the first one's."""
     import signal
+
+    if plugins is None:
+        os.environ.pop(PLUGINS_ENV, None)
+    else:
+        os.environ[PLUGINS_ENV] = plugins
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     pin_threads()
@@ -82,7 +91,8 @@ class LocalExecutor(Executor):
         self.pids: set[int] = set()  # the pids read from it so far
         self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
                                         initializer=_init_worker,
-                                        initargs=(self.worker_pids, os.getpid()))
+                                        initargs=(self.worker_pids, os.getpid(),
+                                                  os.environ.get(PLUGINS_ENV)))
         self.task = task
         self.capacity = workers
         self.description = f"processes ({ctx.get_start_method()}), {workers} worker(s)"

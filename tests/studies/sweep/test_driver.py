@@ -125,6 +125,7 @@ def test_dask_local_cluster_gives_the_same_results(local_run, tmp_path):
     assert res.exit_code == 0, res.output
     a, b = _results(local_run), _results(out)
     assert list(a["task_id"]) == list(b["task_id"])
+    assert set(a.columns) == set(b.columns), set(a.columns) ^ set(b.columns)
     pd.testing.assert_frame_equal(a, b, check_exact=False, rtol=1e-9, atol=1e-12)
     man = json.loads((out / "manifest.json").read_text())
     assert "dask LocalCluster" in man["sessions"][-1]["executor"]
