@@ -11,7 +11,7 @@ install:
 	$(BIN)/pip install -q -e '.[dev,distributed]'
 
 test:
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto
 
 test-quick:
 	$(BIN)/python -m pytest -q -m "not slow"
